@@ -1,0 +1,24 @@
+"""The core's own plugin: built-in denoisers and scene sources.
+
+Registered through the ``gftd`` entry-point group like any third-party plugin
+(``core = "gftd_core.builtins"`` in pyproject.toml).
+"""
+
+from __future__ import annotations
+
+from gftd_core.hookspecs import hookimpl
+from gftd_core.registry import Registrar
+
+
+@hookimpl
+def register_datasets(register: Registrar) -> None:
+    from gftd_core.data.ethucy import EthUcyDataset, EthUcyParams
+
+    register("eth_ucy", EthUcyDataset, EthUcyParams)
+
+
+@hookimpl
+def register_denoisers(register: Registrar) -> None:
+    from gftd_core.gat import GATDenoiser, GATParams
+
+    register("gat", GATDenoiser, GATParams)

@@ -1,0 +1,107 @@
+"""The ``gftd`` command line (typer). Errors become one line and exit code 2.
+
+Sub-commands live in ``cli_*.py`` modules and reach plugins through
+:func:`registries`, which honours the global ``--plugins-dir`` option.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from pydantic import ValidationError
+from rich.console import Console
+from rich.table import Table
+
+from gftd_core import __version__
+from gftd_core.errors import GftdError
+from gftd_core.plugins import Registries, load_registries
+from gftd_core.registry import Component, format_validation_error
+
+app = typer.Typer(
+    name="gftd",
+    help="Guided full-trajectory diffusion: joint pedestrian trajectory prediction.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+_plugins_dirs: list[Path] = []
+
+
+def registries() -> Registries:
+    """All installed plugins plus those in ``--plugins-dir`` folders."""
+    return load_registries(plugins_dirs=_plugins_dirs)
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"gftd {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
+    ] = False,
+    plugins_dir: Annotated[
+        list[Path] | None,
+        typer.Option("--plugins-dir", help="Also load every *.py file in this folder as a plugin."),
+    ] = None,
+) -> None:
+    _plugins_dirs[:] = plugins_dir or []
+
+
+def _component_row(comp: Component) -> dict:
+    return {
+        "kind": comp.kind,
+        "name": comp.name,
+        "description": comp.description,
+        "plugin": comp.provider.plugin,
+        "distribution": comp.provider.distribution,
+        "version": comp.provider.version,
+        "parameters": comp.parameter_table(),
+    }
+
+
+@app.command("plugins")
+def plugins_command(
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+) -> None:
+    """List every component by kind with its provider, version and parameters."""
+    regs = registries()
+    rows = [_component_row(c) for kind in regs.by_kind.values() for c in kind]
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2, default=str))
+        return
+    table = Table("kind", "name", "provider", "version", "parameters (defaults)", "description")
+    for r in rows:
+        params = ", ".join(f"{k}={v!r}" for k, v in r["parameters"].items())
+        table.add_row(r["kind"], r["name"], r["distribution"], r["version"], params, r["description"])
+    Console(width=200).print(table)
+
+
+def _mount_subcommands() -> None:
+    from gftd_core.cli_data import data_app, eval_command
+
+    app.add_typer(data_app, name="data")
+    app.command("eval")(eval_command)
+
+
+_mount_subcommands()
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the app, turning user errors into one line."""
+    try:
+        app(args=argv, standalone_mode=True)
+    except GftdError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+    except ValidationError as exc:
+        typer.echo(f"error: {format_validation_error(exc)}", err=True)
+        sys.exit(2)

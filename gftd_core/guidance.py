@@ -1,0 +1,193 @@
+"""Contracts for guidance terms and condition operators (paper §III-D, Alg. 1).
+
+A :class:`Problem` holds what sampling is conditioned on; a :class:`StepContext`
+is the one typed object handed to every term and operator at every step.
+:class:`Term` is the base of guidance terms and supports weighted sums::
+
+    total = Reconstruction() + 0.1 * Repeller(radius=0.5)
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields, replace
+from functools import cached_property
+from typing import Any, Protocol
+
+import torch
+from torch import Tensor
+
+from gftd_core.schedule import NoiseSchedule
+
+Decoder = Callable[[Tensor, "Problem"], Tensor]
+"""Latent ``(B, N, D)`` -> world metres ``(B, N, T, 2)``, differentiable."""
+
+
+@dataclass
+class Problem:
+    """What sampling is conditioned on, batch-first over windows (``W``).
+
+    ``history``: ``(W, N, H, 2)`` observed positions in metres (any value where
+    missing); ``history_mask``: ``(W, N, H)`` bool, ``True`` where observed;
+    ``agent_mask``: ``(W, N)`` bool; ``goals``: ``(W, N, 2)`` with ``goal_mask``
+    ``(W, N)``; ``extras``: plugin data with a leading ``W`` dimension (the
+    per-agent transforms, for example). ``decoder`` maps latents to metres;
+    decoded trajectories hold ``history_steps`` observed frames (the last is
+    the current frame) then the future, ``dt`` seconds apart.
+    """
+
+    agent_mask: Tensor
+    decoder: Decoder | None = None
+    history_steps: int = 8
+    dt: float = 0.4
+    history: Tensor | None = None
+    history_mask: Tensor | None = None
+    goals: Tensor | None = None
+    goal_mask: Tensor | None = None
+    extras: dict[str, Tensor] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def expand(self, samples: int) -> Problem:
+        """Repeat every per-window tensor ``samples`` times (window-major rows)."""
+        def rep(x: Any) -> Any:
+            return x.repeat_interleave(samples, dim=0) if isinstance(x, Tensor) else x
+
+        skip = ("extras", "meta", "decoder")
+        changes = {f.name: rep(getattr(self, f.name)) for f in fields(self) if f.name not in skip}
+        return replace(self, **changes, extras={k: rep(v) for k, v in self.extras.items()})
+
+    def decode(self, latent: Tensor) -> Tensor:
+        if self.decoder is None:
+            raise ValueError("this problem has no decoder from latents to metres")
+        return self.decoder(latent, self)
+
+
+@dataclass
+class StepContext:
+    """Everything a term or operator sees at one reverse step ``i`` (trained ``t``).
+
+    ``progress`` is ``t / (T - 1)``: 1 at pure noise, 0 at the last step.
+    ``x0`` is the Tweedie estimate in the latent (Alg. 1 line 5); ``world``
+    decodes it to metres through the problem's decoder, graph intact.
+    """
+
+    i: int
+    t: int
+    progress: float
+    schedule: NoiseSchedule
+    z_t: Tensor
+    eps: Tensor
+    x0: Tensor
+    problem: Problem
+    windows: int
+    samples: int
+    generator: torch.Generator | None = None
+
+    @cached_property
+    def world(self) -> Tensor:
+        return self.problem.decode(self.x0)
+
+
+class GuidanceTerm(Protocol):
+    """What the sampler needs of a guidance term."""
+
+    name: str
+
+    def loss(self, ctx: StepContext) -> Tensor:
+        """One loss per (window, sample) row: shape ``(B,)``."""
+        ...
+
+    def active(self, progress: float) -> bool: ...
+
+
+class ConditionOperator(Protocol):
+    """A hard-conditioning step applied to ``z_{t-1}`` after the guided step."""
+
+    name: str
+
+    def apply(self, z_prev: Tensor, ctx: StepContext) -> Tensor: ...
+
+
+class Term:
+    """Base class of guidance terms: weight, active window, composition.
+
+    Subclasses implement :meth:`raw_loss`; :meth:`loss` multiplies it by the
+    weight. The term is active while ``stop <= progress <= start``.
+    """
+
+    name: str = "term"
+
+    def __init__(self, weight: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
+        self.weight = float(weight)
+        self.start = float(start)
+        self.stop = float(stop)
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        raise NotImplementedError
+
+    def loss(self, ctx: StepContext) -> Tensor:
+        return self.weight * self.raw_loss(ctx)
+
+    def active(self, progress: float) -> bool:
+        return self.stop <= progress <= self.start
+
+    def terms(self) -> list[Term]:
+        """The leaf terms this object stands for (itself, for a leaf)."""
+        return [self]
+
+    def __mul__(self, factor: float) -> Term:
+        scaled = _copy_term(self)
+        for leaf in scaled.terms():
+            leaf.weight *= float(factor)
+        return scaled
+
+    __rmul__ = __mul__
+
+    def __add__(self, other: Term) -> TermSum:
+        return TermSum([*self.terms(), *other.terms()])
+
+
+def _copy_term(term: Term) -> Term:
+    return copy.copy(term) if not isinstance(term, TermSum) else TermSum([copy.copy(t) for t in term.terms()])
+
+
+class TermSum(Term):
+    """A weighted sum of terms; the sampler traces each leaf separately."""
+
+    name = "sum"
+
+    def __init__(self, parts: list[Term]) -> None:
+        super().__init__()
+        self.parts = parts
+
+    def terms(self) -> list[Term]:
+        return list(self.parts)
+
+    def loss(self, ctx: StepContext) -> Tensor:
+        return sum(t.loss(ctx) for t in self.parts if t.active(ctx.progress))
+
+
+class FunctionTerm(Term):
+    """A plain callable ``fn(ctx) -> Tensor[B]`` used as a one-off guidance term."""
+
+    def __init__(self, fn: Callable[[StepContext], Tensor], name: str | None = None, **kw: float) -> None:
+        super().__init__(**kw)
+        self.fn = fn
+        self.name = name or getattr(fn, "__name__", "function")
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        return self.fn(ctx)
+
+
+def as_terms(guidance: Term | Callable[[StepContext], Tensor] | list | None) -> list[Term]:
+    """Normalise terms, sums, callables or lists of them to a flat list of leaves."""
+    if guidance is None:
+        return []
+    if isinstance(guidance, (list, tuple)):
+        return [leaf for g in guidance for leaf in as_terms(g)]
+    if isinstance(guidance, Term):
+        return guidance.terms()
+    if callable(guidance):
+        return [FunctionTerm(guidance)]
+    raise TypeError(f"not a guidance term: {guidance!r}")

@@ -1,0 +1,203 @@
+"""Plugin discovery: entry points of the ``gftd`` group, local plugin files.
+
+Built-in components are ordinary plugins found through the same entry-point
+group as third-party ones, so this module never imports them by name.
+
+Environment:
+
+- ``GFTD_BLOCK_PLUGINS``: comma-separated plugin (entry-point) names to skip.
+- ``GFTD_PLUGINS_DIR``: a folder whose ``*.py`` files are loaded as plugins.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata as md
+import importlib.util
+import os
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+
+import pluggy
+
+from gftd_core import hookspecs
+from gftd_core.errors import GftdError, PluginError
+from gftd_core.registry import Provider, Registrar, Registry
+
+ENTRY_POINT_GROUP = "gftd"
+BLOCK_ENV = "GFTD_BLOCK_PLUGINS"
+PLUGINS_DIR_ENV = "GFTD_PLUGINS_DIR"
+
+
+@dataclass
+class Registries:
+    """One :class:`Registry` per component kind, plus the plugins they came from."""
+
+    by_kind: dict[str, Registry]
+    providers: dict[str, Provider] = field(default_factory=dict)
+
+    def __getitem__(self, kind: str) -> Registry:
+        return self.by_kind[kind]
+
+    @property
+    def guidance(self) -> Registry:
+        return self.by_kind["guidance"]
+
+    @property
+    def conditioner(self) -> Registry:
+        return self.by_kind["conditioner"]
+
+    @property
+    def noise_model(self) -> Registry:
+        return self.by_kind["noise_model"]
+
+    @property
+    def denoiser(self) -> Registry:
+        return self.by_kind["denoiser"]
+
+    @property
+    def dataset(self) -> Registry:
+        return self.by_kind["dataset"]
+
+    @property
+    def corruption(self) -> Registry:
+        return self.by_kind["corruption"]
+
+
+def blocked_from_env() -> set[str]:
+    """Plugin names listed in ``GFTD_BLOCK_PLUGINS``."""
+    raw = os.environ.get(BLOCK_ENV, "")
+    return {name.strip() for name in raw.split(",") if name.strip()}
+
+
+def new_plugin_manager() -> pluggy.PluginManager:
+    """A fresh plugin manager with the gftd hook specifications (no plugins)."""
+    pm = pluggy.PluginManager(hookspecs.PROJECT)
+    pm.add_hookspecs(hookspecs)
+    return pm
+
+
+def _load_entry_points(
+    pm: pluggy.PluginManager, blocked: set[str], providers: dict[str, Provider]
+) -> None:
+    for ep in md.entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in blocked or pm.has_plugin(ep.name):
+            continue
+        dist = ep.dist
+        dist_name = dist.metadata["Name"] if dist is not None else "unknown"
+        version = dist.version if dist is not None else "unknown"
+        try:
+            module = ep.load()
+        except Exception as exc:  # any import-time failure of third-party code
+            raise PluginError(
+                f"plugin '{ep.name}' from {dist_name} {version} failed to import "
+                f"({type(exc).__name__}: {exc}); set {BLOCK_ENV}={ep.name} to skip it"
+            ) from None
+        _register(pm, module, ep.name, providers, Provider(ep.name, dist_name, version))
+
+
+def _register(
+    pm: pluggy.PluginManager,
+    module: object,
+    name: str,
+    providers: dict[str, Provider],
+    provider: Provider,
+) -> None:
+    try:
+        pm.register(module, name=name)
+    except ValueError as exc:
+        raise PluginError(f"plugin '{name}' could not be registered: {exc}") from None
+    except pluggy.PluginValidationError as exc:
+        raise PluginError(f"plugin '{name}' is invalid: {exc}") from None
+    providers[name] = provider
+
+
+def load_plugin_file(path: Path) -> ModuleType:
+    """Import one local ``.py`` plugin file as a module (``--plugins-dir``)."""
+    spec = importlib.util.spec_from_file_location(f"gftd_local_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise PluginError(f"plugin file {path} cannot be imported")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # a user's local file
+        raise PluginError(
+            f"plugin file {path} failed to import ({type(exc).__name__}: {exc})"
+        ) from None
+    return module
+
+
+def _load_dirs(
+    pm: pluggy.PluginManager,
+    dirs: Iterable[Path],
+    blocked: set[str],
+    providers: dict[str, Provider],
+) -> None:
+    for folder in dirs:
+        if not folder.is_dir():
+            raise PluginError(f"plugins folder {folder} does not exist")
+        for path in sorted(folder.glob("*.py")):
+            if path.stem in blocked or path.stem.startswith("_"):
+                continue
+            module = load_plugin_file(path)
+            _register(pm, module, path.stem, providers, Provider(path.stem, str(path), "local"))
+
+
+def get_plugin_manager(
+    plugins_dirs: Iterable[Path] = (),
+    blocked: set[str] | None = None,
+    extra_plugins: Iterable[tuple[str, object]] = (),
+) -> tuple[pluggy.PluginManager, dict[str, Provider]]:
+    """Build a plugin manager with every installed and local plugin loaded.
+
+    ``blocked`` defaults to ``GFTD_BLOCK_PLUGINS``; ``plugins_dirs`` adds to
+    ``GFTD_PLUGINS_DIR``; ``extra_plugins`` registers in-process objects
+    (tests, notebooks). Misspelt hook implementations raise :class:`PluginError`.
+    """
+    blocked = blocked_from_env() if blocked is None else blocked
+    pm = new_plugin_manager()
+    providers: dict[str, Provider] = {}
+    _load_entry_points(pm, blocked, providers)
+    dirs = list(plugins_dirs)
+    if os.environ.get(PLUGINS_DIR_ENV):
+        dirs.append(Path(os.environ[PLUGINS_DIR_ENV]))
+    _load_dirs(pm, dirs, blocked, providers)
+    for name, obj in extra_plugins:
+        if name not in blocked:
+            _register(pm, obj, name, providers, Provider(name, "in-process", "local"))
+    try:
+        pm.check_pending()
+    except pluggy.PluginValidationError as exc:
+        raise PluginError(f"{exc}; valid hooks: {', '.join(hookspecs.KINDS.values())}") from None
+    return pm, providers
+
+
+def collect(pm: pluggy.PluginManager, providers: dict[str, Provider]) -> Registries:
+    """Call every plugin's hooks with a per-plugin ``register`` callback."""
+    registries = Registries({kind: Registry(kind) for kind in hookspecs.KINDS}, providers)
+    for kind, hook_name in hookspecs.KINDS.items():
+        hook = getattr(pm.hook, hook_name)
+        for impl in reversed(hook.get_hookimpls()):
+            provider = providers.get(impl.plugin_name, Provider(impl.plugin_name, "unknown", "unknown"))
+            register = Registrar(registries[kind], provider)
+            try:
+                impl.function(register=register)
+            except GftdError:
+                raise
+            except Exception as exc:  # any failure inside a plugin's hook
+                raise PluginError(
+                    f"plugin '{impl.plugin_name}' raised in {hook_name} "
+                    f"({type(exc).__name__}: {exc}); set {BLOCK_ENV}={impl.plugin_name} to skip it"
+                ) from None
+    return registries
+
+
+def load_registries(
+    plugins_dirs: Iterable[Path] = (),
+    blocked: set[str] | None = None,
+    extra_plugins: Iterable[tuple[str, object]] = (),
+) -> Registries:
+    """Discover all plugins and return the filled registries (no global state)."""
+    pm, providers = get_plugin_manager(plugins_dirs, blocked, extra_plugins)
+    return collect(pm, providers)

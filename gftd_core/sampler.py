@@ -1,0 +1,208 @@
+"""Reverse diffusion with guidance and hard conditioning (paper Algorithm 1).
+
+:class:`GuidedSampler` runs the ancestral DDPM step (Alg. 1 line 4) batched
+over windows × samples, takes x̂0 from the same denoiser call (line 5), adds
+the guidance step g = -∇_{z_t} Σ_terms w_term(t)·L_term(x̂0) through the
+denoiser by autograd (lines 6–7) and applies hard-conditioning operators such
+as RePaint after the step (lines 8–12). Operators see the level the step
+produces, ᾱ_{t-1} (``schedule.alpha_bars_prev[i]``, 1 after the last step), not
+ᾱ_t as the paper's line 10 misprints, and also run after the last step, where
+they enforce the clean observation exactly. Losses are per (window, sample) row;
+they are summed over rows only after each row's loss is formed, which leaves
+each row's gradient unchanged because rows never interact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import torch
+from torch import Tensor
+
+from gftd_core.denoiser import Denoiser, SceneContext
+from gftd_core.errors import SamplingError
+from gftd_core.guidance import ConditionOperator, Problem, StepContext, Term, as_terms
+from gftd_core.schedule import NoiseSchedule
+
+StepSize = Literal["constant", "posterior"]
+NonFinitePolicy = Literal["raise", "skip"]
+
+
+@dataclass
+class SamplerOptions:
+    """Knobs of :class:`GuidedSampler`.
+
+    ``step_size``: ``"constant"`` is Alg. 1 with λ_t = 1 per trained step
+    (multiplied by the stride of a respaced schedule, so that the total push
+    over the trajectory does not depend on the step count); ``"posterior"``
+    uses λ_t = β_t/√α_t, which turns a term equal to -log p(c|z_t) into the
+    exact posterior score. ``clip`` bounds the per-row norm of the guidance
+    change of one step (None: no bound). ``variance``: ``"beta"`` (σ_t² = β_t,
+    Alg. 1) or ``"posterior"`` (β̃_t). ``guide_last_step``: also guide at t=0.
+    """
+
+    step_size: StepSize = "constant"
+    clip: float | None = None
+    variance: Literal["beta", "posterior"] = "beta"
+    guide_last_step: bool = False
+    on_nonfinite: NonFinitePolicy = "raise"
+    record_traces: bool = False
+
+
+@dataclass
+class SampleOutput:
+    """Final latents ``(B, N, D)`` (window-major rows) and per-term losses."""
+
+    z0: Tensor
+    windows: int
+    samples: int
+    traces: dict[str, Tensor] = field(default_factory=dict)
+    final_losses: dict[str, Tensor] = field(default_factory=dict)
+    skipped_rows: int = 0
+
+    def per_window(self, x: Tensor) -> Tensor:
+        """Reshape a row-major ``(B, ...)`` tensor to ``(W, K, ...)``."""
+        return x.reshape(self.windows, self.samples, *x.shape[1:])
+
+
+class GuidedSampler:
+    """Algorithm 1 over any :class:`Denoiser`, schedule, terms and operators."""
+
+    def __init__(
+        self,
+        denoiser: Denoiser,
+        schedule: NoiseSchedule,
+        guidance: Term | Callable[[StepContext], Tensor] | Sequence[Any] | None = None,
+        conditioners: Sequence[ConditionOperator] = (),
+        options: SamplerOptions | None = None,
+        trained_steps: int | None = None,
+    ) -> None:
+        self.denoiser = denoiser
+        self.schedule = schedule
+        self.terms = as_terms(guidance)
+        self.conditioners = list(conditioners)
+        self.options = options or SamplerOptions()
+        self.trained_steps = trained_steps or int(schedule.timesteps[-1]) + 1
+
+    def sample(
+        self,
+        context: SceneContext,
+        problem: Problem,
+        samples: int,
+        generator: torch.Generator | None = None,
+        progress: Callable[[int], None] | None = None,
+    ) -> SampleOutput:
+        """Draw ``samples`` joint samples for each window of ``context``."""
+        windows = context.windows
+        expanded = problem.expand(samples)
+        cond = self.denoiser.prepare(context, samples)
+        n, d = context.mask.shape[1], self.denoiser.latent_dim
+        z = torch.randn(windows * samples, n, d, generator=generator)
+        traces: dict[str, list[Tensor]] = {t.name: [] for t in self.terms}
+        skipped = 0
+        for i in reversed(range(self.schedule.steps)):
+            ctx = self._context(i, z, cond, expanded, windows, samples, generator)
+            z_prev = self._ancestral_step(ctx, generator)
+            if self.terms and (i > 0 or self.options.guide_last_step):
+                delta, losses, bad = self._guidance(ctx)
+                z_prev = z_prev + delta
+                skipped += bad
+                if self.options.record_traces:
+                    for name, value in losses.items():
+                        traces[name].append(value)
+            for op in self.conditioners:
+                z_prev = op.apply(z_prev, ctx)
+            z = z_prev.detach()
+            if progress is not None:
+                progress(1)
+        final = self._final_losses(z, expanded, windows, samples)
+        stacked = {k: torch.stack(v) for k, v in traces.items() if v}
+        return SampleOutput(z, windows, samples, stacked, final, skipped)
+
+    def _context(
+        self, i: int, z: Tensor, cond: Any, problem: Problem, windows: int, samples: int,
+        generator: torch.Generator | None,
+    ) -> StepContext:
+        """One denoiser call shared by the step and every term (Alg. 1 lines 4–5)."""
+        need_grad = bool(self.terms) and (i > 0 or self.options.guide_last_step)
+        z = z.detach().requires_grad_(need_grad)
+        t = int(self.schedule.timesteps[i])
+        with torch.set_grad_enabled(need_grad):
+            eps = self.denoiser(z, torch.full((z.shape[0],), t, dtype=torch.long), cond)
+            x0 = self.schedule.predict_x0(z, i, eps)
+        progress = t / max(self.trained_steps - 1, 1)
+        return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, windows, samples, generator)
+
+    def _ancestral_step(self, ctx: StepContext, generator: torch.Generator | None) -> Tensor:
+        """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + σ_t ε' (Alg. 1 lines 3–4)."""
+        s, i = self.schedule, ctx.i
+        z, eps = ctx.z_t.detach(), ctx.eps.detach()
+        mean = (z - s.betas[i] / s.sqrt_one_minus_alpha_bars[i] * eps) / s.alphas[i].sqrt()
+        if i == 0:
+            return mean
+        var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
+        return mean + var.sqrt() * torch.randn(z.shape, generator=generator)
+
+    def _step_size(self, i: int) -> float:
+        s = self.schedule
+        if self.options.step_size == "posterior":
+            return float(s.betas[i] / s.alphas[i].sqrt())
+        return float(s.stride[i])
+
+    def _guidance(self, ctx: StepContext) -> tuple[Tensor, dict[str, Tensor], int]:
+        """λ_t·g with g = -∇_{z_t} Σ w·L (Alg. 1 lines 6–7), clipped per row."""
+        active = [t for t in self.terms if t.active(ctx.progress)]
+        losses = {t.name: t.loss(ctx) for t in active}
+        for name, value in losses.items():
+            if value.shape != (ctx.z_t.shape[0],):
+                raise SamplingError(
+                    f"guidance '{name}' returned shape {tuple(value.shape)}; expected one loss per row "
+                    f"({ctx.z_t.shape[0]},)"
+                )
+        if not losses:
+            return torch.zeros_like(ctx.z_t), {}, 0
+        total = torch.stack(list(losses.values())).sum(0)
+        (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
+        grad = torch.zeros_like(ctx.z_t) if grad is None else grad
+        delta = -self._step_size(ctx.i) * grad
+        bad = self._check_finite(delta, losses, ctx)
+        if self.options.clip is not None:
+            norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)
+            delta = delta * (self.options.clip / norm).clamp(max=1.0).view(-1, 1, 1)
+        detached = {k: v.detach() for k, v in losses.items()}
+        return delta.detach(), detached, bad
+
+    def _check_finite(self, delta: Tensor, losses: dict[str, Tensor], ctx: StepContext) -> int:
+        """Name the term behind a non-finite guidance step; raise or zero its rows."""
+        rows_ok = torch.isfinite(delta).flatten(1).all(dim=1)
+        if bool(rows_ok.all()):
+            return 0
+        culprit = self._culprit(losses, ctx)
+        if self.options.on_nonfinite == "raise":
+            raise SamplingError(
+                f"guidance '{culprit}' gave a non-finite gradient at step t={ctx.t} "
+                f"in {int((~rows_ok).sum())} rows; check its inputs, or set on_nonfinite='skip'"
+            )
+        delta[~rows_ok] = 0.0
+        return int((~rows_ok).sum())
+
+    @staticmethod
+    def _culprit(losses: dict[str, Tensor], ctx: StepContext) -> str:
+        for name, value in losses.items():
+            if not bool(torch.isfinite(value).all()):
+                return name
+        for name, value in losses.items():
+            (g,) = torch.autograd.grad(value.sum(), ctx.z_t, retain_graph=True, allow_unused=True)
+            if g is not None and not bool(torch.isfinite(g).all()):
+                return name
+        return "+".join(losses)
+
+    @torch.no_grad()
+    def _final_losses(self, z0: Tensor, problem: Problem, windows: int, samples: int) -> dict[str, Tensor]:
+        """Each term's unweighted loss on the final sample (x̂0 = z_0)."""
+        if not self.terms:
+            return {}
+        ctx = StepContext(0, 0, 0.0, self.schedule, z0, torch.zeros_like(z0), z0, problem, windows, samples)
+        return {t.name: getattr(t, "raw_loss", t.loss)(ctx) for t in self.terms}
