@@ -87,9 +87,13 @@ def plugins_command(
 
 def _mount_subcommands() -> None:
     from gftd_core.cli_data import data_app, eval_command
+    from gftd_core.cli_sample import sample_command
+    from gftd_core.cli_train import train_command
 
     app.add_typer(data_app, name="data")
     app.command("eval")(eval_command)
+    app.command("train")(train_command)
+    app.command("sample")(sample_command)
 
 
 _mount_subcommands()
@@ -105,3 +109,5 @@ def main(argv: list[str] | None = None) -> None:
     except ValidationError as exc:
         typer.echo(f"error: {format_validation_error(exc)}", err=True)
         sys.exit(2)
+if __name__ == "__main__":
+    main()

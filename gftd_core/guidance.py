@@ -16,6 +16,7 @@ from functools import cached_property
 from typing import Any, Protocol
 
 import torch
+from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
 from gftd_core.schedule import NoiseSchedule
@@ -89,6 +90,19 @@ class StepContext:
         return self.problem.decode(self.x0)
 
 
+class TermParams(BaseModel):
+    """Parameters every guidance term shares: weight and active window.
+
+    ``start``/``stop`` are fractions of the schedule (``progress``, 1 = pure
+    noise): the term is active while ``stop <= progress <= start``.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+    weight: float = Field(1.0, ge=0, allow_inf_nan=False, description="multiplier of the loss")
+    start: float = Field(1.0, ge=0, le=1, description="active from this progress (1 = first step)")
+    stop: float = Field(0.0, ge=0, le=1, description="active down to this progress (0 = last step)")
+
+
 class GuidanceTerm(Protocol):
     """What the sampler needs of a guidance term."""
 
@@ -113,10 +127,14 @@ class Term:
     """Base class of guidance terms: weight, active window, composition.
 
     Subclasses implement :meth:`raw_loss`; :meth:`loss` multiplies it by the
-    weight. The term is active while ``stop <= progress <= start``.
+    weight. The term is active while ``stop <= progress <= start``. A term
+    whose loss is a true negative log-likelihood -log p(c | x̂0) sets
+    ``likelihood = True``; the sampler then scales it by β_t/√α_t, the factor
+    of the exact posterior score.
     """
 
     name: str = "term"
+    likelihood: bool = False
 
     def __init__(self, weight: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
         self.weight = float(weight)

@@ -38,7 +38,8 @@ class SamplerOptions:
     (multiplied by the stride of a respaced schedule, so that the total push
     over the trajectory does not depend on the step count); ``"posterior"``
     uses λ_t = β_t/√α_t, which turns a term equal to -log p(c|z_t) into the
-    exact posterior score. ``clip`` bounds the per-row norm of the guidance
+    exact posterior score. Terms with ``likelihood = True`` (true negative
+    log-likelihoods such as ``gauss``) always get β_t/√α_t. ``clip`` bounds the per-row norm of the guidance
     change of one step (None: no bound). ``variance``: ``"beta"`` (σ_t² = β_t,
     Alg. 1) or ``"posterior"`` (β̃_t). ``guide_last_step``: also guide at t=0.
     """
@@ -145,11 +146,14 @@ class GuidedSampler:
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
         return mean + var.sqrt() * torch.randn(z.shape, generator=generator)
 
+    def _posterior_step(self, i: int) -> float:
+        """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""
+        return float(self.schedule.betas[i] / self.schedule.alphas[i].sqrt())
+
     def _step_size(self, i: int) -> float:
-        s = self.schedule
         if self.options.step_size == "posterior":
-            return float(s.betas[i] / s.alphas[i].sqrt())
-        return float(s.stride[i])
+            return self._posterior_step(i)
+        return float(self.schedule.stride[i])
 
     def _guidance(self, ctx: StepContext) -> tuple[Tensor, dict[str, Tensor], int]:
         """λ_t·g with g = -∇_{z_t} Σ w·L (Alg. 1 lines 6–7), clipped per row."""
@@ -163,10 +167,12 @@ class GuidedSampler:
                 )
         if not losses:
             return torch.zeros_like(ctx.z_t), {}, 0
-        total = torch.stack(list(losses.values())).sum(0)
+        step = self._step_size(ctx.i)
+        ratio = self._posterior_step(ctx.i) / step
+        total = sum(loss * (ratio if getattr(t, "likelihood", False) else 1.0) for t, loss in zip(active, losses.values()))
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
-        delta = -self._step_size(ctx.i) * grad
+        delta = -step * grad
         bad = self._check_finite(delta, losses, ctx)
         if self.options.clip is not None:
             norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)

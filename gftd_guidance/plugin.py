@@ -7,6 +7,31 @@ from gftd_core.registry import Registrar
 
 
 @hookimpl
+def register_guidance(register: Registrar) -> None:
+    from gftd_guidance.noise import GaussianLikelihood, GaussParams
+    from gftd_guidance.terms import Goal, GoalParams, Reconstruction, RecParams, Repeller, RepParams
+
+    register("rec", Reconstruction, RecParams)
+    register("gauss", GaussianLikelihood, GaussParams)
+    register("goal", Goal, GoalParams)
+    register("rep", Repeller, RepParams)
+
+
+@hookimpl
+def register_conditioners(register: Registrar) -> None:
+    from gftd_guidance.repaint import Repaint, RepaintParams
+
+    register("repaint", Repaint, RepaintParams)
+
+
+@hookimpl
+def register_noise_models(register: Registrar) -> None:
+    from gftd_guidance.noise import GaussianNoise, GaussianNoiseParams
+
+    register("gaussian", GaussianNoise, GaussianNoiseParams)
+
+
+@hookimpl
 def register_corruptions(register: Registrar) -> None:
     from gftd_guidance.corruptions import MissingFrames, MissingParams, Noise, NoiseParams
 

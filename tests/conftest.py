@@ -32,3 +32,52 @@ def install_fake_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Call
         return site
 
     return install
+
+
+def write_synthetic_scene(path: Path, agents: int = 4, frames: int = 40, seed: int = 0) -> None:
+    """A Social-GAN style file: ``agents`` walkers on straight, slightly noisy lines."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    lines = []
+    for a in range(agents):
+        start, vel = rng.uniform(-5, 5, 2), rng.uniform(-1.5, 1.5, 2)
+        first = int(rng.integers(0, 10))
+        for f in range(first, frames):
+            x, y = start + vel * 0.4 * f + rng.normal(0, 0.02, 2)
+            lines.append((f * 10, a + 1, x, y))
+    lines.sort()
+    path.write_text("".join(f"{f:.1f}\t{p:.1f}\t{x:.3f}\t{y:.3f}\n" for f, p, x, y in lines))
+
+
+@pytest.fixture
+def synthetic_root(tmp_path: Path) -> Path:
+    """A tiny ETH/UCY-layout data root (split ``eth``: train, val, test)."""
+    root = tmp_path / "eth_ucy"
+    for seed, part in enumerate(["train", "val", "test"]):
+        folder = root / "eth" / part
+        folder.mkdir(parents=True)
+        write_synthetic_scene(folder / f"scene_{part}.txt", agents=5 if part == "train" else 3, seed=seed)
+    return root
+
+
+TINY_CONFIG = """
+split = "eth"
+pca_k = 4
+diffusion_steps = 10
+epochs = 2
+batch_size = 8
+val_every = 1
+ema_decay = 0.9
+
+[denoiser]
+name = "gat"
+params = { hidden = 16, layers = 1, time_embed_dim = 8 }
+"""
+
+
+@pytest.fixture
+def tiny_config(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY_CONFIG)
+    return path

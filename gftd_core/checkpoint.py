@@ -1,0 +1,179 @@
+"""Checkpoints: safetensors weights + JSON metadata, written atomically, never unpickled.
+
+A checkpoint is a folder::
+
+    model.safetensors   inference (EMA) weights of the denoiser
+    model.json          format, config, PCA, schedule, denoiser spec, data hashes,
+                        versions, metrics, files_sha256 (hashes of the weights)
+    train.safetensors   (training runs only) raw weights, optimizer tensors, RNG states
+    train.json          (training runs only) epoch, optimizer scalars, loss history
+
+Folders are written to a temporary sibling and swapped in with renames, so a
+crash leaves either the old or the new checkpoint, never a mix.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from torch import Tensor
+
+from gftd_core import __version__
+from gftd_core.data.pca import TrajectoryPCA
+from gftd_core.errors import GftdError
+from gftd_core.model import TrajectoryModel
+from gftd_core.plugins import Registries
+from gftd_core.schedule import NoiseSchedule
+
+FORMAT = "gftd-checkpoint"
+FORMAT_VERSION = 1
+PICKLE_MAGIC = (b"\x80", b"PK\x03\x04")
+
+
+class CheckpointError(GftdError):
+    """A checkpoint is missing, corrupt, foreign or inconsistent."""
+
+
+def sha256_file(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def versions() -> dict[str, str]:
+    return {"gftd": __version__, "torch": torch.__version__, "python": platform.python_version()}
+
+
+def write_checkpoint(folder: Path, files: dict[str, dict[str, Tensor] | dict[str, Any]]) -> None:
+    """Write ``{name: tensors or json}`` into ``folder`` atomically (tmp folder + rename).
+
+    Every JSON file gets ``files_sha256``, the hashes of the safetensors files
+    beside it, which loading checks.
+    """
+    folder = Path(folder)
+    tmp = folder.with_name(f".{folder.name}.tmp-{os.getpid()}")
+    old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    hashes = {}
+    for name, content in files.items():
+        if name.endswith(".safetensors"):
+            save_file({k: v.detach().contiguous().cpu() for k, v in content.items()}, str(tmp / name))
+            hashes[name] = sha256_file(tmp / name)
+    for name, content in files.items():
+        if not name.endswith(".safetensors"):
+            (tmp / name).write_text(json.dumps({**content, "files_sha256": hashes}, indent=1))
+    for name in files:
+        with open(tmp / name, "rb") as fh:
+            os.fsync(fh.fileno())
+    if folder.exists():
+        folder.rename(old)
+    tmp.rename(folder)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def recover(folder: Path) -> Path:
+    """The usable copy of ``folder`` after a crash mid-swap (the old one if the new is gone)."""
+    folder = Path(folder)
+    if folder.exists():
+        return folder
+    olds = sorted(folder.parent.glob(f".{folder.name}.old-*"))
+    if olds:
+        olds[-1].rename(folder)
+    return folder
+
+
+def _refuse_pickle(path: Path) -> None:
+    with open(path, "rb") as fh:
+        head = fh.read(4)
+    if head.startswith(PICKLE_MAGIC[0]) or head.startswith(PICKLE_MAGIC[1]):
+        raise CheckpointError(
+            f"{path} looks like a pickle/torch.save file; gftd never unpickles files "
+            "(they can run code): give a gftd checkpoint folder (model.json + model.safetensors)"
+        )
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{path} is missing") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path} is not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{path}: expected a JSON object")
+    return data
+
+
+def read_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Tensor]:
+    if not path.exists():
+        raise CheckpointError(f"{path} is missing")
+    _refuse_pickle(path)
+    if expected_sha is not None and sha256_file(path) != expected_sha:
+        raise CheckpointError(f"{path} does not match the sha256 recorded in its JSON (corrupt or truncated)")
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path} is not a readable safetensors file ({exc})") from None
+
+
+def bundled_names() -> list[str]:
+    root = resources.files("gftd_core") / "checkpoints"
+    return sorted(p.name for p in root.iterdir() if (p / "model.json").is_file()) if root.is_dir() else []
+
+
+def resolve(name_or_path: str | Path) -> Path:
+    """A bundled model name (``eth``) or a checkpoint folder / its ``model.json``."""
+    path = Path(name_or_path)
+    if path.is_file():
+        _refuse_pickle(path)
+        path = path.parent
+    if path.is_dir():
+        return path
+    if str(name_or_path) in bundled_names():
+        return Path(str(resources.files("gftd_core") / "checkpoints" / str(name_or_path)))
+    raise CheckpointError(
+        f"checkpoint '{name_or_path}' is neither a folder nor a bundled model; bundled: "
+        f"{', '.join(bundled_names()) or 'none'}"
+    )
+
+
+def load_model(name_or_path: str | Path, registries: Registries) -> tuple[TrajectoryModel, dict[str, Any]]:
+    """Load a checkpoint into a :class:`TrajectoryModel` (eval mode) and its metadata."""
+    folder = resolve(name_or_path)
+    meta = read_json(folder / "model.json")
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(f"{folder / 'model.json'} is not a gftd checkpoint (format={meta.get('format')!r})")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(f"{folder}: unsupported checkpoint format_version {meta.get('format_version')}")
+    try:
+        pca = TrajectoryPCA.from_dict(meta["pca"])
+        spec, sched = meta["denoiser"], meta["schedule"]
+        schedule = NoiseSchedule.named(sched["name"], int(sched["steps"]))
+    except (KeyError, TypeError, ValueError, GftdError) as exc:
+        raise CheckpointError(f"{folder / 'model.json'}: malformed ({type(exc).__name__}: {exc})") from None
+    denoiser = registries.denoiser.create(spec["name"], **spec["params"])
+    if denoiser.latent_dim != pca.k:
+        raise CheckpointError(
+            f"{folder}: the PCA has k={pca.k} components but the denoiser expects latent_dim={denoiser.latent_dim}"
+        )
+    state = read_tensors(folder / "model.safetensors", meta.get("files_sha256", {}).get("model.safetensors"))
+    try:
+        denoiser.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        first = str(exc).splitlines()[0]
+        raise CheckpointError(f"{folder / 'model.safetensors'} does not fit the denoiser ({first})") from None
+    denoiser.eval()
+    return TrajectoryModel(denoiser, pca, schedule), meta

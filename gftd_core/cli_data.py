@@ -1,0 +1,172 @@
+"""``gftd data ...`` and ``gftd eval``: data statistics, verification, download, evaluation (paper §V-A).
+
+Mounted by :mod:`gftd_core.cli` as ``app.add_typer(data_app, name="data")`` and
+``app.command("eval")(eval_command)``. Errors are :class:`~gftd_core.errors.GftdError`
+subclasses; the main CLI prints them as ``error: ...`` one-liners.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+
+from gftd_core.baselines import ConstantVelocity
+from gftd_core.data.ethucy import EthUcyDataset
+from gftd_core.data.fetch import fetch, verify
+from gftd_core.data.root import ENV_VAR, PARTS, SPLITS, default_data_root, resolve_data_root
+from gftd_core.data.windows import load_part
+from gftd_core.errors import ParameterError, UnknownComponentError
+from gftd_core.evaluation import Predictor, evaluate, export_harness, save_predictions
+
+data_app = typer.Typer(
+    help="Inspect, verify and fetch the ETH/UCY data (Social-GAN leave-one-out split).",
+    no_args_is_help=True,
+)
+
+METHODS: dict[str, Callable[[], Predictor]] = {"cv": ConstantVelocity}
+"""Predictors ``gftd eval --method`` knows; the core adds its diffusion methods here."""
+
+DataRootOption = Annotated[
+    Path | None,
+    typer.Option("--data-root", help=f"ETH/UCY data root (default: ${ENV_VAR}, else {default_data_root()})"),
+]
+
+
+@data_app.command("stats")
+def stats_command(
+    split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)} or 'all'")],
+    data_root: DataRootOption = None,
+) -> None:
+    """Windows per part, mean and max agents per window."""
+    root = resolve_data_root(data_root)
+    splits = SPLITS if split == "all" else (split,)
+    typer.echo(f"{'split':<6} {'part':<5} {'windows':>7} {'mean agents':>11} {'max agents':>10}")
+    for name in splits:
+        for part in PARTS:
+            counts = np.array([w.n_agents for w in load_part(root, name, part)])
+            mean = counts.mean() if counts.size else 0.0
+            top = counts.max() if counts.size else 0
+            typer.echo(f"{name:<6} {part:<5} {counts.size:>7d} {mean:>11.2f} {top:>10d}")
+
+
+@data_app.command("verify")
+def verify_command(
+    data_root: DataRootOption = None,
+    sums: Annotated[
+        Path | None, typer.Option("--sums", help="checksum list (default: ROOT/SHA256SUMS)")
+    ] = None,
+) -> None:
+    """Check the data files against SHA256SUMS."""
+    root = resolve_data_root(data_root)
+    typer.echo(verify(root, sums).summary())
+
+
+@data_app.command("fetch")
+def fetch_command(
+    sha256: Annotated[str, typer.Option("--sha256", help="expected SHA-256 of the archive (hex)")],
+    url: Annotated[str | None, typer.Option("--url", help="archive URL (tar or zip)")] = None,
+    archive: Annotated[Path | None, typer.Option("--archive", help="local archive instead of --url")] = None,
+    dest: Annotated[
+        Path | None, typer.Option("--dest", help="where to unpack (default: the data root)")
+    ] = None,
+) -> None:
+    """Download (or take) an archive, check its hash, unpack safely, verify SHA256SUMS."""
+    if archive is None and url is None:
+        raise ParameterError("data fetch needs --url URL or --archive PATH")
+    if dest is None:
+        dest = Path(os.environ[ENV_VAR]) if os.environ.get(ENV_VAR) else default_data_root()
+    root = fetch(str(archive) if archive is not None else str(url), sha256, dest)
+    typer.echo(f"data ready in {root}")
+
+
+def parse_corruption(spec: str, registries: Any | None = None) -> Any:
+    """Build a corruption from ``name[:key=value[,key=value...]]`` through the corruption registry."""
+    name, _, rest = spec.partition(":")
+    values: dict[str, str] = {}
+    for item in filter(None, (p.strip() for p in rest.split(","))):
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise ParameterError(f"--corrupt {spec!r}: expected name:key=value[,key=value]")
+        values[key.strip()] = value.strip()
+    if registries is None:
+        from gftd_core.plugins import load_registries
+
+        registries = load_registries()
+    return registries.corruption.create(name.strip(), **values)
+
+
+def make_predictor(method: str) -> Predictor:
+    """The predictor called ``method`` (see :data:`METHODS`)."""
+    if method not in METHODS:
+        raise UnknownComponentError(f"unknown method '{method}'; available: {', '.join(sorted(METHODS))}")
+    return METHODS[method]()
+
+
+def eval_command(
+    split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)}")] = "eth",
+    method: Annotated[str, typer.Option("--method", help="predictor to evaluate")] = "cv",
+    part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
+    samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
+    seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
+    data_root: DataRootOption = None,
+    corrupt: Annotated[
+        list[str] | None, typer.Option("--corrupt", help="corruption, e.g. noise:sigma=0.15 (repeatable)")
+    ] = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="windows per batch")] = 64,
+    save_npz: Annotated[Path | None, typer.Option("--save-npz", help="write predictions (.npz)")] = None,
+    harness_dir: Annotated[
+        Path | None, typer.Option("--export-harness", help="write the joint-metrics harness layout here")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the metrics as JSON")] = False,
+) -> None:
+    """Evaluate a predictor with minJADE/minJFDE (K samples), minADE/minFDE and collision rate."""
+    if split not in SPLITS:
+        raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
+    predictor = make_predictor(method)
+    corruption = [parse_corruption(spec) for spec in corrupt or []] or None
+    windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)
+    keep = save_npz is not None or harness_dir is not None
+    result = evaluate(
+        predictor,
+        windows,
+        samples=samples,
+        seed=seed,
+        batch_size=batch_size,
+        corruption=corruption,
+        keep_predictions=keep,
+    )
+    result.info.update(method=method, split=split, part=part, corruption=list(corrupt or []))
+    if save_npz is not None:
+        save_predictions(result, save_npz)
+    if harness_dir is not None:
+        export_harness(result, harness_dir, method)
+    _print_metrics(result.metrics, result.info, as_json)
+
+
+LABELS = {
+    "min_jade": "minJADE",
+    "min_jfde": "minJFDE",
+    "min_ade": "minADE",
+    "min_fde": "minFDE",
+    "col_mean": "collision (mean over K)",
+    "col_max": "collision (max over K)",
+}
+
+
+def _print_metrics(metrics: dict[str, float], info: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        typer.echo(json.dumps({**info, **metrics}, sort_keys=True))
+        return
+    corruption = ", ".join(info["corruption"]) or "none"
+    typer.echo(
+        f"{info['method']} on {info['split']}/{info['part']}: {int(metrics['windows'])} windows, "
+        f"{int(metrics['agents'])} agents, corruption: {corruption}"
+    )
+    for key, label in LABELS.items():
+        typer.echo(f"  {label:<24} {metrics[key]:.4f}")

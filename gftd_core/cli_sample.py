@@ -1,0 +1,70 @@
+"""``gftd sample``: guided joint futures for one scene, as JSON and a PNG."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import Progress
+
+from gftd_core.errors import ParameterError
+
+DEMO_SCENE = "demo_scene.json"
+
+
+def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
+    """``AGENT:X,Y`` -> ``(agent, (x, y))``."""
+    try:
+        agent, xy = text.split(":")
+        x, y = xy.split(",")
+        return int(agent), (float(x), float(y))
+    except ValueError:
+        raise ParameterError(f"--goal '{text}' must look like AGENT:X,Y (for example 3:1.5,-2.0)") from None
+
+
+def _with_noise_std(spec: str, noise_std: float | None) -> str:
+    if noise_std is None:
+        return spec
+    names = [entry.split(":")[0].strip() for entry in spec.split(",")]
+    if "gauss" not in names:
+        return f"{spec},gauss:noise_std={noise_std}"
+    return ",".join(f"{e}:noise_std={noise_std}" if e.split(":")[0].strip() == "gauss" else e for e in spec.split(","))
+
+
+def sample_command(
+    scene: Annotated[Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")] = None,
+    checkpoint: Annotated[str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")] = "eth",
+    guidance: Annotated[str, typer.Option(help="Terms, e.g. rec,rep:radius=0.4:weight=0.2,goal:weight=2.")] = "rec",
+    goal: Annotated[list[str] | None, typer.Option(help="Goal AGENT:X,Y in metres (repeatable).")] = None,
+    noise_std: Annotated[float | None, typer.Option(help="Sensor noise σ (m): adds/sets the gauss term.")] = None,
+    samples: Annotated[int, typer.Option(min=1, help="Joint samples K.")] = 20,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    steps: Annotated[int | None, typer.Option(min=1, help="Sampling steps (default: the model's).")] = None,
+    frame: Annotated[int | None, typer.Option(help="Current frame of a text scene (default: its last).")] = None,
+    out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
+    plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
+    progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
+) -> None:
+    """Sample K joint futures of a scene under the chosen guidance."""
+    from gftd_core.api import Sampler
+    from gftd_core.cli import registries
+    from gftd_core.guidance_spec import build_guidance
+    from gftd_core.scene import load_scene
+
+    regs = registries()
+    terms, conditioners = build_guidance(_with_noise_std(guidance, noise_std), regs)
+    path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))
+    the_scene = load_scene(path, frame)
+    goals = dict(parse_goal(g) for g in goal or [])
+    if the_scene.ignored:
+        typer.echo(f"ignored agents not present at frame {the_scene.frame}: {the_scene.ignored}", err=True)
+    sampler = Sampler(checkpoint, terms, conditioners, steps, registries=regs)
+    with Progress(disable=not progress, transient=True) as bar:
+        task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
+        result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))
+    result.save_json(out)
+    png = result.plot(plot or out.with_suffix(".png"), title=f"{path.name}: {guidance}")
+    summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
+    typer.echo(f"wrote {out} and {png} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary})")

@@ -1,0 +1,64 @@
+"""``gftd train``: train one model, with a progress bar, a log file and resume."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import torch
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from gftd_core.config import load_config
+from gftd_core.training import Trainer, setup_distributed
+
+
+def _logger(out: Path) -> logging.Logger:
+    out.mkdir(parents=True, exist_ok=True)
+    log = logging.getLogger("gftd.train")
+    log.setLevel(logging.INFO)
+    handler = logging.FileHandler(out / "train.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
+    log.addHandler(handler)
+    return log
+
+
+def train_command(
+    split: Annotated[str | None, typer.Option(help="Held-out scene: eth, hotel, univ, zara1, zara2.")] = None,
+    config: Annotated[Path | None, typer.Option(help="TOML or YAML configuration file.")] = None,
+    out: Annotated[Path, typer.Option(help="Run folder: last/, best/, train.log.")] = Path("runs/train"),
+    epochs: Annotated[int | None, typer.Option(help="Override the number of epochs.")] = None,
+    data_root: Annotated[str | None, typer.Option(help="ETH/UCY root (else GFTD_DATA_ROOT).")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override any setting: key=value.")] = None,
+    resume: Annotated[bool, typer.Option(help="Continue from out/last if it exists.")] = False,
+    progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+) -> None:
+    """Train the full-trajectory diffusion model on one leave-one-out split."""
+    from gftd_core.cli import registries
+
+    cfg = load_config(config, set_ or [], split=split, epochs=epochs, data_root=data_root)
+    distributed = setup_distributed()
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    regs = registries()
+    source = regs.dataset.create(cfg.dataset, root=cfg.data_root, split=cfg.split)
+    trainer = Trainer(cfg, source.windows("train"), source.windows("val"), regs, out)
+    log = _logger(out) if trainer.rank == 0 else logging.getLogger("gftd.train.worker")
+    if resume and trainer.resume():
+        log.info("resumed at epoch %d", trainer.state.epoch)
+    log.info("config %s", cfg.model_dump_json())
+    show = progress and trainer.rank == 0
+    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("loss {task.fields[loss]:.4f}"),
+                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not show) as bar:
+        per_epoch = len(trainer._batches(0))
+        task = bar.add_task(f"train {cfg.split}", total=per_epoch * (cfg.epochs - trainer.state.epoch), loss=0.0)
+
+        def on_epoch(record: dict[str, float]) -> None:
+            log.info(" ".join(f"{k}={v:.5g}" for k, v in record.items()))
+
+        trainer.fit(lambda v: bar.update(task, advance=1, loss=v), on_epoch)
+    if trainer.rank == 0:
+        typer.echo(f"best val loss {trainer.state.best_val:.5f}; checkpoints in {out}/best and {out}/last")
+    if distributed:
+        torch.distributed.destroy_process_group()

@@ -1,0 +1,58 @@
+"""Where the ETH/UCY data lives: resolution of the data root (paper §V-A data).
+
+Order: an explicit path (the CLI's ``--data-root``) > the environment variable
+``GFTD_DATA_ROOT`` > the per-user default ``$XDG_DATA_HOME/gftd/eth_ucy`` when
+``XDG_DATA_HOME`` is set > ``~/.local/share/gftd/eth_ucy``. The root holds one
+folder per held-out scene (``eth``, ``hotel``, ``univ``, ``zara1``, ``zara2``),
+each with ``train``, ``val`` and ``test`` folders, and usually ``SHA256SUMS``.
+"""
+
+from __future__ import annotations
+
+import os
+from os import PathLike
+from pathlib import Path
+
+from gftd_core.errors import DataError
+
+ENV_VAR = "GFTD_DATA_ROOT"
+SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+PARTS = ("train", "val", "test")
+
+
+def default_data_root() -> Path:
+    """The documented per-user default (XDG data folder, else ``~/.local/share``)."""
+    xdg = os.environ.get("XDG_DATA_HOME")
+    base = Path(xdg) if xdg else Path.home() / ".local" / "share"
+    return base / "gftd" / "eth_ucy"
+
+
+def resolve_data_root(explicit: str | PathLike[str] | None = None) -> Path:
+    """Pick the data root (explicit > ``GFTD_DATA_ROOT`` > default) and check it exists.
+
+    Raises :class:`DataError` with a one-line hint when the chosen folder is missing.
+    """
+    if explicit is not None and str(explicit) != "":
+        root, origin = Path(explicit).expanduser(), "--data-root"
+    elif os.environ.get(ENV_VAR):
+        root, origin = Path(os.environ[ENV_VAR]).expanduser(), ENV_VAR
+    else:
+        root, origin = default_data_root(), "the default location"
+    if not root.is_dir():
+        raise DataError(
+            f"ETH/UCY data root {root} (from {origin}) does not exist; "
+            f"pass --data-root DIR or set {ENV_VAR}=DIR (or run 'gftd data fetch')"
+        )
+    return root
+
+
+def part_folder(root: str | PathLike[str], split: str, part: str) -> Path:
+    """The folder ``root/split/part``, checked; unknown split or part names are errors."""
+    if split not in SPLITS:
+        raise DataError(f"unknown split '{split}'; expected one of {', '.join(SPLITS)}")
+    if part not in PARTS:
+        raise DataError(f"unknown part '{part}'; expected one of {', '.join(PARTS)}")
+    folder = Path(root) / split / part
+    if not folder.is_dir():
+        raise DataError(f"data folder {folder} does not exist (is {root} an ETH/UCY data root?)")
+    return folder

@@ -1,0 +1,87 @@
+"""Per-agent normalisation (paper §IV "Data Representation").
+
+Each agent's trajectory is expressed in its own frame: translated so that its
+current position (frame index 7) is the origin and rotated so that +x points
+along its current heading. The heading is computed from the observed history
+only (frames 0..7, honouring a missing-frame mask), never from the future:
+
+1. Walk back over the displacements between consecutive *available* history
+   frames, most recent first; the first whose length exceeds
+   :data:`HEADING_THRESHOLD` (0.05 m, i.e. 0.125 m/s over one 0.4 s step, well
+   below walking speed and above annotation jitter) gives the heading.
+2. Standing agents (no such displacement): the longest available displacement.
+3. No displacement at all (one available frame, or exactly still): angle 0.
+
+:func:`to_local` and :func:`to_world` are exact inverses, differentiable in
+every argument and broadcast over leading dimensions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor
+
+HEADING_THRESHOLD = 0.05
+"""Minimum displacement length (metres) that defines a heading."""
+
+
+def rotate(vectors: Tensor, angle: Tensor) -> Tensor:
+    """Rotate ``(..., 2)`` vectors counter-clockwise by ``angle`` ``(...)`` radians."""
+    c, s = torch.cos(angle), torch.sin(angle)
+    x, y = vectors[..., 0], vectors[..., 1]
+    return torch.stack((c * x - s * y, s * x + c * y), dim=-1)
+
+
+def to_local(world: Tensor, origin: Tensor, angle: Tensor) -> Tensor:
+    """World ``(..., T, 2)`` -> agent frame: ``R(-angle) (world - origin)``.
+
+    ``origin`` is ``(..., 2)`` and ``angle`` ``(...)``, one per trajectory.
+    """
+    return rotate(world - origin.unsqueeze(-2), -angle.unsqueeze(-1))
+
+
+def to_world(local: Tensor, origin: Tensor, angle: Tensor) -> Tensor:
+    """Agent frame ``(..., T, 2)`` -> world: ``R(angle) local + origin`` (inverse of :func:`to_local`)."""
+    return rotate(local, angle.unsqueeze(-1)) + origin.unsqueeze(-2)
+
+
+def wrap_angle(angle: Tensor) -> Tensor:
+    """Wrap angles to ``[-pi, pi)``."""
+    return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
+
+
+def _previous_available(mask: Tensor) -> Tensor:
+    """Index of the latest available frame strictly before each frame (-1 if none)."""
+    steps = mask.shape[-1]
+    index = torch.arange(steps, device=mask.device).expand(mask.shape)
+    latest = torch.cummax(torch.where(mask, index, torch.full_like(index, -1)), dim=-1).values
+    none = torch.full_like(latest[..., :1], -1)
+    return torch.cat((none, latest[..., :-1]), dim=-1)
+
+
+def heading_from_history(
+    history: Tensor, mask: Tensor | None = None, threshold: float = HEADING_THRESHOLD
+) -> Tensor:
+    """Heading angle ``(...)`` of each agent from its observed ``(..., H, 2)`` history.
+
+    ``mask`` ``(..., H)`` is ``True`` where a frame is observed (default: all).
+    See the module docstring for the rule; the last frame is the current one.
+    """
+    if mask is None:
+        mask = torch.ones(history.shape[:-1], dtype=torch.bool, device=history.device)
+    mask = mask.bool()
+    prev = _previous_available(mask)
+    valid = mask & (prev >= 0)
+    prev_pos = torch.gather(history, -2, prev.clamp_min(0).unsqueeze(-1).expand(history.shape))
+    disp = history - prev_pos
+    length = torch.linalg.vector_norm(disp.detach(), dim=-1)
+    index = torch.arange(mask.shape[-1], device=mask.device).expand(mask.shape)
+    recent = torch.where(valid & (length > threshold), index, torch.full_like(index, -1)).max(dim=-1).values
+    longest_len, longest = torch.where(valid, length, torch.full_like(length, -1.0)).max(dim=-1)
+    chosen = torch.where(recent >= 0, recent, longest)
+    usable = (recent >= 0) | (longest_len > 0)
+    d = torch.gather(disp, -2, chosen[..., None, None].expand(*chosen.shape, 1, 2)).squeeze(-2)
+    d = torch.where(usable.unsqueeze(-1), d, torch.tensor([1.0, 0.0], dtype=d.dtype, device=d.device))
+    return torch.atan2(d[..., 1], d[..., 0])

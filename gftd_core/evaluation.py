@@ -1,0 +1,197 @@
+"""The evaluation path: predictors, best-of-K joint metrics, stored predictions (paper §V-A).
+
+A predictor implements :class:`Predictor`; :func:`evaluate` feeds it padded
+batches of windows (grouped by agent count), scores its ``K`` samples with
+:class:`~gftd_core.metrics.MetricAccumulator` and optionally keeps the
+predictions for :func:`save_predictions` (compressed ``.npz``, no pickle) and
+:func:`export_harness` (the folder layout of the public joint-metrics harness
+of Weng et al., field notes §1).
+
+Determinism: a corruption is applied to each window with its own generator
+seeded from ``(seed, window index)``, so the corrupted observation does not
+depend on the batch size or on the method; the predictor gets one generator
+seeded with ``seed``, shared by the batches in their (deterministic) order.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
+from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
+from gftd_core.errors import DataError, SamplingError
+from gftd_core.metrics import COLLISION_RADIUS, MetricAccumulator
+
+
+class Predictor(Protocol):
+    """Anything that predicts ``K`` joint futures for a batch of windows."""
+
+    def predict(self, batch: Batch, samples: int, generator: torch.Generator) -> Tensor:
+        """``(W, K, N, 12, 2)`` future positions in world metres (padding ignored)."""
+        ...
+
+
+@dataclass
+class EvalResult:
+    """Metrics of one evaluation, per-window values and (optionally) the predictions.
+
+    Lists are in the order of the evaluated windows: ``predictions[i]``
+    ``(K, N_i, 12, 2)``, ``histories[i]`` ``(N_i, 8, 2)`` the observation the
+    predictor saw, ``history_masks[i]`` ``(N_i, 8)``.
+    """
+
+    metrics: dict[str, float]
+    windows: list[Window]
+    samples: int
+    seed: int
+    per_window: dict[str, np.ndarray]
+    predictions: list[np.ndarray] | None = None
+    histories: list[np.ndarray] | None = None
+    history_masks: list[np.ndarray] | None = None
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def corruption_seeds(seed: int, count: int) -> list[int]:
+    """One independent 64-bit seed per window index, derived from ``seed``."""
+    children = np.random.SeedSequence(int(seed)).spawn(count)
+    return [int(child.generate_state(1, dtype=np.uint64)[0]) for child in children]
+
+
+def _check_prediction(pred: Tensor, batch: Batch, samples: int) -> Tensor:
+    expected = (batch.size, samples, batch.max_agents, PRED_LEN, 2)
+    if tuple(pred.shape) != expected:
+        raise ValueError(f"predictor returned shape {tuple(pred.shape)}, expected {expected}")
+    pred = pred.detach()
+    if not torch.isfinite(pred[batch.agent_mask.unsqueeze(1).expand(pred.shape[:3])]).all():
+        raise SamplingError(f"predictor returned non-finite positions for a batch of {batch.size} windows")
+    return pred
+
+
+def evaluate(
+    predictor: Predictor,
+    windows: Sequence[Window],
+    samples: int = 20,
+    seed: int = 0,
+    batch_size: int = 64,
+    corruption: Corruption | Sequence[Corruption] | None = None,
+    max_agents: int | None = 2048,
+    keep_predictions: bool = False,
+    radius: float = COLLISION_RADIUS,
+) -> EvalResult:
+    """Score ``predictor`` on ``windows`` with best-of-``samples`` metrics (see module doc)."""
+    windows = list(windows)
+    if not windows:
+        raise DataError("evaluate: no windows to evaluate")
+    if any(w.n_agents == 0 for w in windows):
+        raise DataError("evaluate: a window has no agents")
+    seeds = corruption_seeds(seed, len(windows)) if corruption is not None else None
+    generator = torch.Generator().manual_seed(int(seed))
+    acc = MetricAccumulator(radius=radius)
+    per_window = {k: np.zeros(len(windows)) for k in ("min_jade", "min_jfde", "col_mean", "col_max")}
+    kept: dict[str, list[Any]] = {
+        "pred": [None] * len(windows),
+        "hist": [None] * len(windows),
+        "mask": [None] * len(windows),
+    }
+    for chunk in bucket_batches(windows, batch_size, max_agents=max_agents):
+        batch = collate(
+            [windows[i] for i in chunk],
+            corruption,
+            seeds=None if seeds is None else [seeds[i] for i in chunk],
+        )
+        pred = _check_prediction(predictor.predict(batch, samples, generator), batch, samples)
+        values = acc.update(pred, batch.future, batch.agent_mask)
+        for key, value in values.items():
+            per_window[key][chunk] = value.numpy()
+        if keep_predictions:
+            for row, index in enumerate(chunk):
+                n = windows[index].n_agents
+                kept["pred"][index] = pred[row, :, :n].to(torch.float32).numpy()
+                kept["hist"][index] = batch.history[row, :n].double().numpy()
+                kept["mask"][index] = batch.history_mask[row, :n].numpy()
+    result = EvalResult(acc.result(), windows, samples, int(seed), per_window)
+    if keep_predictions:
+        result.predictions, result.histories, result.history_masks = kept["pred"], kept["hist"], kept["mask"]
+    return result
+
+
+def _require_predictions(result: EvalResult) -> None:
+    if result.predictions is None or result.histories is None or result.history_masks is None:
+        raise DataError("no stored predictions: evaluate with keep_predictions=True")
+
+
+def save_predictions(result: EvalResult, path: str | PathLike[str]) -> Path:
+    """Write every window's observation, ground truth and K predictions to a compressed ``.npz``.
+
+    Agents of all windows are stacked; window ``i`` owns rows
+    ``agent_offsets[i]:agent_offsets[i+1]``. Arrays: ``scene`` (file names),
+    ``frame`` (current frame ids), ``frame_ids`` ``(W, 20)``, ``agent_offsets``,
+    ``agent_ids``, ``history`` ``(A, 8, 2)`` as observed, ``history_mask``,
+    ``history_gt`` ``(A, 8, 2)``, ``future_gt`` ``(A, 12, 2)``, ``pred``
+    ``(A, K, 12, 2)`` float32, ``meta`` (JSON string). Loads with ``allow_pickle=False``.
+    """
+    _require_predictions(result)
+    ws = result.windows
+    offsets = np.concatenate([[0], np.cumsum([w.n_agents for w in ws])]).astype(np.int64)
+    meta = {"samples": result.samples, "seed": result.seed, "metrics": result.metrics, **result.info}
+    arrays = {
+        "scene": np.array([w.scene for w in ws], dtype=np.str_),
+        "frame": np.array([w.frame for w in ws], dtype=np.int64),
+        "frame_ids": np.stack([w.frames for w in ws]).astype(np.int64),
+        "agent_offsets": offsets,
+        "agent_ids": np.concatenate([w.agent_ids for w in ws]).astype(np.int64),
+        "history": np.concatenate(result.histories).astype(np.float64),
+        "history_mask": np.concatenate(result.history_masks).astype(bool),
+        "history_gt": np.concatenate([w.history for w in ws]).astype(np.float64),
+        "future_gt": np.concatenate([w.future for w in ws]).astype(np.float64),
+        "pred": np.concatenate([p.transpose(1, 0, 2, 3) for p in result.predictions]).astype(np.float32),
+        "meta": np.array(json.dumps(meta, sort_keys=True), dtype=np.str_),
+    }
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("wb") as fh:
+        np.savez_compressed(fh, **arrays)
+    return path
+
+
+def _write_rows(path: Path, frames: np.ndarray, ids: np.ndarray, xy: np.ndarray, mask: np.ndarray) -> None:
+    """Lines ``frame_id agent_id x y``, frame-major, for ``xy`` ``(N, T, 2)`` where ``mask`` ``(N, T)``."""
+    lines = [
+        f"{int(frames[t])} {int(ids[n])} {xy[n, t, 0]:.6f} {xy[n, t, 1]:.6f}"
+        for t in range(xy.shape[1])
+        for n in range(xy.shape[0])
+        if mask[n, t]
+    ]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def export_harness(result: EvalResult, folder: str | PathLike[str], method: str) -> Path:
+    """Write ``folder/method/{seq}/frame_{ffffff}/{obs,gt,sample_XXX}.txt`` for the public harness.
+
+    ``seq`` is the scene file stem, ``ffffff`` the last observed (current) frame
+    id; ``obs.txt`` holds the observed frames as the predictor saw them.
+    """
+    _require_predictions(result)
+    assert (
+        result.predictions is not None and result.histories is not None and result.history_masks is not None
+    )
+    base = Path(folder) / method
+    for i, w in enumerate(result.windows):
+        out = base / w.seq / f"frame_{w.frame:06d}"
+        out.mkdir(parents=True, exist_ok=True)
+        obs_frames, fut_frames = w.frames[:OBS_LEN], w.frames[OBS_LEN:]
+        _write_rows(out / "obs.txt", obs_frames, w.agent_ids, result.histories[i], result.history_masks[i])
+        everyone = np.ones((w.n_agents, PRED_LEN), dtype=bool)
+        _write_rows(out / "gt.txt", fut_frames, w.agent_ids, w.future, everyone)
+        for k, sample in enumerate(result.predictions[i]):
+            _write_rows(out / f"sample_{k:03d}.txt", fut_frames, w.agent_ids, sample, everyone)
+    return base

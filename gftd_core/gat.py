@@ -1,0 +1,406 @@
+"""The GAT denoiser ε_θ(z_t, t, E) (paper §IV "Framework Architecture", *Denoise Module*, Fig. 2).
+
+Sizes follow §V-A *Implementation Details*: three GAT layers, hidden size 128,
+feed-forward blocks that are two-layer Mish MLPs with post-layer-norm. With
+``H = hidden``, ``L = layers``, ``h = heads``, ``D = latent_dim``, ``T = time_embed_dim``:
+
+1. time: sinusoidal embedding of ``t`` (``T``) through an MLP ``T → T → T``;
+2. nodes: ``n^i = MLP_node([z_t^i ‖ τ(t)])``, ``D + T → H → H``;
+3. edges (paper: ``E_t^{ij} = concat{E^{ij}, x_t^i}``):
+   ``e^{ij} = W_2 φ^{ij} + b_2`` with ``φ^{ij} = Mish(W_e E^{ij} + W_n n^i + b_1)``
+   (the first layer on the concatenation, split into its two column blocks);
+4. processor: ``L`` GAT layers (paper Eqs. for ``α_t^{ij}`` and ``e_t^{ij}``, GATv1 with an edge
+   term), each head ``k``::
+
+       s^{ij} = LeakyReLU_0.2(a_dst·W_k x^i + a_src·W_k x^j + w_k·e^{ij}),  α^{ij} = softmax_j s^{ij}
+       x^i ← LN(x^i + ‖_k Σ_j α^{ij} (W_k x^j + V_k e^{ij})),            x ← LN(x + FF(x))
+
+5. head: ``ε̂ = z_t + MLP_out(x)``, ``H → H → D`` ("map the nodes to the same dimensions as
+   x_t and add residual connection").
+
+Graph: ``edges[w, i, j]`` is agent ``j`` seen from agent ``i`` (:mod:`gftd_core.data.edges`);
+agent ``i`` attends over every real agent ``j`` of its window, itself included (the self loop
+keeps each real agent's softmax well defined). Pairs with a padding agent get zero attention,
+so padding never reaches a real agent; a padding agent gets zero attention too and a finite,
+meaningless output. Padding latents are read as 0 and their edges as 0, so non-finite garbage
+there is harmless.
+
+Efficiency (exact re-arrangements, not approximations): ``e^{ij}`` enters the processor only
+linearly (``w·e``, ``V e``), so the edge MLP's output layer folds into per-layer vectors
+``u = W_2^T w`` and matrices ``M = V W_2``: ``Σ_j α^{ij} V e^{ij} = M Σ_j α^{ij} φ^{ij} + V b_2``
+for a real agent (``Σ_j α^{ij} = 1``). :meth:`GATDenoiser.prepare` computes, once per sampling run
+or training batch, ``W_e E + b_1`` at window granularity ``(W, N, N, H)`` (broadcast over the
+``samples`` rows by a view) and the parameter-only folds; a step then does per edge only
+``H`` adds, ``H`` Mish, the edge logits of all layers and two ``α``-weighted sums.
+
+FLOPs per forward step (a multiply-add counts 2; defaults in brackets):
+
+* per edge ``(b, i, j)``: ``2·H·L·(2h + 1)`` in matmuls [2 304] plus ``H`` adds and ``H`` Mish
+  [128 each] plus ``O(L·h)`` for the logits and softmax; folding saves the ``2·H²·(L + 1)``
+  [131 072] of applying ``W_2`` and ``V`` to every edge;
+* per node ``(b, i)``: ``2·H·(D + T) + 4·H² + L·(8·H² + 4·H) + 2·H·(H + D)`` [513 536]: the node
+  MLP, ``W_n n^i``, per layer ``W``, ``M``, the FF block, then the output head;
+* per row: the time MLP ``4·T²`` [16 384]. The backward pass to ``z_t`` costs about the same again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+from torch import Tensor, nn
+from torch.autograd.function import once_differentiable
+
+from gftd_core.denoiser import Denoiser, SceneContext
+
+MASKED_LOGIT = -1e9
+"""Logit given to pairs with a padding agent: finite, so a row with no real pair stays NaN-free."""
+
+LEAKY_SLOPE = 0.2
+"""Negative slope of the LeakyReLU in the attention logits (GAT's value)."""
+
+EDGE_BLOCK = 1 << 16
+"""Elements per block of the edge hidden layer's elementwise passes (256 KiB of float32)."""
+
+
+class GATParams(BaseModel):
+    """Parameters of :class:`GATDenoiser` (defaults: paper §V-A *Implementation Details*)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    latent_dim: int = Field(8, ge=1, description="size D of an agent's latent (PCA) vector")
+    hidden: int = Field(128, ge=1, description="hidden size H of nodes, edges and blocks")
+    layers: int = Field(3, ge=1, description="number of stacked GAT layers")
+    heads: int = Field(1, ge=1, description="attention heads per GAT layer; must divide hidden")
+    edge_dim: int = Field(6, ge=1, description="size of the edge features E^{ij}")
+    time_embed_dim: int = Field(64, ge=2, description="size T of the sinusoidal time embedding; even")
+    max_timesteps: int = Field(1000, ge=1, description="trained timesteps; t must lie in [0, this)")
+
+    @model_validator(mode="after")
+    def _check_sizes(self) -> GATParams:
+        if self.hidden % self.heads:
+            raise ValueError(f"hidden ({self.hidden}) must be a multiple of heads ({self.heads})")
+        if self.time_embed_dim % 2:
+            raise ValueError(f"time_embed_dim ({self.time_embed_dim}) must be even")
+        return self
+
+
+@dataclass(frozen=True)
+class GATCondition:
+    """What :meth:`GATDenoiser.prepare` returns: step-independent tensors for ``W`` windows.
+
+    ``edge_pre``: ``(W, N, N, H)`` ``W_e E^{ij} + b_1``; ``pad_pairs``: ``(W, 1, 1, N, N)`` bool,
+    ``True`` where ``i`` or ``j`` is padding; ``real``: ``(W, 1, N, 1)`` bool agent mask;
+    ``logit_vec`` ``(H, L·h)`` and ``logit_bias`` ``(L·h,)``: folded edge-logit terms of all
+    layers (layer-major); ``messages``: per layer ``(M (h, H/h, H), V b_2 (H,))``.
+    """
+
+    edge_pre: Tensor
+    pad_pairs: Tensor
+    real: Tensor
+    logit_vec: Tensor
+    logit_bias: Tensor
+    messages: tuple[tuple[Tensor, Tensor], ...]
+    samples: int
+
+    @property
+    def windows(self) -> int:
+        return int(self.edge_pre.shape[0])
+
+
+def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:
+    """DDPM/Transformer sinusoidal embedding of timesteps ``(B,)`` -> ``(B, dim)`` (``dim`` even)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)
+    angles = t.to(freqs.dtype)[:, None] * freqs
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+@torch.no_grad()
+def mish_with_slope(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[Tensor, Tensor | None]:
+    """``Mish(A + c)`` and, if ``slope``, ``Mish'(A + c)``, as ``(W, S, N, N, H)``, no autograd.
+
+    ``A`` is ``(W, N, N, H)``, ``c`` ``(W, S, N, 1, H)``. Exact, from one vectorised sigmoid (ATen's
+    CPU Mish goes through a slow ``log1p``): with ``σ = sigmoid(x)`` and ``s = 1 - σ``,
+    ``tanh(softplus(x)) = σ(1 + s) / (1 + s²)`` and ``Mish'(x) = tanh(softplus(x)) + x·σ·(1 -
+    tanh²(softplus(x)))``. Evaluated in cache-sized blocks of (window, sample) rows, so that the
+    dozen elementwise passes stay in cache and only the results take fresh memory.
+    """
+    windows, samples, n, _, hid = node_part.shape
+    phi = edge_pre.new_empty(windows, samples, n, n, hid)
+    deriv = torch.empty_like(phi) if slope else None
+    rows = max(1, EDGE_BLOCK // (n * n * hid))
+    win_step, sample_step = max(1, rows // samples), min(samples, rows)
+    for w0 in range(0, windows, win_step):
+        for s0 in range(0, samples, sample_step):
+            ws, ss = slice(w0, w0 + win_step), slice(s0, s0 + sample_step)
+            pre = edge_pre[ws, None] + node_part[ws, ss]
+            sig = torch.sigmoid(pre)
+            s = torch.rsub(sig, 1.0)
+            tsp = torch.addcmul(sig, sig, s).div_(s.square_().add_(1.0))
+            if deriv is not None:
+                deriv[ws, ss] = torch.mul(tsp, tsp, out=s).neg_().add_(1.0).mul_(sig).mul_(pre).add_(tsp)
+            torch.mul(pre, tsp, out=phi[ws, ss])
+    return phi, deriv
+
+
+class _EdgeReduce(torch.autograd.Function):
+    """``w @ φ`` per (row, agent), ``(k, N) @ (N, H)``, for ``φ = Mish(A + c)`` given with its slope.
+
+    Backward: to ``w`` (reads φ) and to ``c`` as ``Σ_k G_k ⊙ (w_k @ slope)`` (reads the slope), so
+    the ``(B, N, N, H)`` gradient of φ is never formed.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, w: Tensor, c: Tensor, phi: Tensor, slope: Tensor) -> Tensor:
+        ctx.save_for_backward(w, phi, slope)
+        return w @ phi
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
+        w, phi, slope = ctx.saved_tensors
+        grad_w = grad @ phi.transpose(-1, -2) if ctx.needs_input_grad[0] else None
+        grad_c = (grad * (w @ slope)).sum(-2) if ctx.needs_input_grad[1] else None
+        return grad_w, grad_c, None, None
+
+
+class _EdgeProject(torch.autograd.Function):
+    """``φ @ u`` per edge, ``(H,) @ (H, m)``, for ``φ = Mish(A + c)`` given with its slope.
+
+    Backward: to ``u`` (reads φ) and to ``c`` as ``Σ_m u_m ⊙ (G_m^T @ slope)`` (reads the slope).
+    """
+
+    @staticmethod
+    def forward(ctx: Any, u: Tensor, c: Tensor, phi: Tensor, slope: Tensor) -> Tensor:
+        ctx.save_for_backward(u, phi, slope)
+        return phi @ u
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
+        u, phi, slope = ctx.saved_tensors
+        grad_u = phi.flatten(0, -2).T @ grad.flatten(0, -2) if ctx.needs_input_grad[0] else None
+        grad_c = ((grad.transpose(-1, -2) @ slope) * u.T).sum(-2) if ctx.needs_input_grad[1] else None
+        return grad_u, grad_c, None, None
+
+
+class _EdgeGradToA(torch.autograd.Function):
+    """A zero added to a read-out of φ; its backward sends the read-out's gradient to ``A``.
+
+    Kept apart from the read-outs so that autograd skips it when only ``∇_{z_t}`` is asked for
+    (guidance); it runs in training. ``operand`` is the read-out's ``w`` (``project=False``) or
+    ``u`` (``project=True``), detached; the gradient is summed over the samples of each window.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, a: Tensor, operand: Tensor, slope: Tensor, project: bool) -> Tensor:
+        ctx.save_for_backward(operand, slope)
+        ctx.project, ctx.windows = project, a.shape[0]
+        shape = (*slope.shape[:-1], operand.shape[-1]) if project else (*operand.shape[:-1], a.shape[-1])
+        return slope.new_zeros(shape)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
+        operand, slope = ctx.saved_tensors
+        grad_phi = grad @ operand.T if ctx.project else operand.transpose(-1, -2) @ grad
+        n, hid = slope.shape[-2:]
+        grad_a = grad_phi.mul_(slope).view(ctx.windows, -1, n, n, hid).sum(1)
+        return grad_a, None, None, None
+
+
+@dataclass(frozen=True)
+class EdgeHidden:
+    """``φ^{ij} = Mish(A^{ij} + c^i)`` of one forward pass (``A = W_e E + b_1``, ``c = W_n n``).
+
+    φ is stored as a constant ``(B, N, N, H)``; its linear read-outs :meth:`reduce` and
+    :meth:`project` carry the exact gradients to their operand, to ``c`` through the stored slope
+    (never forming a ``(B, N, N, H)`` gradient) and to ``A`` through :class:`_EdgeGradToA`.
+    ``slope`` is None when no gradient can be asked for.
+    """
+
+    phi: Tensor
+    slope: Tensor | None
+    node_part: Tensor
+    edge_pre: Tensor
+
+    @classmethod
+    def build(cls, edge_pre: Tensor, node_part: Tensor) -> EdgeHidden:
+        """From ``A`` ``(W, N, N, H)`` and ``c`` ``(B, N, H)``; ``A`` broadcasts over samples by a view."""
+        b, n, hid = node_part.shape
+        grad = torch.is_grad_enabled() and (node_part.requires_grad or edge_pre.requires_grad)
+        c = node_part.detach().view(edge_pre.shape[0], -1, n, 1, hid)
+        phi, slope = mish_with_slope(edge_pre.detach(), c, slope=grad)
+        slope = None if slope is None else slope.view(b, n, n, hid)
+        return cls(phi.view(b, n, n, hid), slope, node_part, edge_pre)
+
+    def reduce(self, w: Tensor) -> Tensor:
+        """``Σ_j w[b, i, k, j] φ^{ij}`` as ``(B, N, k, H)`` for weights ``w`` ``(B, N, k, N)``."""
+        if self.slope is None:
+            return w @ self.phi
+        return _EdgeReduce.apply(w, self.node_part, self.phi, self.slope) + self._to_a(w, project=False)
+
+    def project(self, u: Tensor) -> Tensor:
+        """``φ^{ij} @ u`` as ``(B, N, N, m)`` for ``u`` ``(H, m)``."""
+        if self.slope is None:
+            return self.phi @ u
+        return _EdgeProject.apply(u, self.node_part, self.phi, self.slope) + self._to_a(u, project=True)
+
+    def _to_a(self, operand: Tensor, project: bool) -> Tensor | float:
+        if not self.edge_pre.requires_grad:
+            return 0.0
+        return _EdgeGradToA.apply(self.edge_pre, operand.detach(), self.slope, project)
+
+
+def mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
+    """Two-layer MLP with Mish (§V-A)."""
+    return nn.Sequential(nn.Linear(inp, hidden), nn.Mish(), nn.Linear(hidden, out))
+
+
+class FeedForward(nn.Module):
+    """Post-layer-norm feed-forward block ``LN(x + MLP(x))`` with a two-layer Mish MLP (§V-A)."""
+
+    def __init__(self, hidden: int) -> None:
+        super().__init__()
+        self.mlp = mlp(hidden, hidden, hidden)
+        self.norm = nn.LayerNorm(hidden)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.norm(x + self.mlp(x))
+
+
+def masked_softmax(logits: Tensor, pad_pairs: Tensor) -> Tensor:
+    """Softmax over ``j`` of ``(B, h, N, N)`` logits restricted to real pairs.
+
+    ``pad_pairs`` is ``(W, 1, 1, N, N)``; rows are window-major, so the mask broadcasts over the
+    samples of a window through a view. Rows without a real pair get all-zero attention.
+    """
+    w = pad_pairs.shape[0]
+    shaped = logits.reshape(w, -1, *logits.shape[1:])
+    alpha = shaped.masked_fill(pad_pairs, MASKED_LOGIT).softmax(dim=-1).masked_fill(pad_pairs, 0.0)
+    return alpha.view_as(logits)
+
+
+class GATLayer(nn.Module):
+    """One processor layer: edge-aware graph attention (paper Eqs. for α_t^{ij}, e_t^{ij}) + FF block."""
+
+    def __init__(self, hidden: int, heads: int) -> None:
+        super().__init__()
+        self.heads = heads
+        self.proj = nn.Linear(hidden, hidden, bias=False)
+        self.att_dst = nn.Parameter(torch.empty(heads, hidden // heads))
+        self.att_src = nn.Parameter(torch.empty(heads, hidden // heads))
+        self.att_edge = nn.Parameter(torch.empty(heads, hidden))
+        self.edge_msg = nn.Linear(hidden, hidden, bias=False)
+        self.norm = nn.LayerNorm(hidden)
+        self.ff = FeedForward(hidden)
+        for p in (self.att_dst, self.att_src, self.att_edge):
+            nn.init.xavier_uniform_(p)
+
+    def fold_logits(self, edge_out: nn.Linear) -> tuple[Tensor, Tensor]:
+        """``(W_2^T w_k)`` as ``(h, H)`` and ``w_k·b_2`` as ``(h,)``: the edge logit term on ``φ``."""
+        return self.att_edge @ edge_out.weight, self.att_edge @ edge_out.bias
+
+    def fold_messages(self, edge_out: nn.Linear) -> tuple[Tensor, Tensor]:
+        """``M = V W_2`` as ``(h, H/h, H)`` and ``V b_2`` ``(H,)``: the edge message term on ``φ``."""
+        v = self.edge_msg.weight
+        mat = (v @ edge_out.weight).view(self.heads, -1, v.shape[1])
+        return mat, v @ edge_out.bias
+
+    def forward(
+        self, x: Tensor, edges: EdgeHidden, edge_logits: Tensor, pad_pairs: Tensor, messages: tuple[Tensor, Tensor]
+    ) -> Tensor:
+        """Nodes ``x`` ``(B, N, H)``, φ, this layer's edge logits ``(B, h, N, N)`` and folded messages."""
+        b, n, hid = x.shape
+        wx = self.proj(x).view(b, n, self.heads, -1)
+        s_dst = (wx * self.att_dst).sum(-1).transpose(1, 2)
+        s_src = (wx * self.att_src).sum(-1).transpose(1, 2)
+        logits = F.leaky_relu(s_dst[..., :, None] + s_src[..., None, :] + edge_logits, LEAKY_SLOPE)
+        alpha = masked_softmax(logits, pad_pairs)
+        from_nodes = (alpha @ wx.transpose(1, 2)).transpose(1, 2)
+        mat, bias = messages
+        from_edges = torch.einsum("bnhk,hdk->bnhd", edges.reduce(alpha.transpose(1, 2)), mat)
+        x = self.norm(x + (from_nodes + from_edges).reshape(b, n, hid) + bias)
+        return self.ff(x)
+
+
+class GATDenoiser(Denoiser):
+    """ε_θ(z_t, t, E) of §IV: node and edge MLP encoders, a GAT processor and a residual head."""
+
+    def __init__(
+        self,
+        latent_dim: int = 8,
+        hidden: int = 128,
+        layers: int = 3,
+        heads: int = 1,
+        edge_dim: int = 6,
+        time_embed_dim: int = 64,
+        max_timesteps: int = 1000,
+    ) -> None:
+        super().__init__()
+        self.params = GATParams(
+            latent_dim=latent_dim, hidden=hidden, layers=layers, heads=heads, edge_dim=edge_dim,
+            time_embed_dim=time_embed_dim, max_timesteps=max_timesteps,
+        )
+        self.latent_dim = latent_dim
+        self.time_mlp = mlp(time_embed_dim, time_embed_dim, time_embed_dim)
+        self.node_mlp = mlp(latent_dim + time_embed_dim, hidden, hidden)
+        self.edge_in = nn.Linear(edge_dim + hidden, hidden)
+        self.edge_out = nn.Linear(hidden, hidden)
+        self.layers = nn.ModuleList(GATLayer(hidden, heads) for _ in range(layers))
+        self.head = mlp(hidden, hidden, latent_dim)
+
+    def prepare(self, context: SceneContext, samples: int) -> GATCondition:
+        """Step-independent work: ``W_e E + b_1`` per window, masks and the folded edge terms."""
+        edges, mask = context.edges, context.mask
+        w, n = mask.shape
+        f = self.params.edge_dim
+        if edges.shape != (w, n, n, f):
+            raise ValueError(f"edges must be (W, N, N, {f}) = {(w, n, n, f)}, got {tuple(edges.shape)}")
+        if samples < 1:
+            raise ValueError(f"samples must be >= 1, got {samples}")
+        weight = self.edge_in.weight
+        real = mask.to(device=weight.device, dtype=torch.bool)
+        pad_pairs = ~(real[:, :, None] & real[:, None, :])
+        clean = edges.to(weight).masked_fill(pad_pairs[..., None], 0.0)
+        logits = [layer.fold_logits(self.edge_out) for layer in self.layers]
+        return GATCondition(
+            edge_pre=F.linear(clean, weight[:, :f], self.edge_in.bias),
+            pad_pairs=pad_pairs[:, None, None],
+            real=real[:, None, :, None],
+            logit_vec=torch.cat([vec for vec, _ in logits]).T,
+            logit_bias=torch.cat([bias for _, bias in logits]),
+            messages=tuple(layer.fold_messages(self.edge_out) for layer in self.layers),
+            samples=samples,
+        )
+
+    def forward(self, z_t: Tensor, t: Tensor, cond: GATCondition) -> Tensor:
+        """Predict ε for ``z_t`` ``(B, N, D)`` at timesteps ``t`` ``(B,)``; ``B = W × samples``."""
+        self._check_inputs(z_t, t, cond)
+        b, n, _ = z_t.shape
+        z = torch.where(cond.real, z_t.view(cond.windows, cond.samples, n, -1), 0.0).view_as(z_t)
+        tau = self.time_mlp(sinusoidal_embedding(t, self.params.time_embed_dim).to(z))
+        x = self.node_mlp(torch.cat([z, tau[:, None].expand(-1, n, -1)], dim=-1))
+        node_part = F.linear(x, self.edge_in.weight[:, self.params.edge_dim :])
+        edges = EdgeHidden.build(cond.edge_pre, node_part)
+        edge_logits = (edges.project(cond.logit_vec) + cond.logit_bias).permute(0, 3, 1, 2)
+        h = self.params.heads
+        for i, (layer, messages) in enumerate(zip(self.layers, cond.messages)):
+            x = layer(x, edges, edge_logits[:, i * h : (i + 1) * h], cond.pad_pairs, messages)
+        return z + self.head(x)
+
+    def _check_inputs(self, z_t: Tensor, t: Tensor, cond: GATCondition) -> None:
+        """Shapes against ``cond`` and timesteps against ``max_timesteps``; one-line errors."""
+        n = cond.edge_pre.shape[1]
+        want = (cond.windows * cond.samples, n, self.latent_dim)
+        if tuple(z_t.shape) != want:
+            raise ValueError(f"z_t must be (W*samples, N, D) = {want}, got {tuple(z_t.shape)}")
+        if tuple(t.shape) != (want[0],):
+            raise ValueError(f"t must be ({want[0]},), got {tuple(t.shape)}")
+        if bool(((t < 0) | (t >= self.params.max_timesteps)).any()):
+            raise ValueError(f"timesteps must lie in [0, {self.params.max_timesteps})")

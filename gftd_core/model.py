@@ -1,0 +1,68 @@
+"""A trained trajectory diffusion model: denoiser + PCA latent + schedule.
+
+:class:`TrajectoryModel` is what a checkpoint loads into. It turns a padded
+:class:`~gftd_core.data.batching.Batch` into the pieces the sampler needs
+(paper §IV "Data Representation"): the per-agent normalised latent, the
+denoiser context (edges E, mask) and a :class:`~gftd_core.guidance.Problem`
+whose decoder maps latents back to world metres through the PCA and the
+per-agent rotation and translation, differentiably (field notes §3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from torch import Tensor
+
+from gftd_core.data.batching import Batch
+from gftd_core.data.pca import TrajectoryPCA
+from gftd_core.data.transforms import to_world
+from gftd_core.denoiser import Denoiser, SceneContext
+from gftd_core.guidance import Problem
+from gftd_core.schedule import NoiseSchedule
+
+
+@dataclass
+class TrajectoryModel:
+    """Everything needed to sample: denoiser, PCA, schedule."""
+
+    denoiser: Denoiser
+    pca: TrajectoryPCA
+    schedule: NoiseSchedule
+
+    def encode(self, batch: Batch) -> Tensor:
+        """Ground-truth full trajectories -> standardised latent ``(W, N, k)`` (training)."""
+        latent = self.pca.encode(batch.local_world()).float()
+        return latent * batch.agent_mask.unsqueeze(-1)
+
+    @staticmethod
+    def context(batch: Batch) -> SceneContext:
+        return SceneContext(edges=batch.edges, mask=batch.agent_mask)
+
+    def decode(self, latent: Tensor, problem: Problem) -> Tensor:
+        """Latent ``(B, N, k)`` -> world metres ``(B, N, 20, 2)`` via PCA and the agent transforms."""
+        local = self.pca.decode(latent)
+        return to_world(local, problem.extras["origin"], problem.extras["angle"])
+
+    def problem(self, batch: Batch, goals: Tensor | None = None, goal_mask: Tensor | None = None) -> Problem:
+        """The inverse problem of one batch: observed history, masks, transforms, goals."""
+        return Problem(
+            agent_mask=batch.agent_mask,
+            decoder=self.decode,
+            history=batch.history,
+            history_mask=batch.history_mask,
+            goals=goals,
+            goal_mask=goal_mask,
+            extras={"origin": batch.origin, "angle": batch.angle, "history_var": self.history_variance(batch)},
+            meta={"history_operator": tuple(x.float() for x in self.pca.history_operator())},
+        )
+
+    def history_variance(self, batch: Batch) -> Tensor:
+        """Metres² that a unit of every latent coordinate puts on each history frame ``(W, N, H)``.
+
+        The diagonal of A Aᵀ for the PCA history operator A, averaged over x
+        and y (a rotation mixes them); used by likelihood terms (ΠGDM).
+        """
+        op, _ = self.pca.history_operator()
+        per_coord = (op**2).sum(-1).view(-1, 2).mean(-1).float()  # (H,)
+        return per_coord.expand(*batch.agent_mask.shape, -1)

@@ -1,0 +1,157 @@
+"""User scenes for ``gftd sample``: Social-GAN text files or JSON, into a one-window Batch.
+
+Social-GAN text (``frame ped x y``): the current frame is ``--frame`` or the
+last frame of the file; each agent's history is its observations at the 8
+frames ending at the current one (missing ones masked). Agents absent at the
+current frame are ignored and reported. Rows after the current frame, if
+any, are the ground-truth future (plotted when present).
+
+JSON (``docs/scene-format.md``)::
+
+    {"agents": [{"id": 1, "history": [[x, y], null, ..., [x, y]],  # 8 entries, oldest first
+                 "goal": [x, y]}]}                               # goal optional
+
+``null`` marks a missing frame; the last entry (the current frame) is required.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gftd_core.data.batching import Batch
+from gftd_core.data.edges import edge_features
+from gftd_core.data.sgan import read_sgan_file
+from gftd_core.data.transforms import heading_from_history
+from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
+from gftd_core.errors import DataError
+
+
+@dataclass
+class Scene:
+    """One scene: agent ids, history ``(N, 8, 2)`` with mask, optional goals and ground truth."""
+
+    name: str
+    frame: int
+    agent_ids: np.ndarray
+    history: np.ndarray
+    mask: np.ndarray
+    goals: dict[int, tuple[float, float]] = field(default_factory=dict)
+    future: np.ndarray | None = None
+    ignored: list[int] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if len(self.agent_ids) == 0:
+            raise DataError(f"{self.name}: no agent is present at the current frame {self.frame}")
+        if not np.isfinite(self.history[self.mask]).all():
+            raise DataError(f"{self.name}: history holds NaN or infinite coordinates")
+        for i, agent in enumerate(self.agent_ids):
+            if not self.mask[i, -1]:
+                raise DataError(f"{self.name}: agent {agent} has no position at the current frame")
+            if self.mask[i].sum() < 2:
+                raise DataError(f"{self.name}: agent {agent} has one observed frame; at least 2 are needed")
+
+    def to_batch(self) -> Batch:
+        """A one-window :class:`Batch` (ground truth zero where unknown)."""
+        history = torch.from_numpy(np.where(self.mask[..., None], self.history, 0.0)).float()[None]
+        hmask = torch.from_numpy(self.mask)[None]
+        agent_mask = torch.ones(1, len(self.agent_ids), dtype=torch.bool)
+        world = torch.zeros(1, len(self.agent_ids), SEQ_LEN, 2)
+        world[:, :, :OBS_LEN] = history
+        if self.future is not None:
+            world[:, :, OBS_LEN:] = torch.from_numpy(self.future).float()
+        origin = history[:, :, -1]
+        angle = heading_from_history(history, hmask)
+        window = Window(self.name, self.frame, self.agent_ids, world[0].numpy(), np.arange(SEQ_LEN))
+        return Batch(world, history, hmask, agent_mask, origin, angle,
+                     edge_features(origin, angle, agent_mask), [window])
+
+    def goal_tensors(self) -> tuple[torch.Tensor, torch.Tensor] | tuple[None, None]:
+        if not self.goals:
+            return None, None
+        index = {int(a): i for i, a in enumerate(self.agent_ids)}
+        goals, mask = torch.zeros(1, len(index), 2), torch.zeros(1, len(index), dtype=torch.bool)
+        for agent, xy in self.goals.items():
+            if agent not in index:
+                raise DataError(f"{self.name}: goal for agent {agent}, which is not in the scene "
+                                f"(agents: {', '.join(map(str, index))})")
+            goals[0, index[agent]], mask[0, index[agent]] = torch.tensor(xy), True
+        return goals, mask
+
+
+def _frame_step(frames: np.ndarray, source: str) -> int:
+    steps = np.diff(np.unique(frames))
+    if len(steps) == 0:
+        raise DataError(f"{source}: needs at least two distinct frames")
+    values, counts = np.unique(steps, return_counts=True)
+    return int(values[np.argmax(counts)])
+
+
+def scene_from_sgan(path: Path, frame: int | None = None) -> Scene:
+    """Read a Social-GAN text file as a scene at ``frame`` (default: its last frame)."""
+    data = read_sgan_file(path)
+    step = _frame_step(data[:, 0], str(path))
+    current = int(data[:, 0].max()) if frame is None else int(frame)
+    wanted = current + step * np.arange(-(OBS_LEN - 1), PRED_LEN + 1)
+    if current not in set(data[:, 0].astype(int).tolist()):
+        raise DataError(f"{path}: frame {current} does not occur in the file")
+    present = np.unique(data[data[:, 0] == current, 1]).astype(int)
+    everyone = np.unique(data[:, 1]).astype(int)
+    track = np.full((len(present), len(wanted), 2), np.nan)
+    lookup = {int(a): i for i, a in enumerate(present)}
+    slot = {int(f): j for j, f in enumerate(wanted)}
+    for f, a, x, y in data:
+        if int(a) in lookup and int(f) in slot:
+            track[lookup[int(a)], slot[int(f)]] = (x, y)
+    observed = ~np.isnan(track[:, :OBS_LEN, 0])
+    future = track[:, OBS_LEN:]
+    has_future = bool(np.isfinite(future).all()) and len(present) > 0
+    return Scene(path.name, current, present, np.nan_to_num(track[:, :OBS_LEN]), observed,
+                 future=future if has_future else None,
+                 ignored=sorted(set(everyone.tolist()) - set(present.tolist())))
+
+
+def _json_point(value: object, where: str) -> tuple[float, float] | None:
+    if value is None:
+        return None
+    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+        raise DataError(f"{where}: expected [x, y] numbers or null, got {json.dumps(value)[:40]}")
+    return float(value[0]), float(value[1])
+
+
+def scene_from_json(path: Path) -> Scene:
+    """Read the JSON scene format (module doc)."""
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: not a readable JSON scene ({exc})") from None
+    agents = doc.get("agents") if isinstance(doc, dict) else None
+    if not isinstance(agents, list):
+        raise DataError(f"{path}: expected an object with an 'agents' list")
+    ids, hist, mask, goals = [], np.zeros((len(agents), OBS_LEN, 2)), np.zeros((len(agents), OBS_LEN), bool), {}
+    for i, agent in enumerate(agents):
+        where = f"{path}: agents[{i}]"
+        if not isinstance(agent, dict) or not isinstance(agent.get("id"), int):
+            raise DataError(f"{where}: needs an integer 'id'")
+        points = agent.get("history")
+        if not isinstance(points, list) or len(points) != OBS_LEN:
+            raise DataError(f"{where}.history: expected {OBS_LEN} entries ([x, y] or null), oldest first")
+        for j, p in enumerate(points):
+            xy = _json_point(p, f"{where}.history[{j}]")
+            if xy is not None:
+                hist[i, j], mask[i, j] = xy, True
+        if agent.get("goal") is not None:
+            goals[agent["id"]] = _json_point(agent["goal"], f"{where}.goal")
+        ids.append(agent["id"])
+    if len(set(ids)) != len(ids):
+        raise DataError(f"{path}: duplicate agent ids")
+    return Scene(path.name, 0, np.array(ids), hist, mask, goals)
+
+
+def load_scene(path: Path, frame: int | None = None) -> Scene:
+    """A scene from ``.json`` or Social-GAN text, by suffix."""
+    return scene_from_json(path) if path.suffix.lower() == ".json" else scene_from_sgan(path, frame)

@@ -1,0 +1,275 @@
+"""Training the unconditional full-trajectory DDPM (paper §III-C, §V Implementation Details).
+
+The ε-objective E‖ε - ε_θ(z_t, t, E)‖² (paper Eq. "DDPM training obj") with
+Min-SNR-γ weighting λ(t) = min(γ, SNR(t)) / SNR(t) (Hang et al. 2023), Adam,
+a cosine learning-rate decay, an EMA of the weights, periodic validation on
+``val`` keeping the best checkpoint, and exact resume at epoch boundaries
+(every epoch's shuffling and noise come from generators seeded by
+``(seed, epoch, rank)``, so no stream state is lost). Runs unchanged under
+``torchrun`` with DistributedDataParallel, each rank taking every
+``world``-th batch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.distributed as dist
+from torch import Tensor, nn
+
+from gftd_core.checkpoint import FORMAT, FORMAT_VERSION, read_json, read_tensors, recover, versions, write_checkpoint
+from gftd_core.config import TrainConfig
+from gftd_core.data.batching import Batch, bucket_batches, collate
+from gftd_core.data.pca import TrajectoryPCA, local_trajectories
+from gftd_core.data.windows import Window
+from gftd_core.denoiser import Denoiser, SceneContext
+from gftd_core.model import TrajectoryModel
+from gftd_core.plugins import Registries
+from gftd_core.schedule import NoiseSchedule
+
+log = logging.getLogger("gftd.train")
+
+
+def min_snr_weight(snr: Tensor, gamma: float | None) -> Tensor:
+    """λ(t) = min(γ, SNR(t)) / SNR(t) for ε-prediction; 1 when γ is None."""
+    if gamma is None:
+        return torch.ones_like(snr)
+    return torch.clamp(snr, max=gamma) / snr
+
+
+class DiffusionLoss(nn.Module):
+    """Min-SNR-γ weighted ε-loss of one batch, masked for padding agents."""
+
+    def __init__(self, denoiser: Denoiser, schedule: NoiseSchedule, gamma: float | None) -> None:
+        super().__init__()
+        self.denoiser = denoiser
+        self.schedule = schedule
+        self.gamma = gamma
+
+    def forward(self, z0: Tensor, edges: Tensor, mask: Tensor, t: Tensor, noise: Tensor) -> Tensor:
+        z_t = self.schedule.q_sample(z0, t, noise)
+        eps = self.denoiser(z_t, t, self.denoiser.prepare(SceneContext(edges, mask), 1))
+        m = mask.unsqueeze(-1).to(z0.dtype)
+        per_window = ((eps - noise) ** 2 * m).sum((1, 2)) / (m.sum((1, 2)) * z0.shape[-1]).clamp_min(1)
+        weight = min_snr_weight(self.schedule.snr[t], self.gamma)
+        return (weight * per_window).mean()
+
+
+@dataclass
+class TrainState:
+    """What resumes a run: epoch reached, best validation loss, loss history."""
+
+    epoch: int = 0
+    best_val: float = math.inf
+    history: list[dict[str, float]] = field(default_factory=list)
+
+
+def data_hash(windows: list[Window]) -> str:
+    digest = hashlib.sha256()
+    for w in windows:
+        digest.update(w.scene.encode())
+        digest.update(w.traj.astype("float32").tobytes())
+    return digest.hexdigest()[:16]
+
+
+def fit_pca(train: list[Window], k: int) -> TrajectoryPCA:
+    return TrajectoryPCA.fit(local_trajectories(train), k)
+
+
+def build_model(config: TrainConfig, pca: TrajectoryPCA, registries: Registries) -> TrajectoryModel:
+    params = {**config.denoiser.params, "latent_dim": pca.k}
+    denoiser = registries.denoiser.create(config.denoiser.name, **params)
+    return TrajectoryModel(denoiser, pca, NoiseSchedule.named(config.schedule, config.diffusion_steps))
+
+
+def _rank_world() -> tuple[int, int]:
+    if dist.is_available() and dist.is_initialized():
+        return dist.get_rank(), dist.get_world_size()
+    return 0, 1
+
+
+def lr_at(config: TrainConfig, progress: float) -> float:
+    """Cosine decay from ``lr`` to ``lr * lr_final_fraction`` over the run."""
+    lo = config.lr * config.lr_final_fraction
+    return lo + 0.5 * (config.lr - lo) * (1 + math.cos(math.pi * min(progress, 1.0)))
+
+
+class Trainer:
+    """One training run writing ``out/last``, ``out/best`` and ``out/train.log``."""
+
+    def __init__(
+        self, config: TrainConfig, train: list[Window], val: list[Window], registries: Registries, out: Path
+    ) -> None:
+        self.config, self.train, self.val, self.out = config, train, val, Path(out)
+        self.rank, self.world = _rank_world()
+        torch.manual_seed(config.seed)
+        self.pca = fit_pca(train, config.pca_k)
+        self.model = build_model(config, self.pca, registries)
+        self.loss = DiffusionLoss(self.model.denoiser, self.model.schedule, config.min_snr_gamma)
+        self.step_loss: nn.Module = self.loss
+        if self.world > 1:
+            self.step_loss = nn.parallel.DistributedDataParallel(self.loss)
+        self.opt = torch.optim.Adam(self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        self.ema = {k: v.detach().clone() for k, v in self.model.denoiser.state_dict().items()}
+        self.state = TrainState()
+        self.hashes = {"train": data_hash(train), "val": data_hash(val)}
+        self._val_batches = [collate([val[i] for i in b]) for b in bucket_batches(val, 64, max_agents=2048)]
+
+    # -- one epoch ---------------------------------------------------------------
+    def _batches(self, epoch: int) -> list[list[int]]:
+        gen = torch.Generator().manual_seed(self.config.seed * 100003 + epoch)
+        chunks = bucket_batches(
+            self.train, self.config.batch_size, shuffle=True, generator=gen,
+            max_agents=self.config.max_agents_per_batch,
+        )
+        usable = len(chunks) - len(chunks) % self.world
+        return chunks[self.rank : usable : self.world]
+
+    def _noise(self, z0: Tensor, gen: torch.Generator) -> tuple[Tensor, Tensor]:
+        t = torch.randint(0, self.model.schedule.steps, (z0.shape[0],), generator=gen)
+        return t, torch.randn(z0.shape, generator=gen)
+
+    def _train_step(self, batch: Batch, gen: torch.Generator, progress: float) -> float:
+        z0 = self.model.encode(batch)
+        t, noise = self._noise(z0, gen)
+        for group in self.opt.param_groups:
+            group["lr"] = lr_at(self.config, progress)
+        loss = self.step_loss(z0, batch.edges, batch.agent_mask, t, noise)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.config.grad_clip is not None:
+            nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
+        self.opt.step()
+        self._update_ema()
+        return float(loss.detach())
+
+    @torch.no_grad()
+    def _update_ema(self) -> None:
+        decay = self.config.ema_decay
+        for k, v in self.model.denoiser.state_dict().items():
+            if v.dtype.is_floating_point:
+                self.ema[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
+            else:
+                self.ema[k].copy_(v)
+
+    def train_epoch(self, epoch: int, on_batch: Callable[[float], None] | None = None) -> float:
+        self.loss.train()
+        chunks = self._batches(epoch)
+        gen = torch.Generator().manual_seed((self.config.seed * 100003 + epoch) * 64 + self.rank)
+        total = 0.0
+        for j, chunk in enumerate(chunks):
+            progress = (epoch + j / max(len(chunks), 1)) / self.config.epochs
+            value = self._train_step(collate([self.train[i] for i in chunk]), gen, progress)
+            total += value
+            if on_batch is not None:
+                on_batch(value)
+        return total / max(len(chunks), 1)
+
+    # -- validation ----------------------------------------------------------------
+    @torch.no_grad()
+    def validate(self) -> float:
+        """EMA-weight ε-loss on ``val`` with fixed timesteps and noise (comparable across epochs)."""
+        raw = {k: v.clone() for k, v in self.model.denoiser.state_dict().items()}
+        self.model.denoiser.load_state_dict(self.ema)
+        self.loss.eval()
+        gen = torch.Generator().manual_seed(12345)
+        losses = []
+        for b in self._val_batches:
+            z0 = self.model.encode(b)
+            losses.append(float(self.loss(z0, b.edges, b.agent_mask, *self._noise(z0, gen))))
+        self.model.denoiser.load_state_dict(raw)
+        return sum(losses) / max(len(losses), 1)
+
+    # -- checkpoints -----------------------------------------------------------------
+    def model_meta(self, epoch: int, val_loss: float | None) -> dict[str, Any]:
+        spec = self.config.denoiser
+        return {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "config": self.config.model_dump(),
+            "pca": self.pca.to_dict(),
+            "schedule": {"name": self.config.schedule, "steps": self.config.diffusion_steps},
+            "denoiser": {"name": spec.name, "params": {**spec.params, "latent_dim": self.pca.k}},
+            "data": {"split": self.config.split, "sha256_16": self.hashes},
+            "versions": versions(),
+            "epoch": epoch,
+            "val_loss": val_loss,
+        }
+
+    def _train_files(self) -> dict[str, Any]:
+        tensors: dict[str, Tensor] = {f"model.{k}": v for k, v in self.model.denoiser.state_dict().items()}
+        tensors.update({f"ema.{k}": v for k, v in self.ema.items()})
+        opt = self.opt.state_dict()
+        for idx, entry in opt["state"].items():
+            for key, value in entry.items():
+                tensors[f"opt.{idx}.{key}"] = torch.as_tensor(value)
+        tensors["rng.torch"] = torch.get_rng_state()
+        info = {"epoch": self.state.epoch, "best_val": self.state.best_val, "history": self.state.history,
+                "param_groups": opt["param_groups"], "config": self.config.model_dump()}
+        return {"train.safetensors": tensors, "train.json": info}
+
+    def save(self, name: str, val_loss: float | None, with_train_state: bool) -> None:
+        if self.rank != 0:
+            return
+        files: dict[str, Any] = {"model.safetensors": self.ema, "model.json": self.model_meta(self.state.epoch, val_loss)}
+        if with_train_state:
+            files.update(self._train_files())
+        write_checkpoint(self.out / name, files)
+
+    def resume(self) -> bool:
+        """Continue from ``out/last`` if it exists; returns whether it did."""
+        folder = recover(self.out / "last")
+        if not (folder / "train.json").exists():
+            return False
+        info = read_json(folder / "train.json")
+        tensors = read_tensors(folder / "train.safetensors", info.get("files_sha256", {}).get("train.safetensors"))
+        self.model.denoiser.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+        self.ema = {k[4:]: v.clone() for k, v in tensors.items() if k.startswith("ema.")}
+        state: dict[int, dict[str, Tensor]] = {}
+        for key, value in tensors.items():
+            if key.startswith("opt."):
+                _, idx, name = key.split(".", 2)
+                state.setdefault(int(idx), {})[name] = value
+        self.opt.load_state_dict({"state": state, "param_groups": info["param_groups"]})
+        torch.set_rng_state(tensors["rng.torch"])
+        self.state = TrainState(int(info["epoch"]), float(info["best_val"]), list(info["history"]))
+        return True
+
+    # -- the run -----------------------------------------------------------------------
+    def fit(self, on_batch: Callable[[float], None] | None = None,
+            on_epoch: Callable[[dict[str, float]], None] | None = None) -> TrainState:
+        while self.state.epoch < self.config.epochs:
+            epoch, start = self.state.epoch, time.perf_counter()
+            train_loss = self.train_epoch(epoch, on_batch)
+            record: dict[str, float] = {"epoch": epoch + 1, "train_loss": train_loss,
+                                        "lr": lr_at(self.config, (epoch + 1) / self.config.epochs)}
+            self.state.epoch = epoch + 1
+            last = self.state.epoch == self.config.epochs
+            if self.rank == 0 and (self.state.epoch % self.config.val_every == 0 or last):
+                record["val_loss"] = self.validate()
+                if record["val_loss"] < self.state.best_val:
+                    self.state.best_val = record["val_loss"]
+                    self.save("best", record["val_loss"], with_train_state=False)
+            record["seconds"] = time.perf_counter() - start
+            self.state.history.append(record)
+            self.save("last", record.get("val_loss"), with_train_state=True)
+            if on_epoch is not None and self.rank == 0:
+                on_epoch(record)
+        return self.state
+
+
+def setup_distributed() -> bool:
+    """Initialise the process group when launched by ``torchrun`` (WORLD_SIZE > 1)."""
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
+        return False
+    dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return True

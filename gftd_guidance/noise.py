@@ -1,0 +1,103 @@
+"""Gaussian measurement noise c = φ(X) + n, n ~ N(0, σ²I) (paper §IV "Guided Generation").
+
+:class:`GaussianNoise` is the noise model (registered as ``gaussian``);
+:class:`GaussianLikelihood` (``gauss``) is the guidance term built on it:
+
+    L_gauss = Σ_f r_f² / (2 (σ² + (1 - ᾱ_t) v_f))
+
+where r = c - φ_his(X̂0) in metres and v_f is the variance in metres² that
+one unit of every latent coordinate puts on history coordinate f. The
+(1 - ᾱ_t) v_f term is the ΠGDM approximation Cov(x0 | x_t) ≈ (1 - ᾱ_t) I of
+the standardised latent, which keeps early, uncertain steps from
+over-fitting. The term is a true -log p(c | z_t), so the sampler scales it
+by β_t/√α_t (``likelihood = True``): σ alone sets the guidance strength.
+
+With ``noise_std`` unset, σ is estimated per window from the observed
+history itself (:func:`estimate_noise_std`): the residual of a quadratic
+fit through each agent's observed frames, pooled over agents with enough
+frames, with the degrees of freedom of the fit taken out.
+"""
+
+from __future__ import annotations
+
+import torch
+from pydantic import BaseModel, ConfigDict, Field
+from torch import Tensor
+
+from gftd_core.guidance import StepContext, Term, TermParams
+from gftd_guidance.terms import history_residual
+
+
+class GaussianNoiseParams(BaseModel):
+    """Parameters of the ``gaussian`` noise model."""
+
+    model_config = ConfigDict(extra="forbid")
+
+
+class GaussianNoise:
+    """-log N(r; 0, diag(variance)) summed over the observed entries of a row (constants dropped)."""
+
+    def nll(self, residual: Tensor, mask: Tensor, variance: Tensor) -> Tensor:
+        """``residual`` ``(B, N, H, 2)``, ``mask`` ``(B, N, H)``, ``variance`` broadcastable to ``(B, N, H)``."""
+        sq = (residual**2).sum(-1) * mask.to(residual.dtype)
+        return (sq / (2 * variance)).sum((1, 2))
+
+
+def estimate_noise_std(history: Tensor, mask: Tensor, floor: float = 0.01) -> Tensor:
+    """Per-window σ̂ ``(W,)`` from the residual of per-agent quadratic fits to the history.
+
+    σ̂² = Σ_i RSS_i / Σ_i 2 (n_i - 3) over agents with n_i ≥ 4 observed frames
+    (3 coefficients per coordinate); windows with no such agent get ``floor``.
+    """
+    h = history.shape[-2]
+    s = torch.linspace(-1, 1, h, dtype=torch.float64)
+    basis = torch.stack([torch.ones_like(s), s, s * s], -1)  # (H, 3)
+    m = mask.to(torch.float64)
+    weighted = basis * m.unsqueeze(-1)  # (W, N, H, 3)
+    gram = weighted.transpose(-1, -2) @ basis + 1e-9 * torch.eye(3, dtype=torch.float64)
+    coef = torch.linalg.solve(gram, weighted.transpose(-1, -2) @ history.to(torch.float64))
+    rss = (((basis @ coef) - history) ** 2).sum(-1).mul(m).sum(-1)  # (W, N)
+    count = m.sum(-1)
+    usable = count >= 4
+    dof = (2 * (count - 3)).clamp_min(0) * usable
+    var = (rss * usable).sum(-1) / dof.sum(-1).clamp_min(1)
+    sigma = var.sqrt().clamp_min(floor)
+    return torch.where(dof.sum(-1) > 0, sigma, torch.full_like(sigma, floor)).to(history.dtype)
+
+
+class GaussParams(TermParams):
+    """Parameters of ``gauss``."""
+
+    noise_std: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="sensor noise σ in metres; unset: estimate from the history"
+    )
+    floor: float = Field(0.02, gt=0, description="smallest σ used, metres (model and PCA error)")
+
+
+class GaussianLikelihood(Term):
+    """Gaussian log-likelihood of the observed history, σ given or estimated (see module doc)."""
+
+    name = "gauss"
+    likelihood = True
+
+    def __init__(self, noise_std: float | None = None, floor: float = 0.02, **window: float) -> None:
+        super().__init__(**window)
+        self.noise_std = noise_std
+        self.floor = floor
+        self.noise = GaussianNoise()
+
+    def sigma(self, ctx: StepContext) -> Tensor:
+        """σ per row ``(B,)``: the given value or the per-window estimate."""
+        prob = ctx.problem
+        if self.noise_std is not None:
+            return torch.full((prob.agent_mask.shape[0],), max(self.noise_std, self.floor))
+        return estimate_noise_std(prob.history, prob.history_mask & prob.agent_mask.unsqueeze(-1), self.floor)
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        prob = ctx.problem
+        sigma = self.sigma(ctx).view(-1, 1, 1)
+        spread = prob.extras.get("history_var")
+        a_bar = ctx.schedule.alpha_bars[ctx.i]
+        variance = sigma**2 + (0 if spread is None else (1 - a_bar) * spread)
+        mask = prob.history_mask & prob.agent_mask.unsqueeze(-1)
+        return self.noise.nll(history_residual(ctx), mask, variance)

@@ -1,0 +1,197 @@
+"""The GAT denoiser (paper §IV *Denoise Module*): contract, symmetries, padding, exactness of the folds."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+from pydantic import ValidationError
+from torch import Tensor
+
+from gftd_core.denoiser import SceneContext
+from gftd_core.gat import GATDenoiser, GATParams, sinusoidal_embedding
+
+D, F_EDGE = 3, 6
+
+
+def tiny(heads: int = 1, seed: int = 0) -> GATDenoiser:
+    torch.manual_seed(seed)
+    model = GATDenoiser(latent_dim=D, hidden=16, layers=2, heads=heads, time_embed_dim=8, max_timesteps=50)
+    return model.double()
+
+
+def scene(windows: int, n: int, seed: int = 1) -> SceneContext:
+    g = torch.Generator().manual_seed(seed)
+    return SceneContext(torch.randn(windows, n, n, F_EDGE, generator=g, dtype=torch.float64),
+                        torch.ones(windows, n, dtype=torch.bool))
+
+
+def inputs(rows: int, n: int, seed: int = 2) -> tuple[Tensor, Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    z = torch.randn(rows, n, D, generator=g, dtype=torch.float64)
+    return z, torch.randint(0, 50, (rows,), generator=g)
+
+
+def dense_reference(model: GATDenoiser, z: Tensor, t: Tensor, edges: Tensor) -> Tensor:
+    """One row, all agents real, every edge embedding e^{ij} materialised: the docstring's equations."""
+    n, hid, h = z.shape[0], model.params.hidden, model.params.heads
+    tau = model.time_mlp(sinusoidal_embedding(t[None], model.params.time_embed_dim).to(z))[0]
+    x = model.node_mlp(torch.cat([z, tau.expand(n, -1)], dim=-1))
+    e = model.edge_out(F.mish(model.edge_in(torch.cat([edges, x[:, None].expand(n, n, hid)], dim=-1))))
+    for layer in model.layers:
+        wx = layer.proj(x).view(n, h, -1)
+        ve = layer.edge_msg(e).view(n, n, h, -1)
+        outs = []
+        for k in range(h):
+            nodes = (wx[:, k] @ layer.att_dst[k])[:, None] + (wx[:, k] @ layer.att_src[k])[None]
+            s = nodes + e @ layer.att_edge[k]
+            alpha = F.leaky_relu(s, 0.2).softmax(dim=-1)
+            outs.append((alpha[..., None] * (wx[None, :, k] + ve[:, :, k])).sum(dim=1))
+        x = layer.ff(layer.norm(x + torch.cat(outs, dim=-1)))
+    return z + model.head(x)
+
+
+def test_default_config_builds_from_params_and_keeps_shape() -> None:
+    model = GATDenoiser(**GATParams().model_dump())
+    ctx = SceneContext(torch.randn(2, 4, 4, 6), torch.ones(2, 4, dtype=torch.bool))
+    z = torch.randn(6, 4, 8)
+    out = model(z, torch.randint(0, 1000, (6,)), model.prepare(ctx, samples=3))
+    assert out.shape == z.shape and out.dtype == z.dtype and torch.isfinite(out).all()
+
+
+@pytest.mark.parametrize("heads", [1, 2])
+def test_folded_edges_match_dense_reference_on_real_agents(heads: int) -> None:
+    model = tiny(heads)
+    ctx = scene(1, 5)
+    ctx.mask[0, [1, 3]] = False
+    z, t = inputs(2, 5)
+    out = model(z, t, model.prepare(ctx, samples=2))
+    keep = ctx.mask[0]
+    for b in range(2):
+        ref = dense_reference(model, z[b, keep], t[b], ctx.edges[0][keep][:, keep])
+        torch.testing.assert_close(out[b, keep], ref, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("heads", [1, 2])
+def test_permuting_agents_permutes_outputs(heads: int) -> None:
+    model = tiny(heads)
+    ctx, (z, t) = scene(2, 6), inputs(6, 6)
+    ctx.mask[1, 4] = False
+    perm = torch.tensor([3, 0, 5, 1, 4, 2])
+    permuted = SceneContext(ctx.edges[:, perm][:, :, perm], ctx.mask[:, perm])
+    out = model(z, t, model.prepare(ctx, 3))
+    out_p = model(z[:, perm], t, model.prepare(permuted, 3))
+    torch.testing.assert_close(out_p, out[:, perm], rtol=0, atol=1e-5)
+
+
+def test_padding_agents_never_reach_real_agents() -> None:
+    model = tiny(heads=2)
+    ctx, (z, t) = scene(1, 3), inputs(2, 3)
+    real = torch.tensor([0, 2, 3])
+    g = torch.Generator().manual_seed(7)
+    edges = 1e6 * torch.randn(1, 5, 5, F_EDGE, generator=g, dtype=torch.float64)
+    edges[0, 1, 0] = float("nan")
+    edges[0, real[:, None], real] = ctx.edges[0]
+    big_z = 1e6 * torch.randn(2, 5, D, generator=g, dtype=torch.float64)
+    big_z[:, 4] = float("inf")
+    big_z[:, real] = z
+    mask = torch.zeros(1, 5, dtype=torch.bool)
+    mask[0, real] = True
+    out = model(z, t, model.prepare(ctx, 2))
+    out_padded = model(big_z, t, model.prepare(SceneContext(edges, mask), 2))
+    torch.testing.assert_close(out_padded[:, real], out, rtol=0, atol=1e-5)
+    assert torch.isfinite(out_padded).all()
+
+
+def test_fully_padded_window_gives_finite_output() -> None:
+    model = tiny()
+    ctx = scene(2, 4)
+    ctx.mask[1] = False
+    z, t = inputs(4, 4)
+    assert torch.isfinite(model(z, t, model.prepare(ctx, 2))).all()
+
+
+def test_rows_do_not_interact() -> None:
+    model = tiny(heads=2)
+    ctx, (z, t) = scene(2, 4), inputs(6, 4)
+    cond = model.prepare(ctx, 3)
+    out = model(z, t, cond)
+    z2, t2 = z.clone(), t.clone()
+    z2[4] += 10.0
+    t2[4] = 49 - t2[4]
+    out2 = model(z2, t2, cond)
+    others = torch.arange(6) != 4
+    torch.testing.assert_close(out2[others], out[others], rtol=0, atol=1e-12)
+    assert not torch.allclose(out2[4], out[4])
+
+
+def test_prepared_condition_is_reusable_across_steps() -> None:
+    """Sampler pattern: one prepare (grad enabled), then a fresh autograd.grad per step."""
+    model = tiny()
+    ctx, (z, _) = scene(1, 4), inputs(3, 4)
+    cond = model.prepare(ctx, 3)
+    for step in (49, 20, 0):
+        t = torch.full((3,), step)
+        zg = z.clone().requires_grad_(True)
+        out = model(zg, t, cond)
+        (grad,) = torch.autograd.grad(out.square().sum(), zg)
+        zf = z.clone().requires_grad_(True)
+        fresh = model(zf, t, model.prepare(ctx, 3))
+        (grad_fresh,) = torch.autograd.grad(fresh.square().sum(), zf)
+        assert torch.equal(out, fresh) and torch.equal(grad, grad_fresh)
+
+
+def test_gradient_reaches_z_t_across_agents_but_not_padding() -> None:
+    model = tiny()
+    ctx = scene(1, 4)
+    ctx.mask[0, 3] = False
+    z, t = inputs(2, 4)
+    z.requires_grad_(True)
+    out = model(z, t, model.prepare(ctx, 2))
+    (grad,) = torch.autograd.grad(out[0, 0].sum(), z)
+    assert torch.isfinite(grad).all()
+    assert grad[0, 1].abs().sum() > 0 and grad[0, 2].abs().sum() > 0
+    assert grad[0, 3].abs().sum() == 0 and grad[1].abs().sum() == 0
+
+
+def test_params_reject_unknown_fields_and_bad_sizes() -> None:
+    with pytest.raises(ValidationError):
+        GATParams(hiddne=64)
+    with pytest.raises(ValidationError):
+        GATParams(hidden=10, heads=3)
+    with pytest.raises(ValidationError):
+        GATParams(time_embed_dim=7)
+    with pytest.raises(ValidationError):
+        GATParams(latent_dim=0)
+
+
+def test_inputs_are_checked() -> None:
+    model = tiny()
+    ctx, (z, t) = scene(1, 4), inputs(2, 4)
+    cond = model.prepare(ctx, 2)
+    with pytest.raises(ValueError, match="z_t"):
+        model(z[:1], t[:1], cond)
+    with pytest.raises(ValueError, match="timesteps"):
+        model(z, torch.tensor([0, 50]), cond)
+    with pytest.raises(ValueError, match="edges"):
+        model.prepare(SceneContext(ctx.edges[..., :4], ctx.mask), 2)
+
+
+def test_overfits_two_fixed_samples() -> None:
+    model = tiny().float()
+    ctx = SceneContext(scene(1, 3).edges.float(), torch.ones(1, 3, dtype=torch.bool))
+    g = torch.Generator().manual_seed(3)
+    z, eps = torch.randn(2, 3, D, generator=g), torch.randn(2, 3, D, generator=g)
+    t = torch.tensor([5, 40])
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+
+    def loss() -> Tensor:
+        return (model(z, t, model.prepare(ctx, 2)) - eps).square().mean()
+
+    start = loss().item()
+    for _ in range(200):
+        opt.zero_grad()
+        value = loss()
+        value.backward()
+        opt.step()
+    assert loss().item() < start / 10

@@ -1,0 +1,114 @@
+"""Sampler mechanics: composition, windows, clipping, failures, determinism, traces."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from gftd_core.analytic import GaussianDenoiser
+from gftd_core.denoiser import SceneContext
+from gftd_core.errors import SamplingError
+from gftd_core.guidance import FunctionTerm, Problem, StepContext, Term, TermSum
+from gftd_core.sampler import GuidedSampler, SamplerOptions
+from gftd_core.schedule import NoiseSchedule
+
+W, N, D = 2, 3, 4
+
+
+class Pull(Term):
+    """Pull every coordinate of x̂0 toward a target value."""
+
+    def __init__(self, target: float, name: str = "pull", **kw):
+        super().__init__(**kw)
+        self.target, self.name = target, name
+
+    def raw_loss(self, ctx: StepContext) -> torch.Tensor:
+        return (ctx.x0 - self.target).flatten(1).norm(dim=1)
+
+
+def _setup(steps: int = 50):
+    schedule = NoiseSchedule.named("linear", steps)
+    denoiser = GaussianDenoiser(torch.zeros(D), torch.eye(D), schedule)
+    context = SceneContext(torch.zeros(W, N, N, 6), torch.ones(W, N, dtype=torch.bool))
+    return schedule, denoiser, context, Problem(agent_mask=torch.ones(W, N, dtype=torch.bool))
+
+
+def _sample(guidance=None, seed=0, steps=50, samples=5, **opts):
+    schedule, denoiser, context, problem = _setup(steps)
+    sampler = GuidedSampler(denoiser, schedule, guidance, options=SamplerOptions(**opts))
+    return sampler.sample(context, problem, samples, generator=torch.Generator().manual_seed(seed))
+
+
+def test_output_shape_and_row_layout():
+    out = _sample(samples=5)
+    assert out.z0.shape == (W * 5, N, D)
+    assert out.per_window(out.z0).shape == (W, 5, N, D)
+
+
+def test_same_seed_is_bit_identical_and_seeds_differ():
+    a, b, c = _sample(Pull(3.0), seed=1), _sample(Pull(3.0), seed=1), _sample(Pull(3.0), seed=2)
+    assert torch.equal(a.z0, b.z0)
+    assert not torch.equal(a.z0, c.z0)
+
+
+def test_guidance_pulls_toward_its_target():
+    free, pulled = _sample(seed=0), _sample(Pull(3.0, weight=0.5), seed=0)
+    assert (pulled.z0 - 3.0).abs().mean() < 0.5 * (free.z0 - 3.0).abs().mean()
+
+
+def test_weighted_sums_compose_and_trace_each_leaf():
+    total = Pull(3.0, name="a") + 0.5 * Pull(-3.0, name="b")
+    assert isinstance(total, TermSum) and [t.weight for t in total.terms()] == [1.0, 0.5]
+    out = _sample(total, record_traces=True)
+    assert set(out.traces) == {"a", "b"} and out.traces["a"].shape == (49, W * 5)
+    assert set(out.final_losses) == {"a", "b"}
+    assert out.z0.mean() > 0  # the heavier pull wins
+
+
+def test_a_plain_callable_is_a_term():
+    out = _sample(lambda ctx: (ctx.x0 - 2.0).flatten(1).norm(dim=1), record_traces=True)
+    assert "<lambda>" in out.traces
+    assert out.z0.mean() > 1.0
+
+
+def test_inactive_window_means_no_guidance():
+    late_only = Pull(3.0, start=0.0, stop=0.0)  # active only at progress 0: the skipped last step
+    assert torch.equal(_sample(late_only).z0, _sample(None).z0)
+
+
+def test_clipping_bounds_the_step_change():
+    strong = Pull(100.0, weight=50.0)
+    clipped, free = _sample(strong, clip=1e-3), _sample(strong)
+    base = _sample(None)
+    assert (clipped.z0 - base.z0).abs().max() < (free.z0 - base.z0).abs().max() * 0.1
+
+
+def test_nonfinite_guidance_names_the_term():
+    bad = FunctionTerm(lambda ctx: ctx.x0.flatten(1).sum(1) * float("nan"), name="broken")
+    with pytest.raises(SamplingError, match="guidance 'broken'"):
+        _sample(Pull(1.0) + bad)
+    out = _sample(Pull(1.0) + bad, on_nonfinite="skip")
+    assert torch.isfinite(out.z0).all() and out.skipped_rows > 0
+
+
+def test_a_term_returning_the_wrong_shape_is_named():
+    with pytest.raises(SamplingError, match="guidance 'summed'.*expected one loss per row"):
+        _sample(FunctionTerm(lambda ctx: ctx.x0.sum(), name="summed"))
+
+
+def test_guidance_of_a_row_does_not_depend_on_batch_size():
+    """Field notes §3: residuals per row, so batch size never changes strength."""
+    def pull_first(ctx):
+        return (ctx.x0 - 3.0).flatten(1).norm(dim=1)
+
+    small, big = _sample(pull_first, samples=2, seed=3), _sample(pull_first, samples=8, seed=3)
+    assert (small.z0 - 3.0).abs().mean() == pytest.approx((big.z0 - 3.0).abs().mean().item(), rel=0.25)
+
+
+def test_respaced_constant_step_keeps_total_push():
+    schedule, denoiser, context, problem = _setup(200)
+    term = Pull(3.0, weight=0.05)
+    full = GuidedSampler(denoiser, schedule, term).sample(context, problem, 50, torch.Generator().manual_seed(0))
+    fast = GuidedSampler(denoiser, schedule.respaced(20), term, trained_steps=200).sample(
+        context, problem, 50, torch.Generator().manual_seed(0))
+    assert fast.z0.mean().item() == pytest.approx(full.z0.mean().item(), rel=0.3)

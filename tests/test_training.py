@@ -1,0 +1,143 @@
+"""Training: config loading, Min-SNR weights, checkpoints, exact resume, torchrun."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from gftd_core.checkpoint import CheckpointError, load_model
+from gftd_core.config import ConfigError, load_config
+from gftd_core.plugins import load_registries
+from gftd_core.training import Trainer, min_snr_weight
+
+
+def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
+    regs = load_registries()
+    cfg = load_config(tiny_config, list(overrides), data_root=str(root))
+    src = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
+    return Trainer(cfg, src.windows("train"), src.windows("val"), regs, out)
+
+
+def test_config_from_toml_yaml_and_overrides(tmp_path, tiny_config):
+    cfg = load_config(tiny_config, ["lr=0.01", "denoiser.params.hidden=32"], epochs=3)
+    assert (cfg.lr, cfg.epochs, cfg.pca_k, cfg.denoiser.params["hidden"]) == (0.01, 3, 4, 32)
+    yml = tmp_path / "c.yaml"
+    yml.write_text("split: hotel\nmin_snr_gamma: null\n")
+    cfg = load_config(yml)
+    assert cfg.split == "hotel" and cfg.min_snr_gamma is None
+
+
+@pytest.mark.parametrize(
+    "text,match",
+    [("epochz = 3\n", "epochz"), ("epochs = -1\n", "epochs"), ("split = 'mars'\n", "split"), ("[[x\n", "not valid")],
+)
+def test_bad_configs_are_one_line_errors(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match) as err:
+        load_config(path)
+    assert "\n" not in str(err.value) and "bad.toml" in str(err.value)
+
+
+def test_min_snr_weight():
+    snr = torch.tensor([100.0, 5.0, 0.5])
+    assert torch.allclose(min_snr_weight(snr, 5.0), torch.tensor([0.05, 1.0, 1.0]))
+    assert torch.equal(min_snr_weight(snr, None), torch.ones(3))
+
+
+def test_training_lowers_loss_and_writes_loadable_checkpoints(tiny_config, synthetic_root, tmp_path):
+    out = tmp_path / "run"
+    trainer = _trainer(tiny_config, synthetic_root, out, "epochs=6", "lr=0.01")
+    state = trainer.fit()
+    assert state.history[-1]["train_loss"] < state.history[0]["train_loss"]
+    for name in ("best", "last"):
+        model, meta = load_model(out / name, load_registries())
+        assert model.pca.k == 4 and meta["config"]["epochs"] == 6
+    assert (out / "last" / "train.json").exists() and not (out / "best" / "train.json").exists()
+
+
+class _Interrupt(Exception):
+    pass
+
+
+def test_resume_continues_exactly(tiny_config, synthetic_root, tmp_path):
+    straight = _trainer(tiny_config, synthetic_root, tmp_path / "a", "epochs=2")
+    straight.fit()
+    interrupted = _trainer(tiny_config, synthetic_root, tmp_path / "b", "epochs=2")
+
+    def stop(record):
+        raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        interrupted.fit(on_epoch=stop)
+    resumed = _trainer(tiny_config, synthetic_root, tmp_path / "b", "epochs=2")
+    assert resumed.resume() and resumed.state.epoch == 1
+    resumed.fit()
+    a = load_file(str(tmp_path / "a" / "last" / "train.safetensors"))
+    b = load_file(str(tmp_path / "b" / "last" / "train.safetensors"))
+    for key in a:
+        if not key.startswith("rng."):
+            assert torch.equal(a[key], b[key]), key
+
+
+@pytest.fixture
+def checkpoint(tiny_config, synthetic_root, tmp_path) -> Path:
+    _trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1").fit()
+    return tmp_path / "run" / "best"
+
+
+def test_corrupt_checkpoints_are_refused(checkpoint, tmp_path):
+    regs = load_registries()
+    weights = checkpoint / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:-20])
+    with pytest.raises(CheckpointError, match="sha256"):
+        load_model(checkpoint, regs)
+
+
+def test_foreign_and_pickle_files_are_refused(checkpoint, tmp_path):
+    regs = load_registries()
+    pickled = tmp_path / "model.pt"
+    torch.save({"a": 1}, pickled)
+    with pytest.raises(CheckpointError, match="never unpickles"):
+        load_model(pickled, regs)
+    meta = json.loads((checkpoint / "model.json").read_text())
+    (checkpoint / "model.json").write_text(json.dumps({**meta, "format": "other"}))
+    with pytest.raises(CheckpointError, match="not a gftd checkpoint"):
+        load_model(checkpoint, regs)
+    (checkpoint / "model.json").write_text("{not json")
+    with pytest.raises(CheckpointError, match="not valid JSON"):
+        load_model(checkpoint, regs)
+    with pytest.raises(CheckpointError, match="neither a folder nor a bundled model"):
+        load_model(tmp_path / "nowhere", regs)
+
+
+def test_pca_size_mismatch_is_named(checkpoint):
+    meta = json.loads((checkpoint / "model.json").read_text())
+    meta["denoiser"]["params"]["latent_dim"] = 6
+    (checkpoint / "model.json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="k=4 .*latent_dim=6"):
+        load_model(checkpoint, load_registries())
+
+
+def test_torchrun_two_cpu_processes(tiny_config, synthetic_root, tmp_path):
+    torchrun = shutil.which("torchrun")
+    if torchrun is None:
+        pytest.skip("torchrun is not on PATH")
+    out = tmp_path / "ddp"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    cmd = [torchrun, "--nproc-per-node", "2", "--master-port", "29517", "-m", "gftd_core.cli", "train",
+           "--config", str(tiny_config), "--data-root", str(synthetic_root), "--out", str(out), "--no-progress"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    model, meta = load_model(out / "last", load_registries())
+    assert meta["epoch"] == 2
+    assert "best val loss" in proc.stdout
+    assert sys.executable
