@@ -31,8 +31,11 @@ WINDOWS, SAMPLES, THREADS = 1, 20, 2
 RESULTS = Path(__file__).resolve().parent / "results" / "denoiser_speed.json"
 
 
-def median_ms(fn: Callable[[], object], reps: int, warmup: int) -> float:
-    """Median wall time of ``fn`` in milliseconds after ``warmup`` untimed calls."""
+def time_ms(fn: Callable[[], object], reps: int, warmup: int) -> tuple[float, float]:
+    """Median and minimum wall time of ``fn`` in milliseconds after ``warmup`` untimed calls.
+
+    On a shared machine the minimum is the less disturbed figure; the median is the one quoted.
+    """
     for _ in range(warmup):
         fn()
     times = []
@@ -40,7 +43,7 @@ def median_ms(fn: Callable[[], object], reps: int, warmup: int) -> float:
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return 1e3 * statistics.median(times)
+    return 1e3 * statistics.median(times), 1e3 * min(times)
 
 
 def bench_agents(model: GATDenoiser, n: int, reps: int, warmup: int) -> dict[str, float]:
@@ -61,12 +64,14 @@ def bench_agents(model: GATDenoiser, n: int, reps: int, warmup: int) -> dict[str
         zg = z.detach().requires_grad_(True)
         torch.autograd.grad((model(zg, t, cond) * cotangent).sum(), zg)
 
-    return {
-        "agents": n,
-        "prepare_ms": median_ms(lambda: model.prepare(ctx, SAMPLES), reps, warmup),
-        "forward_ms": median_ms(forward, reps, warmup),
-        "forward_backward_ms": median_ms(forward_backward, reps, warmup),
-    }
+    row: dict[str, float] = {"agents": n}
+    for name, fn in (
+        ("prepare", lambda: model.prepare(ctx, SAMPLES)),
+        ("forward", forward),
+        ("forward_backward", forward_backward),
+    ):
+        row[f"{name}_ms"], row[f"{name}_min_ms"] = time_ms(fn, reps, warmup)
+    return row
 
 
 def machine() -> dict[str, object]:
@@ -88,6 +93,7 @@ def machine() -> dict[str, object]:
         "torch": torch.__version__,
         "threads": torch.get_num_threads(),
         "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+        "malloc_env": {k: v for k, v in os.environ.items() if k.startswith("MALLOC_")},
     }
 
 
@@ -103,16 +109,16 @@ def main() -> None:
     model = GATDenoiser(**GATParams().model_dump())
     rows = [bench_agents(model, n, args.reps, args.warmup) for n in AGENTS]
     print(
-        f"GAT denoiser, default config, W={WINDOWS}, samples={SAMPLES}, {THREADS} threads, median of "
-        f"{args.reps}; guided run = {args.steps} x fwd+bwd"
+        f"GAT denoiser, default config, W={WINDOWS}, samples={SAMPLES}, {THREADS} threads, median (min) "
+        f"of {args.reps} calls; guided run = {args.steps} x median fwd+bwd"
     )
-    print(f"{'N':>4} {'prepare ms':>11} {'fwd ms':>9} {'fwd+bwd ms':>11} {'guided run s':>13}")
+    print(f"{'N':>4} {'prepare ms':>16} {'fwd ms':>16} {'fwd+bwd ms':>16} {'guided run s':>13}")
     for r in rows:
         r["guided_run_s"] = args.steps * r["forward_backward_ms"] / 1e3
-        print(
-            f"{r['agents']:>4} {r['prepare_ms']:>11.2f} {r['forward_ms']:>9.2f} "
-            f"{r['forward_backward_ms']:>11.2f} {r['guided_run_s']:>13.2f}"
-        )
+        cells = [
+            f"{r[f'{k}_ms']:.2f} ({r[f'{k}_min_ms']:.2f})" for k in ("prepare", "forward", "forward_backward")
+        ]
+        print(f"{r['agents']:>4} " + " ".join(f"{c:>16}" for c in cells) + f" {r['guided_run_s']:>13.2f}")
     report = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]),
         "date": datetime.now(timezone.utc).isoformat(timespec="seconds"),

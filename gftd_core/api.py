@@ -1,12 +1,12 @@
 """The Python API: compose constraints in code and sample a scene.
 
-    from gftd_core.api import Sampler
-    from gftd_guidance.terms import Reconstruction, Repeller, Goal
+from gftd_core.api import Sampler
+from gftd_guidance.terms import Reconstruction, Repeller, Goal
 
-    sampler = Sampler("eth", guidance=Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2))
-    result = sampler.sample("scene.json", samples=20, seed=0, goals={1: (3.0, 4.0)})
-    result.futures            # (K, N, 12, 2) metres
-    result.plot("scene.png"); result.to_json()
+sampler = Sampler("eth", guidance=Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2))
+result = sampler.sample("scene.json", samples=20, seed=0, goals={1: (3.0, 4.0)})
+result.futures            # (K, N, 12, 2) metres
+result.plot("scene.png"); result.to_json()
 """
 
 from __future__ import annotations
@@ -62,8 +62,14 @@ class SampleResult:
             if int(agent) in s.goals:
                 entry["goal"] = list(s.goals[int(agent)])
             agents.append(entry)
-        return {"scene": s.name, "frame": s.frame, "samples": int(self.futures.shape[0]),
-                "ignored_agents": [int(a) for a in s.ignored], "losses": self.losses, "agents": agents}
+        return {
+            "scene": s.name,
+            "frame": s.frame,
+            "samples": int(self.futures.shape[0]),
+            "ignored_agents": [int(a) for a in s.ignored],
+            "losses": self.losses,
+            "agents": agents,
+        }
 
     def save_json(self, path: Path) -> Path:
         Path(path).write_text(json.dumps(self.to_json(), indent=1))
@@ -93,7 +99,10 @@ class Sampler:
         self.predictor = DiffusionPredictor(self.model, guidance, conditioners, steps, options)
 
     def sample(
-        self, scene: Scene | str | Path, samples: int = 20, seed: int = 0,
+        self,
+        scene: Scene | str | Path,
+        samples: int = 20,
+        seed: int = 0,
         goals: dict[int, tuple[float, float]] | None = None,
         progress: Callable[[int], None] | None = None,
     ) -> SampleResult:

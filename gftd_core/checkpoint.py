@@ -155,7 +155,9 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
     folder = resolve(name_or_path)
     meta = read_json(folder / "model.json")
     if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{folder / 'model.json'} is not a gftd checkpoint (format={meta.get('format')!r})")
+        raise CheckpointError(
+            f"{folder / 'model.json'} is not a gftd checkpoint (format={meta.get('format')!r})"
+        )
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{folder}: unsupported checkpoint format_version {meta.get('format_version')}")
     try:
@@ -167,7 +169,8 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
     denoiser = registries.denoiser.create(spec["name"], **spec["params"])
     if denoiser.latent_dim != pca.k:
         raise CheckpointError(
-            f"{folder}: the PCA has k={pca.k} components but the denoiser expects latent_dim={denoiser.latent_dim}"
+            f"{folder}: the PCA has k={pca.k} components but the denoiser expects "
+            f"latent_dim={denoiser.latent_dim}"
         )
     state = read_tensors(folder / "model.safetensors", meta.get("files_sha256", {}).get("model.safetensors"))
     try:

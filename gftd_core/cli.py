@@ -109,5 +109,7 @@ def main(argv: list[str] | None = None) -> None:
     except ValidationError as exc:
         typer.echo(f"error: {format_validation_error(exc)}", err=True)
         sys.exit(2)
+
+
 if __name__ == "__main__":
     main()

@@ -30,19 +30,31 @@ def _with_noise_std(spec: str, noise_std: float | None) -> str:
     names = [entry.split(":")[0].strip() for entry in spec.split(",")]
     if "gauss" not in names:
         return f"{spec},gauss:noise_std={noise_std}"
-    return ",".join(f"{e}:noise_std={noise_std}" if e.split(":")[0].strip() == "gauss" else e for e in spec.split(","))
+    return ",".join(
+        f"{e}:noise_std={noise_std}" if e.split(":")[0].strip() == "gauss" else e for e in spec.split(",")
+    )
 
 
 def sample_command(
-    scene: Annotated[Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")] = None,
-    checkpoint: Annotated[str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")] = "eth",
-    guidance: Annotated[str, typer.Option(help="Terms, e.g. rec,rep:radius=0.4:weight=0.2,goal:weight=2.")] = "rec",
+    scene: Annotated[
+        Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")
+    ] = None,
+    checkpoint: Annotated[
+        str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")
+    ] = "eth",
+    guidance: Annotated[
+        str, typer.Option(help="Terms, e.g. rec,rep:radius=0.4:weight=0.2,goal:weight=2.")
+    ] = "rec",
     goal: Annotated[list[str] | None, typer.Option(help="Goal AGENT:X,Y in metres (repeatable).")] = None,
-    noise_std: Annotated[float | None, typer.Option(help="Sensor noise σ (m): adds/sets the gauss term.")] = None,
+    noise_std: Annotated[
+        float | None, typer.Option(help="Sensor noise σ (m): adds/sets the gauss term.")
+    ] = None,
     samples: Annotated[int, typer.Option(min=1, help="Joint samples K.")] = 20,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     steps: Annotated[int | None, typer.Option(min=1, help="Sampling steps (default: the model's).")] = None,
-    frame: Annotated[int | None, typer.Option(help="Current frame of a text scene (default: its last).")] = None,
+    frame: Annotated[
+        int | None, typer.Option(help="Current frame of a text scene (default: its last).")
+    ] = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -59,7 +71,12 @@ def sample_command(
     the_scene = load_scene(path, frame)
     goals = dict(parse_goal(g) for g in goal or [])
     if the_scene.ignored:
-        typer.echo(f"ignored agents not present at frame {the_scene.frame}: {the_scene.ignored}", err=True)
+        typer.echo(
+            f"ignored agents (absent at frame {the_scene.frame}, or seen only there): {the_scene.ignored}",
+            err=True,
+        )
+    if goals and not any(getattr(t, "name", "") == "goal" for t in terms):
+        typer.echo("note: --goal has no effect without a 'goal' term (e.g. --guidance rec,goal)", err=True)
     sampler = Sampler(checkpoint, terms, conditioners, steps, registries=regs)
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)

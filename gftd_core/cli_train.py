@@ -49,10 +49,18 @@ def train_command(
         log.info("resumed at epoch %d", trainer.state.epoch)
     log.info("config %s", cfg.model_dump_json())
     show = progress and trainer.rank == 0
-    with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("loss {task.fields[loss]:.4f}"),
-                  TimeElapsedColumn(), TimeRemainingColumn(), disable=not show) as bar:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("loss {task.fields[loss]:.4f}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        disable=not show,
+    ) as bar:
         per_epoch = len(trainer._batches(0))
-        task = bar.add_task(f"train {cfg.split}", total=per_epoch * (cfg.epochs - trainer.state.epoch), loss=0.0)
+        task = bar.add_task(
+            f"train {cfg.split}", total=per_epoch * (cfg.epochs - trainer.state.epoch), loss=0.0
+        )
 
         def on_epoch(record: dict[str, float]) -> None:
             log.info(" ".join(f"{k}={v:.5g}" for k, v in record.items()))

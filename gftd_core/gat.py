@@ -25,22 +25,34 @@ so padding never reaches a real agent; a padding agent gets zero attention too a
 meaningless output. Padding latents are read as 0 and their edges as 0, so non-finite garbage
 there is harmless.
 
-Efficiency (exact re-arrangements, not approximations): ``e^{ij}`` enters the processor only
-linearly (``w·e``, ``V e``), so the edge MLP's output layer folds into per-layer vectors
-``u = W_2^T w`` and matrices ``M = V W_2``: ``Σ_j α^{ij} V e^{ij} = M Σ_j α^{ij} φ^{ij} + V b_2``
-for a real agent (``Σ_j α^{ij} = 1``). :meth:`GATDenoiser.prepare` computes, once per sampling run
-or training batch, ``W_e E + b_1`` at window granularity ``(W, N, N, H)`` (broadcast over the
-``samples`` rows by a view) and the parameter-only folds; a step then does per edge only
-``H`` adds, ``H`` Mish, the edge logits of all layers and two ``α``-weighted sums.
+Efficiency (exact re-arrangements, not approximations; ``tests/test_gat.py`` checks values and
+every gradient against a dense per-edge evaluation):
+
+* folding: ``e^{ij}`` enters the processor only linearly (``w·e``, ``V e``), so the edge MLP's
+  output layer folds into per-layer vectors ``u = W_2^T w`` and matrices ``M = V W_2``:
+  ``Σ_j α^{ij} V e^{ij} = M Σ_j α^{ij} φ^{ij} + V b_2`` for a real agent (``Σ_j α^{ij} = 1``);
+* :meth:`GATDenoiser.prepare`, once per sampling run or training batch, computes
+  ``A = W_e E + b_1`` at window granularity ``(W, N, N, H)`` (broadcast over the ``samples``
+  rows by a view inside ``forward``), the masks and the parameter-only folds;
+* a step forms φ and ``Mish'`` once, blockwise in cache (:func:`mish_with_slope`); φ is read by
+  the edge logits of all layers (one matmul) and by one ``α``-weighted sum per layer. The
+  backward to ``z_t`` reads φ and the stored slope but never forms a ``(B, N, N, H)`` gradient
+  (:class:`EdgeHidden`); gradients that reach only parameters run only when asked for
+  (training), not for guidance. These custom autograd functions are first-order only.
 
 FLOPs per forward step (a multiply-add counts 2; defaults in brackets):
 
-* per edge ``(b, i, j)``: ``2·H·L·(2h + 1)`` in matmuls [2 304] plus ``H`` adds and ``H`` Mish
-  [128 each] plus ``O(L·h)`` for the logits and softmax; folding saves the ``2·H²·(L + 1)``
-  [131 072] of applying ``W_2`` and ``V`` to every edge;
+* per edge ``(b, i, j)``: ``2·H·L·(2h + 1)`` in matmuls [2 304] plus about a dozen elementwise
+  operations on ``H`` values for ``A + W_n n^i``, Mish and its slope, plus ``O(L·h)`` for the
+  logits and softmax; folding saves the ``2·H²·(L + 1)`` [131 072] of applying ``W_2`` and ``V``
+  to every edge;
 * per node ``(b, i)``: ``2·H·(D + T) + 4·H² + L·(8·H² + 4·H) + 2·H·(H + D)`` [513 536]: the node
   MLP, ``W_n n^i``, per layer ``W``, ``M``, the FF block, then the output head;
-* per row: the time MLP ``4·T²`` [16 384]. The backward pass to ``z_t`` costs about the same again.
+* per row: the time MLP ``4·T²`` [16 384].
+
+The backward pass to ``z_t`` costs about the same matmul FLOPs again and no per-edge
+elementwise pass. In FLOPs the node work dominates up to about N = 130 agents; in time the
+memory-bound per-edge passes weigh more (``benchmarks/denoiser_speed.py``).
 """
 
 from __future__ import annotations
@@ -120,15 +132,51 @@ def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:
     return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
+def _tanh_softplus(x: Tensor) -> tuple[Tensor, Tensor]:
+    """``σ = sigmoid(x)`` and ``tanh(softplus(x)) = σ(1 + s) / (1 + s²)`` with ``s = 1 - σ`` (exact).
+
+    Mish from one vectorised sigmoid: ATen's CPU Mish goes through a slow ``log1p``.
+    """
+    sig = torch.sigmoid(x)
+    s = torch.rsub(sig, 1.0)
+    return sig, torch.addcmul(sig, sig, s).div_(s.square_().add_(1.0))
+
+
+def _mish_slope(x: Tensor, sig: Tensor, tsp: Tensor, out: Tensor) -> Tensor:
+    """``Mish'(x) = tanh(softplus(x)) + x·σ·(1 - tanh²(softplus(x)))`` written into ``out``."""
+    return torch.mul(tsp, tsp, out=out).neg_().add_(1.0).mul_(sig).mul_(x).add_(tsp)
+
+
+class _Mish(torch.autograd.Function):
+    """Mish ``x·tanh(softplus(x))`` (§V-A) with the same values and gradient as ATen's, faster."""
+
+    @staticmethod
+    def forward(ctx: Any, x: Tensor) -> Tensor:
+        sig, tsp = _tanh_softplus(x)
+        ctx.save_for_backward(x, sig, tsp)
+        return x * tsp
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, grad: Tensor) -> Tensor:
+        x, sig, tsp = ctx.saved_tensors
+        return _mish_slope(x, sig, tsp, out=torch.empty_like(x)).mul_(grad)
+
+
+class Mish(nn.Module):
+    """Mish activation module backed by :class:`_Mish`."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return _Mish.apply(x)
+
+
 @torch.no_grad()
 def mish_with_slope(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[Tensor, Tensor | None]:
-    """``Mish(A + c)`` and, if ``slope``, ``Mish'(A + c)``, as ``(W, S, N, N, H)``, no autograd.
+    """``Mish(A + c)`` and, if ``slope``, ``Mish'(A + c)``, as ``(W, S, N, N, H)``, without autograd.
 
-    ``A`` is ``(W, N, N, H)``, ``c`` ``(W, S, N, 1, H)``. Exact, from one vectorised sigmoid (ATen's
-    CPU Mish goes through a slow ``log1p``): with ``σ = sigmoid(x)`` and ``s = 1 - σ``,
-    ``tanh(softplus(x)) = σ(1 + s) / (1 + s²)`` and ``Mish'(x) = tanh(softplus(x)) + x·σ·(1 -
-    tanh²(softplus(x)))``. Evaluated in cache-sized blocks of (window, sample) rows, so that the
-    dozen elementwise passes stay in cache and only the results take fresh memory.
+    ``A`` is ``(W, N, N, H)``, ``c`` ``(W, S, N, 1, H)``. Evaluated in blocks of about
+    :data:`EDGE_BLOCK` elements of (window, sample) rows, so that the dozen elementwise passes stay
+    in cache and only the results take fresh memory.
     """
     windows, samples, n, _, hid = node_part.shape
     phi = edge_pre.new_empty(windows, samples, n, n, hid)
@@ -137,14 +185,12 @@ def mish_with_slope(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[T
     win_step, sample_step = max(1, rows // samples), min(samples, rows)
     for w0 in range(0, windows, win_step):
         for s0 in range(0, samples, sample_step):
-            ws, ss = slice(w0, w0 + win_step), slice(s0, s0 + sample_step)
-            pre = edge_pre[ws, None] + node_part[ws, ss]
-            sig = torch.sigmoid(pre)
-            s = torch.rsub(sig, 1.0)
-            tsp = torch.addcmul(sig, sig, s).div_(s.square_().add_(1.0))
+            block = (slice(w0, w0 + win_step), slice(s0, s0 + sample_step))
+            pre = edge_pre[block[0], None] + node_part[block]
+            sig, tsp = _tanh_softplus(pre)
             if deriv is not None:
-                deriv[ws, ss] = torch.mul(tsp, tsp, out=s).neg_().add_(1.0).mul_(sig).mul_(pre).add_(tsp)
-            torch.mul(pre, tsp, out=phi[ws, ss])
+                _mish_slope(pre, sig, tsp, out=deriv[block])
+            torch.mul(pre, tsp, out=phi[block])
     return phi, deriv
 
 
@@ -172,46 +218,50 @@ class _EdgeReduce(torch.autograd.Function):
 class _EdgeProject(torch.autograd.Function):
     """``φ @ u`` per edge, ``(H,) @ (H, m)``, for ``φ = Mish(A + c)`` given with its slope.
 
-    Backward: to ``u`` (reads φ) and to ``c`` as ``Σ_m u_m ⊙ (G_m^T @ slope)`` (reads the slope).
+    Backward: to ``c`` only, as ``Σ_m u_m ⊙ (G_m^T @ slope)`` (reads the slope); ``u`` comes
+    detached, its gradient is :class:`_EdgeParamGrads`' job.
     """
 
     @staticmethod
     def forward(ctx: Any, u: Tensor, c: Tensor, phi: Tensor, slope: Tensor) -> Tensor:
-        ctx.save_for_backward(u, phi, slope)
+        ctx.save_for_backward(u, slope)
         return phi @ u
 
     @staticmethod
     @once_differentiable
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
-        u, phi, slope = ctx.saved_tensors
-        grad_u = phi.flatten(0, -2).T @ grad.flatten(0, -2) if ctx.needs_input_grad[0] else None
-        grad_c = ((grad.transpose(-1, -2) @ slope) * u.T).sum(-2) if ctx.needs_input_grad[1] else None
-        return grad_u, grad_c, None, None
+        u, slope = ctx.saved_tensors
+        return None, ((grad.transpose(-1, -2) @ slope) * u.T).sum(-2), None, None
 
 
-class _EdgeGradToA(torch.autograd.Function):
-    """A zero added to a read-out of φ; its backward sends the read-out's gradient to ``A``.
+class _EdgeParamGrads(torch.autograd.Function):
+    """A zero added to a read-out of φ; its backward sends the read-out's gradient to ``A`` and ``u``.
 
-    Kept apart from the read-outs so that autograd skips it when only ``∇_{z_t}`` is asked for
-    (guidance); it runs in training. ``operand`` is the read-out's ``w`` (``project=False``) or
-    ``u`` (``project=True``), detached; the gradient is summed over the samples of each window.
+    These gradients reach only parameters, so they are kept apart from the read-outs: autograd
+    skips this node when only ``∇_{z_t}`` is asked for (guidance) and runs it in training.
+    ``operand`` is the read-out's ``w`` (``project=False``, detached) or ``u`` (``project=True``);
+    the gradient to ``A`` is summed over the samples of each window.
     """
 
     @staticmethod
-    def forward(ctx: Any, a: Tensor, operand: Tensor, slope: Tensor, project: bool) -> Tensor:
-        ctx.save_for_backward(operand, slope)
+    def forward(ctx: Any, a: Tensor, operand: Tensor, phi: Tensor, slope: Tensor, project: bool) -> Tensor:
+        ctx.save_for_backward(operand, phi, slope)
         ctx.project, ctx.windows = project, a.shape[0]
-        shape = (*slope.shape[:-1], operand.shape[-1]) if project else (*operand.shape[:-1], a.shape[-1])
-        return slope.new_zeros(shape)
+        shape = (*phi.shape[:-1], operand.shape[-1]) if project else (*operand.shape[:-1], a.shape[-1])
+        return phi.new_zeros(shape)
 
     @staticmethod
     @once_differentiable
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
-        operand, slope = ctx.saved_tensors
-        grad_phi = grad @ operand.T if ctx.project else operand.transpose(-1, -2) @ grad
-        n, hid = slope.shape[-2:]
-        grad_a = grad_phi.mul_(slope).view(ctx.windows, -1, n, n, hid).sum(1)
-        return grad_a, None, None, None
+        operand, phi, slope = ctx.saved_tensors
+        grad_a = grad_u = None
+        if ctx.needs_input_grad[0]:
+            grad_phi = grad @ operand.T if ctx.project else operand.transpose(-1, -2) @ grad
+            n, hid = phi.shape[-2:]
+            grad_a = grad_phi.mul_(slope).view(ctx.windows, -1, n, n, hid).sum(1)
+        if ctx.project and ctx.needs_input_grad[1]:
+            grad_u = phi.flatten(0, -2).T @ grad.flatten(0, -2)
+        return grad_a, grad_u, None, None, None
 
 
 @dataclass(frozen=True)
@@ -219,9 +269,10 @@ class EdgeHidden:
     """``φ^{ij} = Mish(A^{ij} + c^i)`` of one forward pass (``A = W_e E + b_1``, ``c = W_n n``).
 
     φ is stored as a constant ``(B, N, N, H)``; its linear read-outs :meth:`reduce` and
-    :meth:`project` carry the exact gradients to their operand, to ``c`` through the stored slope
-    (never forming a ``(B, N, N, H)`` gradient) and to ``A`` through :class:`_EdgeGradToA`.
-    ``slope`` is None when no gradient can be asked for.
+    :meth:`project` carry the exact gradients: to ``c`` through the stored slope (never forming
+    a ``(B, N, N, H)`` gradient), to the read-out weights ``w`` directly, and to ``A`` and ``u``
+    (parameters only) through :class:`_EdgeParamGrads`. ``slope`` is None when no gradient can
+    be asked for.
     """
 
     phi: Tensor
@@ -243,23 +294,24 @@ class EdgeHidden:
         """``Σ_j w[b, i, k, j] φ^{ij}`` as ``(B, N, k, H)`` for weights ``w`` ``(B, N, k, N)``."""
         if self.slope is None:
             return w @ self.phi
-        return _EdgeReduce.apply(w, self.node_part, self.phi, self.slope) + self._to_a(w, project=False)
+        out = _EdgeReduce.apply(w, self.node_part, self.phi, self.slope)
+        if self.edge_pre.requires_grad:
+            out = out + _EdgeParamGrads.apply(self.edge_pre, w.detach(), self.phi, self.slope, False)
+        return out
 
     def project(self, u: Tensor) -> Tensor:
         """``φ^{ij} @ u`` as ``(B, N, N, m)`` for ``u`` ``(H, m)``."""
         if self.slope is None:
             return self.phi @ u
-        return _EdgeProject.apply(u, self.node_part, self.phi, self.slope) + self._to_a(u, project=True)
-
-    def _to_a(self, operand: Tensor, project: bool) -> Tensor | float:
-        if not self.edge_pre.requires_grad:
-            return 0.0
-        return _EdgeGradToA.apply(self.edge_pre, operand.detach(), self.slope, project)
+        out = _EdgeProject.apply(u.detach(), self.node_part, self.phi, self.slope)
+        if self.edge_pre.requires_grad or u.requires_grad:
+            out = out + _EdgeParamGrads.apply(self.edge_pre, u, self.phi, self.slope, True)
+        return out
 
 
 def mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
     """Two-layer MLP with Mish (§V-A)."""
-    return nn.Sequential(nn.Linear(inp, hidden), nn.Mish(), nn.Linear(hidden, out))
+    return nn.Sequential(nn.Linear(inp, hidden), Mish(), nn.Linear(hidden, out))
 
 
 class FeedForward(nn.Module):
@@ -313,7 +365,12 @@ class GATLayer(nn.Module):
         return mat, v @ edge_out.bias
 
     def forward(
-        self, x: Tensor, edges: EdgeHidden, edge_logits: Tensor, pad_pairs: Tensor, messages: tuple[Tensor, Tensor]
+        self,
+        x: Tensor,
+        edges: EdgeHidden,
+        edge_logits: Tensor,
+        pad_pairs: Tensor,
+        messages: tuple[Tensor, Tensor],
     ) -> Tensor:
         """Nodes ``x`` ``(B, N, H)``, φ, this layer's edge logits ``(B, h, N, N)`` and folded messages."""
         b, n, hid = x.shape
@@ -344,8 +401,13 @@ class GATDenoiser(Denoiser):
     ) -> None:
         super().__init__()
         self.params = GATParams(
-            latent_dim=latent_dim, hidden=hidden, layers=layers, heads=heads, edge_dim=edge_dim,
-            time_embed_dim=time_embed_dim, max_timesteps=max_timesteps,
+            latent_dim=latent_dim,
+            hidden=hidden,
+            layers=layers,
+            heads=heads,
+            edge_dim=edge_dim,
+            time_embed_dim=time_embed_dim,
+            max_timesteps=max_timesteps,
         )
         self.latent_dim = latent_dim
         self.time_mlp = mlp(time_embed_dim, time_embed_dim, time_embed_dim)
@@ -383,14 +445,14 @@ class GATDenoiser(Denoiser):
         """Predict ε for ``z_t`` ``(B, N, D)`` at timesteps ``t`` ``(B,)``; ``B = W × samples``."""
         self._check_inputs(z_t, t, cond)
         b, n, _ = z_t.shape
-        z = torch.where(cond.real, z_t.view(cond.windows, cond.samples, n, -1), 0.0).view_as(z_t)
+        z = torch.where(cond.real, z_t.reshape(cond.windows, cond.samples, n, -1), 0.0).view_as(z_t)
         tau = self.time_mlp(sinusoidal_embedding(t, self.params.time_embed_dim).to(z))
         x = self.node_mlp(torch.cat([z, tau[:, None].expand(-1, n, -1)], dim=-1))
         node_part = F.linear(x, self.edge_in.weight[:, self.params.edge_dim :])
         edges = EdgeHidden.build(cond.edge_pre, node_part)
         edge_logits = (edges.project(cond.logit_vec) + cond.logit_bias).permute(0, 3, 1, 2)
         h = self.params.heads
-        for i, (layer, messages) in enumerate(zip(self.layers, cond.messages)):
+        for i, (layer, messages) in enumerate(zip(self.layers, cond.messages, strict=True)):
             x = layer(x, edges, edge_logits[:, i * h : (i + 1) * h], cond.pad_pairs, messages)
         return z + self.head(x)
 

@@ -51,6 +51,7 @@ class Problem:
 
     def expand(self, samples: int) -> Problem:
         """Repeat every per-window tensor ``samples`` times (window-major rows)."""
+
         def rep(x: Any) -> Any:
             return x.repeat_interleave(samples, dim=0) if isinstance(x, Tensor) else x
 

@@ -53,7 +53,11 @@ class TrajectoryModel:
             history_mask=batch.history_mask,
             goals=goals,
             goal_mask=goal_mask,
-            extras={"origin": batch.origin, "angle": batch.angle, "history_var": self.history_variance(batch)},
+            extras={
+                "origin": batch.origin,
+                "angle": batch.angle,
+                "history_var": self.history_variance(batch),
+            },
             meta={"history_operator": tuple(x.float() for x in self.pca.history_operator())},
         )
 

@@ -8,10 +8,16 @@ import numpy as np
 
 
 def plot_scene(
-    path: Path, history: np.ndarray, mask: np.ndarray, futures: np.ndarray, agent_ids: np.ndarray,
-    goals: dict[int, tuple[float, float]] | None = None, truth: np.ndarray | None = None, title: str = "",
+    path: Path,
+    history: np.ndarray,
+    mask: np.ndarray,
+    futures: np.ndarray,
+    agent_ids: np.ndarray,
+    goals: dict[int, tuple[float, float]] | None = None,
+    truth: np.ndarray | None = None,
+    title: str = "",
 ) -> Path:
-    """Write a PNG: ``history`` ``(N, 8, 2)``, ``futures`` ``(K, N, 12, 2)``, optional ``truth`` ``(N, 12, 2)``."""
+    """Write a PNG of ``history`` (N, 8, 2), ``futures`` (K, N, 12, 2) and ``truth`` (N, 12, 2)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -35,8 +41,10 @@ def plot_scene(
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title(title or "history (dots), sampled futures (thin), ground truth (red dashed), goals (stars)",
-                 fontsize=9)
+    ax.set_title(
+        title or "history (dots), sampled futures (thin), ground truth (red dashed), goals (stars)",
+        fontsize=9,
+    )
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     path = Path(path)

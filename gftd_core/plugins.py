@@ -78,9 +78,7 @@ def new_plugin_manager() -> pluggy.PluginManager:
     return pm
 
 
-def _load_entry_points(
-    pm: pluggy.PluginManager, blocked: set[str], providers: dict[str, Provider]
-) -> None:
+def _load_entry_points(pm: pluggy.PluginManager, blocked: set[str], providers: dict[str, Provider]) -> None:
     for ep in md.entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in blocked or pm.has_plugin(ep.name):
             continue
@@ -122,9 +120,7 @@ def load_plugin_file(path: Path) -> ModuleType:
     try:
         spec.loader.exec_module(module)
     except Exception as exc:  # a user's local file
-        raise PluginError(
-            f"plugin file {path} failed to import ({type(exc).__name__}: {exc})"
-        ) from None
+        raise PluginError(f"plugin file {path} failed to import ({type(exc).__name__}: {exc})") from None
     return module
 
 

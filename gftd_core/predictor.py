@@ -40,8 +40,12 @@ class DiffusionPredictor:
         self.last: SampleOutput | None = None
 
     def sample(
-        self, batch: Batch, samples: int, generator: torch.Generator | None = None,
-        goals: Tensor | None = None, goal_mask: Tensor | None = None,
+        self,
+        batch: Batch,
+        samples: int,
+        generator: torch.Generator | None = None,
+        goals: Tensor | None = None,
+        goal_mask: Tensor | None = None,
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""

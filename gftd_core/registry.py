@@ -108,9 +108,7 @@ class Registry:
             return self._items[name]
         except KeyError:
             available = ", ".join(sorted(self._items)) or "none installed"
-            raise UnknownComponentError(
-                f"unknown {self.kind} '{name}'; available: {available}"
-            ) from None
+            raise UnknownComponentError(f"unknown {self.kind} '{name}'; available: {available}") from None
 
     def create(self, name: str, **values: Any) -> Any:
         """Build the component ``name`` from validated parameters."""

@@ -123,7 +123,13 @@ class GuidedSampler:
         return SampleOutput(z, windows, samples, stacked, final, skipped)
 
     def _context(
-        self, i: int, z: Tensor, cond: Any, problem: Problem, windows: int, samples: int,
+        self,
+        i: int,
+        z: Tensor,
+        cond: Any,
+        problem: Problem,
+        windows: int,
+        samples: int,
         generator: torch.Generator | None,
     ) -> StepContext:
         """One denoiser call shared by the step and every term (Alg. 1 lines 4–5)."""
@@ -169,7 +175,10 @@ class GuidedSampler:
             return torch.zeros_like(ctx.z_t), {}, 0
         step = self._step_size(ctx.i)
         ratio = self._posterior_step(ctx.i) / step
-        total = sum(loss * (ratio if getattr(t, "likelihood", False) else 1.0) for t, loss in zip(active, losses.values()))
+        total = sum(
+            loss * (ratio if getattr(t, "likelihood", False) else 1.0)
+            for t, loss in zip(active, losses.values(), strict=True)
+        )
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
         delta = -step * grad

@@ -2,9 +2,11 @@
 
 Social-GAN text (``frame ped x y``): the current frame is ``--frame`` or the
 last frame of the file; each agent's history is its observations at the 8
-frames ending at the current one (missing ones masked). Agents absent at the
-current frame are ignored and reported. Rows after the current frame, if
-any, are the ground-truth future (plotted when present).
+frames ending at the current one (missing ones masked). Agents seen in those
+8 frames but absent at the current one, and agents present at the current
+frame with no earlier observation among the 8 (they just entered), are
+ignored and reported. Rows after the current frame, if any, are the
+ground-truth future (plotted when present).
 
 JSON (``docs/scene-format.md``)::
 
@@ -67,8 +69,16 @@ class Scene:
         origin = history[:, :, -1]
         angle = heading_from_history(history, hmask)
         window = Window(self.name, self.frame, self.agent_ids, world[0].numpy(), np.arange(SEQ_LEN))
-        return Batch(world, history, hmask, agent_mask, origin, angle,
-                     edge_features(origin, angle, agent_mask), [window])
+        return Batch(
+            world,
+            history,
+            hmask,
+            agent_mask,
+            origin,
+            angle,
+            edge_features(origin, angle, agent_mask),
+            [window],
+        )
 
     def goal_tensors(self) -> tuple[torch.Tensor, torch.Tensor] | tuple[None, None]:
         if not self.goals:
@@ -77,8 +87,10 @@ class Scene:
         goals, mask = torch.zeros(1, len(index), 2), torch.zeros(1, len(index), dtype=torch.bool)
         for agent, xy in self.goals.items():
             if agent not in index:
-                raise DataError(f"{self.name}: goal for agent {agent}, which is not in the scene "
-                                f"(agents: {', '.join(map(str, index))})")
+                raise DataError(
+                    f"{self.name}: goal for agent {agent}, which is not in the scene "
+                    f"(agents: {', '.join(map(str, index))})"
+                )
             goals[0, index[agent]], mask[0, index[agent]] = torch.tensor(xy), True
         return goals, mask
 
@@ -91,6 +103,17 @@ def _frame_step(frames: np.ndarray, source: str) -> int:
     return int(values[np.argmax(counts)])
 
 
+def _tracks(data: np.ndarray, agents: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """``(len(agents), len(frames), 2)`` positions of ``agents`` at ``frames``, NaN where unseen."""
+    track = np.full((len(agents), len(frames), 2), np.nan)
+    lookup = {int(a): i for i, a in enumerate(agents)}
+    slot = {int(f): j for j, f in enumerate(frames)}
+    for f, a, x, y in data:
+        if int(a) in lookup and int(f) in slot:
+            track[lookup[int(a)], slot[int(f)]] = (x, y)
+    return track
+
+
 def scene_from_sgan(path: Path, frame: int | None = None) -> Scene:
     """Read a Social-GAN text file as a scene at ``frame`` (default: its last frame)."""
     data = read_sgan_file(path)
@@ -100,19 +123,27 @@ def scene_from_sgan(path: Path, frame: int | None = None) -> Scene:
     if current not in set(data[:, 0].astype(int).tolist()):
         raise DataError(f"{path}: frame {current} does not occur in the file")
     present = np.unique(data[data[:, 0] == current, 1]).astype(int)
-    everyone = np.unique(data[:, 1]).astype(int)
-    track = np.full((len(present), len(wanted), 2), np.nan)
-    lookup = {int(a): i for i, a in enumerate(present)}
-    slot = {int(f): j for j, f in enumerate(wanted)}
-    for f, a, x, y in data:
-        if int(a) in lookup and int(f) in slot:
-            track[lookup[int(a)], slot[int(f)]] = (x, y)
+    in_history = np.isin(data[:, 0].astype(int), wanted[:OBS_LEN])
+    seen = set(np.unique(data[in_history, 1]).astype(int).tolist())
+    track = _tracks(data, present, wanted)
     observed = ~np.isnan(track[:, :OBS_LEN, 0])
+    usable = observed.sum(-1) >= 2
+    if not usable.any():
+        raise DataError(
+            f"{path}: no agent at frame {current} has another observation among the {OBS_LEN} frames "
+            "ending there (at least 2 are needed)"
+        )
+    track, observed = track[usable], observed[usable]
     future = track[:, OBS_LEN:]
-    has_future = bool(np.isfinite(future).all()) and len(present) > 0
-    return Scene(path.name, current, present, np.nan_to_num(track[:, :OBS_LEN]), observed,
-                 future=future if has_future else None,
-                 ignored=sorted(set(everyone.tolist()) - set(present.tolist())))
+    return Scene(
+        path.name,
+        current,
+        present[usable],
+        np.nan_to_num(track[:, :OBS_LEN]),
+        observed,
+        future=future if bool(np.isfinite(future).all()) else None,
+        ignored=sorted(seen - set(present[usable].tolist())),
+    )
 
 
 def _json_point(value: object, where: str) -> tuple[float, float] | None:
@@ -132,7 +163,12 @@ def scene_from_json(path: Path) -> Scene:
     agents = doc.get("agents") if isinstance(doc, dict) else None
     if not isinstance(agents, list):
         raise DataError(f"{path}: expected an object with an 'agents' list")
-    ids, hist, mask, goals = [], np.zeros((len(agents), OBS_LEN, 2)), np.zeros((len(agents), OBS_LEN), bool), {}
+    ids, hist, mask, goals = (
+        [],
+        np.zeros((len(agents), OBS_LEN, 2)),
+        np.zeros((len(agents), OBS_LEN), bool),
+        {},
+    )
     for i, agent in enumerate(agents):
         where = f"{path}: agents[{i}]"
         if not isinstance(agent, dict) or not isinstance(agent.get("id"), int):

@@ -113,7 +113,9 @@ class NoiseSchedule:
     def q_sample(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
         """Forward noising q(x_t | x_0) = N(√ᾱ_t x_0, (1-ᾱ_t) I); ``t`` per batch row."""
         shape = (-1,) + (1,) * (x0.ndim - 1)
-        return self.sqrt_alpha_bars[t].view(shape) * x0 + self.sqrt_one_minus_alpha_bars[t].view(shape) * noise
+        return (
+            self.sqrt_alpha_bars[t].view(shape) * x0 + self.sqrt_one_minus_alpha_bars[t].view(shape) * noise
+        )
 
     def predict_x0(self, x_t: Tensor, i: int, eps: Tensor) -> Tensor:
         """Tweedie estimate x̂0 = (x_t - √(1-ᾱ_t) ε) / √ᾱ_t (Algorithm 1 line 5)."""

@@ -26,7 +26,15 @@ import torch
 import torch.distributed as dist
 from torch import Tensor, nn
 
-from gftd_core.checkpoint import FORMAT, FORMAT_VERSION, read_json, read_tensors, recover, versions, write_checkpoint
+from gftd_core.checkpoint import (
+    FORMAT,
+    FORMAT_VERSION,
+    read_json,
+    read_tensors,
+    recover,
+    versions,
+    write_checkpoint,
+)
 from gftd_core.config import TrainConfig
 from gftd_core.data.batching import Batch, bucket_batches, collate
 from gftd_core.data.pca import TrajectoryPCA, local_trajectories
@@ -128,7 +136,10 @@ class Trainer:
     def _batches(self, epoch: int) -> list[list[int]]:
         gen = torch.Generator().manual_seed(self.config.seed * 100003 + epoch)
         chunks = bucket_batches(
-            self.train, self.config.batch_size, shuffle=True, generator=gen,
+            self.train,
+            self.config.batch_size,
+            shuffle=True,
+            generator=gen,
             max_agents=self.config.max_agents_per_batch,
         )
         usable = len(chunks) - len(chunks) % self.world
@@ -213,14 +224,22 @@ class Trainer:
             for key, value in entry.items():
                 tensors[f"opt.{idx}.{key}"] = torch.as_tensor(value)
         tensors["rng.torch"] = torch.get_rng_state()
-        info = {"epoch": self.state.epoch, "best_val": self.state.best_val, "history": self.state.history,
-                "param_groups": opt["param_groups"], "config": self.config.model_dump()}
+        info = {
+            "epoch": self.state.epoch,
+            "best_val": self.state.best_val,
+            "history": self.state.history,
+            "param_groups": opt["param_groups"],
+            "config": self.config.model_dump(),
+        }
         return {"train.safetensors": tensors, "train.json": info}
 
     def save(self, name: str, val_loss: float | None, with_train_state: bool) -> None:
         if self.rank != 0:
             return
-        files: dict[str, Any] = {"model.safetensors": self.ema, "model.json": self.model_meta(self.state.epoch, val_loss)}
+        files: dict[str, Any] = {
+            "model.safetensors": self.ema,
+            "model.json": self.model_meta(self.state.epoch, val_loss),
+        }
         if with_train_state:
             files.update(self._train_files())
         write_checkpoint(self.out / name, files)
@@ -231,7 +250,9 @@ class Trainer:
         if not (folder / "train.json").exists():
             return False
         info = read_json(folder / "train.json")
-        tensors = read_tensors(folder / "train.safetensors", info.get("files_sha256", {}).get("train.safetensors"))
+        tensors = read_tensors(
+            folder / "train.safetensors", info.get("files_sha256", {}).get("train.safetensors")
+        )
         self.model.denoiser.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
         self.ema = {k[4:]: v.clone() for k, v in tensors.items() if k.startswith("ema.")}
         state: dict[int, dict[str, Tensor]] = {}
@@ -245,13 +266,19 @@ class Trainer:
         return True
 
     # -- the run -----------------------------------------------------------------------
-    def fit(self, on_batch: Callable[[float], None] | None = None,
-            on_epoch: Callable[[dict[str, float]], None] | None = None) -> TrainState:
+    def fit(
+        self,
+        on_batch: Callable[[float], None] | None = None,
+        on_epoch: Callable[[dict[str, float]], None] | None = None,
+    ) -> TrainState:
         while self.state.epoch < self.config.epochs:
             epoch, start = self.state.epoch, time.perf_counter()
             train_loss = self.train_epoch(epoch, on_batch)
-            record: dict[str, float] = {"epoch": epoch + 1, "train_loss": train_loss,
-                                        "lr": lr_at(self.config, (epoch + 1) / self.config.epochs)}
+            record: dict[str, float] = {
+                "epoch": epoch + 1,
+                "train_loss": train_loss,
+                "lr": lr_at(self.config, (epoch + 1) / self.config.epochs),
+            }
             self.state.epoch = epoch + 1
             last = self.state.epoch == self.config.epochs
             if self.rank == 0 and (self.state.epoch % self.config.val_every == 0 or last):

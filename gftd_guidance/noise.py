@@ -15,7 +15,10 @@ by β_t/√α_t (``likelihood = True``): σ alone sets the guidance strength.
 With ``noise_std`` unset, σ is estimated per window from the observed
 history itself (:func:`estimate_noise_std`): the residual of a quadratic
 fit through each agent's observed frames, pooled over agents with enough
-frames, with the degrees of freedom of the fit taken out.
+frames, with the degrees of freedom of the fit taken out. Walking is not
+exactly quadratic over 8 frames: on clean ETH/UCY histories the raw estimate
+is about 0.02 m (:data:`MOTION_STD`), which is removed in quadrature
+(``benchmarks/sigma_estimate.py`` measures both).
 """
 
 from __future__ import annotations
@@ -38,30 +41,41 @@ class GaussianNoise:
     """-log N(r; 0, diag(variance)) summed over the observed entries of a row (constants dropped)."""
 
     def nll(self, residual: Tensor, mask: Tensor, variance: Tensor) -> Tensor:
-        """``residual`` ``(B, N, H, 2)``, ``mask`` ``(B, N, H)``, ``variance`` broadcastable to ``(B, N, H)``."""
+        """``residual`` ``(B, N, H, 2)``; ``mask`` and ``variance`` broadcastable to ``(B, N, H)``."""
         sq = (residual**2).sum(-1) * mask.to(residual.dtype)
         return (sq / (2 * variance)).sum((1, 2))
 
 
-def estimate_noise_std(history: Tensor, mask: Tensor, floor: float = 0.01) -> Tensor:
+MOTION_STD = 0.02
+"""Metres the raw estimate reports on noise-free ETH/UCY histories (median over the five
+train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walking."""
+
+
+def estimate_noise_std(
+    history: Tensor, mask: Tensor, floor: float = 0.01, motion_std: float = MOTION_STD
+) -> Tensor:
     """Per-window σ̂ ``(W,)`` from the residual of per-agent quadratic fits to the history.
 
-    σ̂² = Σ_i RSS_i / Σ_i 2 (n_i - 3) over agents with n_i ≥ 4 observed frames
-    (3 coefficients per coordinate); windows with no such agent get ``floor``.
+    σ̂² = Σ_i RSS_i / Σ_i 2 (n_i - 3) - motion_std² over agents with n_i ≥ 4
+    observed frames (3 coefficients per coordinate), then ``max(σ̂, floor)``;
+    windows with no such agent get ``floor``. Values at unobserved frames are
+    never read (they may be NaN). ``motion_std=0`` gives the raw estimate.
     """
     h = history.shape[-2]
     s = torch.linspace(-1, 1, h, dtype=torch.float64)
     basis = torch.stack([torch.ones_like(s), s, s * s], -1)  # (H, 3)
+    mask = mask.bool()
+    x = torch.where(mask.unsqueeze(-1), history, torch.zeros_like(history)).to(torch.float64)
     m = mask.to(torch.float64)
     weighted = basis * m.unsqueeze(-1)  # (W, N, H, 3)
     gram = weighted.transpose(-1, -2) @ basis + 1e-9 * torch.eye(3, dtype=torch.float64)
-    coef = torch.linalg.solve(gram, weighted.transpose(-1, -2) @ history.to(torch.float64))
-    rss = (((basis @ coef) - history) ** 2).sum(-1).mul(m).sum(-1)  # (W, N)
+    coef = torch.linalg.solve(gram, weighted.transpose(-1, -2) @ x)
+    rss = (((basis @ coef) - x) ** 2).sum(-1).mul(m).sum(-1)  # (W, N)
     count = m.sum(-1)
     usable = count >= 4
     dof = (2 * (count - 3)).clamp_min(0) * usable
-    var = (rss * usable).sum(-1) / dof.sum(-1).clamp_min(1)
-    sigma = var.sqrt().clamp_min(floor)
+    var = (rss * usable).sum(-1) / dof.sum(-1).clamp_min(1) - motion_std**2
+    sigma = var.clamp_min(0).sqrt().clamp_min(floor)
     return torch.where(dof.sum(-1) > 0, sigma, torch.full_like(sigma, floor)).to(history.dtype)
 
 
@@ -69,7 +83,10 @@ class GaussParams(TermParams):
     """Parameters of ``gauss``."""
 
     noise_std: float | None = Field(
-        None, gt=0, allow_inf_nan=False, description="sensor noise σ in metres; unset: estimate from the history"
+        None,
+        gt=0,
+        allow_inf_nan=False,
+        description="sensor noise σ in metres; unset: estimate from the history",
     )
     floor: float = Field(0.02, gt=0, description="smallest σ used, metres (model and PCA error)")
 

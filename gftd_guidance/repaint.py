@@ -55,7 +55,7 @@ class Repaint:
         rows = (prob.history_mask & prob.agent_mask.unsqueeze(-1)).repeat_interleave(2, dim=-1)  # (B, N, 2H)
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2H, k)
         local = to_local(prob.history, prob.extras["origin"], prob.extras["angle"]).flatten(-2)
-        target = (local - offset) * rows.to(op.dtype)
+        target = torch.where(rows, local - offset, torch.zeros_like(local))  # NaN-safe where missing
         self._cache = (id(prob), masked, torch.linalg.pinv(masked), target)
         return masked, self._cache[2], target
 

@@ -28,8 +28,8 @@ def history_residual(ctx: StepContext) -> Tensor:
     if prob.history is None or prob.history_mask is None:
         raise ParameterError("rec/gauss guidance needs an observed history")
     pred = ctx.world[:, :, : prob.history_steps]
-    mask = (prob.history_mask & prob.agent_mask.unsqueeze(-1)).unsqueeze(-1).to(pred.dtype)
-    return (prob.history - pred) * mask
+    mask = (prob.history_mask & prob.agent_mask.unsqueeze(-1)).unsqueeze(-1)
+    return torch.where(mask, prob.history - pred, torch.zeros_like(pred))  # NaN-safe where missing
 
 
 class RecParams(TermParams):
@@ -72,7 +72,9 @@ class Goal(Term):
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob = ctx.problem
         if prob.goals is None or prob.goal_mask is None:
-            raise ParameterError("goal guidance needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
+            raise ParameterError(
+                "goal guidance needs goals: give --goal AGENT:X,Y or goals in the scene JSON"
+            )
         future = ctx.world[:, :, prob.history_steps :]
         dist = safe_norm(future[:, :, self.step] - prob.goals, (-1,))
         return (dist * (prob.goal_mask & prob.agent_mask).to(dist.dtype)).sum(-1)

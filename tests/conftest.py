@@ -21,7 +21,9 @@ def install_fake_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Call
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.delenv("GFTD_BLOCK_PLUGINS", raising=False)
 
-    def install(ep_name: str, module: str, source: str, dist: str = "fake-plugin", version: str = "0.3") -> Path:
+    def install(
+        ep_name: str, module: str, source: str, dist: str = "fake-plugin", version: str = "0.3"
+    ) -> Path:
         (site / f"{module}.py").write_text(textwrap.dedent(source))
         info = site / f"{dist.replace('-', '_')}-{version}.dist-info"
         info.mkdir(exist_ok=True)

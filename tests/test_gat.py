@@ -8,8 +8,9 @@ import torch.nn.functional as F
 from pydantic import ValidationError
 from torch import Tensor
 
+from gftd_core import gat
 from gftd_core.denoiser import SceneContext
-from gftd_core.gat import GATDenoiser, GATParams, sinusoidal_embedding
+from gftd_core.gat import GATDenoiser, GATParams, Mish, sinusoidal_embedding
 
 D, F_EDGE = 3, 6
 
@@ -22,8 +23,10 @@ def tiny(heads: int = 1, seed: int = 0) -> GATDenoiser:
 
 def scene(windows: int, n: int, seed: int = 1) -> SceneContext:
     g = torch.Generator().manual_seed(seed)
-    return SceneContext(torch.randn(windows, n, n, F_EDGE, generator=g, dtype=torch.float64),
-                        torch.ones(windows, n, dtype=torch.bool))
+    return SceneContext(
+        torch.randn(windows, n, n, F_EDGE, generator=g, dtype=torch.float64),
+        torch.ones(windows, n, dtype=torch.bool),
+    )
 
 
 def inputs(rows: int, n: int, seed: int = 2) -> tuple[Tensor, Tensor]:
@@ -59,17 +62,55 @@ def test_default_config_builds_from_params_and_keeps_shape() -> None:
     assert out.shape == z.shape and out.dtype == z.dtype and torch.isfinite(out).all()
 
 
-@pytest.mark.parametrize("heads", [1, 2])
-def test_folded_edges_match_dense_reference_on_real_agents(heads: int) -> None:
+BLOCKS = [(1, gat.EDGE_BLOCK), (2, gat.EDGE_BLOCK), (1, 1), (2, 800), (1, 2800)]
+
+
+@pytest.mark.parametrize(("heads", "block"), BLOCKS)
+def test_matches_dense_reference_values_and_gradients(
+    heads: int, block: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Folds and slope-based backward are exact: outputs, ∇z and every parameter gradient.
+
+    Blocks of the edge hidden layer (N·N·H = 400 elements a row here): 1 and 800 split the
+    samples of a window (3), 2800 takes two windows at a time.
+    """
+    monkeypatch.setattr(gat, "EDGE_BLOCK", block)
     model = tiny(heads)
-    ctx = scene(1, 5)
+    samples = 3
+    ctx, (z, t) = scene(2, 5), inputs(2 * samples, 5)
     ctx.mask[0, [1, 3]] = False
-    z, t = inputs(2, 5)
-    out = model(z, t, model.prepare(ctx, samples=2))
-    keep = ctx.mask[0]
-    for b in range(2):
-        ref = dense_reference(model, z[b, keep], t[b], ctx.edges[0][keep][:, keep])
-        torch.testing.assert_close(out[b, keep], ref, rtol=0, atol=1e-10)
+    weight = torch.randn(2 * samples, 5, D, generator=torch.Generator().manual_seed(5), dtype=torch.float64)
+    params = list(model.parameters())
+
+    def reference(zg: Tensor, b: int) -> Tensor:
+        keep = ctx.mask[b // samples]
+        return dense_reference(model, zg[b, keep], t[b], ctx.edges[b // samples][keep][:, keep])
+
+    def grads(loss: Tensor, zg: Tensor) -> tuple[Tensor, list[Tensor]]:
+        g_z, *g_params = torch.autograd.grad(loss, [zg, *params])
+        return g_z, g_params
+
+    z_fast, z_ref = z.clone().requires_grad_(True), z.clone().requires_grad_(True)
+    out = model(z_fast, t, model.prepare(ctx, samples))
+    real = ctx.mask.repeat_interleave(samples, dim=0)
+    refs = [reference(z_ref, b) for b in range(2 * samples)]
+    for b, ref in enumerate(refs):
+        torch.testing.assert_close(out[b, real[b]], ref, rtol=0, atol=1e-10)
+    fast_z, fast_p = grads((out * weight)[real].sum(), z_fast)
+    ref_z, ref_p = grads(sum((ref * weight[b, real[b]]).sum() for b, ref in enumerate(refs)), z_ref)
+    torch.testing.assert_close(fast_z, ref_z, rtol=0, atol=1e-10)
+    for fast_g, ref_g in zip(fast_p, ref_p, strict=True):
+        torch.testing.assert_close(fast_g, ref_g, rtol=1e-8, atol=1e-10)
+
+
+def test_mish_matches_aten() -> None:
+    x = torch.cat([30 * torch.randn(4000), torch.linspace(-100, 100, 2001)]).requires_grad_(True)
+    ours, ref = Mish()(x), F.mish(x)
+    torch.testing.assert_close(ours, ref, rtol=1e-6, atol=1e-6)
+    weight = torch.randn_like(x)
+    (g_ours,), (g_ref,) = torch.autograd.grad(ours, x, weight), torch.autograd.grad(ref, x, weight)
+    torch.testing.assert_close(g_ours, g_ref, rtol=1e-5, atol=1e-5)
+    assert torch.autograd.gradcheck(Mish(), (torch.randn(40, dtype=torch.float64, requires_grad=True),))
 
 
 @pytest.mark.parametrize("heads", [1, 2])

@@ -59,7 +59,10 @@ def test_a_plugin_that_fails_to_import_is_named(install_fake_plugin):
 
 
 def test_a_plugin_raising_in_its_hook_is_named(install_fake_plugin):
-    src = "from gftd_core.hookspecs import hookimpl\n@hookimpl\ndef register_guidance(register):\n    raise KeyError('x')\n"
+    src = (
+        "from gftd_core.hookspecs import hookimpl\n"
+        "@hookimpl\ndef register_guidance(register):\n    raise KeyError('x')\n"
+    )
     install_fake_plugin("raiser", "raiser_mod", src)
     with pytest.raises(PluginError, match="plugin 'raiser' raised in register_guidance"):
         load_registries()
@@ -73,7 +76,9 @@ def test_misspelt_hooks_are_caught(install_fake_plugin):
 
 
 def test_a_clash_with_a_builtin_names_both(install_fake_plugin):
-    src = GOOD.replace('register("fast"', 'register("noise"').replace("register_guidance", "register_corruptions")
+    src = GOOD.replace('register("fast"', 'register("noise"').replace(
+        "register_guidance", "register_corruptions"
+    )
     install_fake_plugin("clash", "clash_mod", src, dist="gftd-clash")
     with pytest.raises(DuplicateComponentError, match="gftd-clash.*|.*gftd-clash"):
         load_registries()

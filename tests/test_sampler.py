@@ -98,6 +98,7 @@ def test_a_term_returning_the_wrong_shape_is_named():
 
 def test_guidance_of_a_row_does_not_depend_on_batch_size():
     """Field notes §3: residuals per row, so batch size never changes strength."""
+
     def pull_first(ctx):
         return (ctx.x0 - 3.0).flatten(1).norm(dim=1)
 
@@ -108,7 +109,10 @@ def test_guidance_of_a_row_does_not_depend_on_batch_size():
 def test_respaced_constant_step_keeps_total_push():
     schedule, denoiser, context, problem = _setup(200)
     term = Pull(3.0, weight=0.05)
-    full = GuidedSampler(denoiser, schedule, term).sample(context, problem, 50, torch.Generator().manual_seed(0))
+    full = GuidedSampler(denoiser, schedule, term).sample(
+        context, problem, 50, torch.Generator().manual_seed(0)
+    )
     fast = GuidedSampler(denoiser, schedule.respaced(20), term, trained_steps=200).sample(
-        context, problem, 50, torch.Generator().manual_seed(0))
+        context, problem, 50, torch.Generator().manual_seed(0)
+    )
     assert fast.z0.mean().item() == pytest.approx(full.z0.mean().item(), rel=0.3)

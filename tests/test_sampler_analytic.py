@@ -65,7 +65,10 @@ def _exact_likelihood(denoiser: GaussianDenoiser, noise_std: float):
     """-log p(c | z_t), exact for a Gaussian prior: N(c; A x̂0, σ²I + A Σ_{0|t} Aᵀ)."""
 
     def nll(ctx: StepContext) -> torch.Tensor:
-        s = noise_std**2 * torch.eye(1, dtype=torch.float64) + A.double() @ denoiser.x0_covariance(ctx.t) @ A.T.double()
+        s = (
+            noise_std**2 * torch.eye(1, dtype=torch.float64)
+            + A.double() @ denoiser.x0_covariance(ctx.t) @ A.T.double()
+        )
         r = OBS - ctx.x0[:, 0, :] @ A.T
         return 0.5 * (r.double() @ torch.linalg.inv(s) * r.double()).sum(-1).float()
 
@@ -76,7 +79,10 @@ def test_exact_likelihood_guidance_reproduces_the_posterior():
     schedule, denoiser, context, problem = _setup()
     noise_std = 0.5
     sampler = GuidedSampler(
-        denoiser, schedule, _exact_likelihood(denoiser, noise_std), options=SamplerOptions(step_size="posterior")
+        denoiser,
+        schedule,
+        _exact_likelihood(denoiser, noise_std),
+        options=SamplerOptions(step_size="posterior"),
     )
     mean, cov = _run(sampler, context, problem)
     post_mean, post_cov = gaussian_posterior(MEAN, COV, A, OBS, noise_std)

@@ -37,7 +37,12 @@ def test_config_from_toml_yaml_and_overrides(tmp_path, tiny_config):
 
 @pytest.mark.parametrize(
     "text,match",
-    [("epochz = 3\n", "epochz"), ("epochs = -1\n", "epochs"), ("split = 'mars'\n", "split"), ("[[x\n", "not valid")],
+    [
+        ("epochz = 3\n", "epochz"),
+        ("epochs = -1\n", "epochs"),
+        ("split = 'mars'\n", "split"),
+        ("[[x\n", "not valid"),
+    ],
 )
 def test_bad_configs_are_one_line_errors(tmp_path, text, match):
     path = tmp_path / "bad.toml"
@@ -133,8 +138,23 @@ def test_torchrun_two_cpu_processes(tiny_config, synthetic_root, tmp_path):
         pytest.skip("torchrun is not on PATH")
     out = tmp_path / "ddp"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [torchrun, "--nproc-per-node", "2", "--master-port", "29517", "-m", "gftd_core.cli", "train",
-           "--config", str(tiny_config), "--data-root", str(synthetic_root), "--out", str(out), "--no-progress"]
+    cmd = [
+        torchrun,
+        "--nproc-per-node",
+        "2",
+        "--master-port",
+        "29517",
+        "-m",
+        "gftd_core.cli",
+        "train",
+        "--config",
+        str(tiny_config),
+        "--data-root",
+        str(synthetic_root),
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-2000:]
     model, meta = load_model(out / "last", load_registries())

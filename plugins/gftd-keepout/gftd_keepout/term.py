@@ -1,0 +1,166 @@
+"""``keepout``: keep generated futures out of static obstacles (circles and polygons).
+
+    L_keepout = (1/N_a) Σ_i Σ_{k ≥ H} Σ_o relu(m - d_o(p_k^i))²
+
+over the real agents i of a row (N_a of them), the generated future frames
+k ≥ H and the obstacles o, with d_o the signed distance to obstacle o in
+metres (negative inside, see :mod:`gftd_keepout.geometry`) and m the margin.
+The squared hinge is zero beyond the margin and has a continuous gradient
+that points out of the nearest obstacle boundary.
+
+Obstacles are world metres, ``{"center": [x, y], "radius": r}`` or
+``{"points": [[x, y], ...]}``, given inline (Python API) or in a JSON/YAML
+file ``{"obstacles": [...]}`` (``file``, the form the CLI needs:
+``--guidance rec,keepout:file=obstacles.json``), read when the term is built.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Annotated, Any
+
+import torch
+import yaml
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    FiniteFloat,
+    Tag,
+    TypeAdapter,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+from torch import Tensor
+
+from gftd_core.errors import ParameterError
+from gftd_core.guidance import StepContext, Term, TermParams
+from gftd_core.registry import format_validation_error
+from gftd_keepout.geometry import circle_distance, polygon_distance
+
+Point = tuple[FiniteFloat, FiniteFloat]
+
+
+class Circle(BaseModel):
+    """A disc ``{"center": [x, y], "radius": r}`` in world metres."""
+
+    model_config = ConfigDict(extra="forbid")
+    center: Point
+    radius: FiniteFloat = Field(gt=0)
+
+    def signed_distance(self, points: Tensor) -> Tensor:
+        center = torch.tensor(self.center, dtype=points.dtype, device=points.device)
+        return circle_distance(points, center, self.radius)
+
+
+class Polygon(BaseModel):
+    """A polygon ``{"points": [[x, y], ...]}`` in world metres: 3 or more vertices, either orientation."""
+
+    model_config = ConfigDict(extra="forbid")
+    points: list[Point] = Field(min_length=3)
+
+    @field_validator("points")
+    @classmethod
+    def _has_area(cls, points: list[Point]) -> list[Point]:
+        """Shoelace area ½ |Σ x_j y_{j+1} - x_{j+1} y_j| must be positive."""
+        pairs = zip(points, points[1:] + points[:1], strict=True)
+        twice_area = sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in pairs)
+        if abs(twice_area) < 1e-9:
+            raise ValueError("polygon has zero area (collinear or repeated points)")
+        return points
+
+    def signed_distance(self, points: Tensor) -> Tensor:
+        vertices = torch.tensor(self.points, dtype=points.dtype, device=points.device)
+        return polygon_distance(points, vertices)
+
+
+def _shape_tag(value: Any) -> str:
+    """``circle`` for a value with a center or radius, else ``polygon`` (picks the error to report)."""
+    keys = value if isinstance(value, dict) else getattr(value, "__dict__", {})
+    return "circle" if "center" in keys or "radius" in keys else "polygon"
+
+
+Obstacle = Annotated[
+    Annotated[Circle, Tag("circle")] | Annotated[Polygon, Tag("polygon")], Discriminator(_shape_tag)
+]
+
+
+class ObstacleFile(BaseModel):
+    """Contents of an obstacle file: ``{"obstacles": [...]}``, JSON or YAML."""
+
+    model_config = ConfigDict(extra="forbid")
+    obstacles: list[Obstacle] = Field(min_length=1)
+
+
+EXAMPLE = {"obstacles": [{"center": [0.0, 0.0], "radius": 1.0}]}
+
+
+class KeepoutParams(TermParams):
+    """Parameters of ``keepout``: obstacles inline or from a file, and the margin."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [EXAMPLE]})
+    obstacles: list[Obstacle] = Field(default_factory=list, description="circles and polygons, world metres")
+    file: Path | None = Field(None, description="JSON/YAML file {obstacles: [...]} (relative to the cwd)")
+    margin: FiniteFloat = Field(0.2, ge=0, description="clearance kept outside every obstacle, metres")
+
+    @model_validator(mode="after")
+    def _has_obstacles(self) -> KeepoutParams:
+        if not self.obstacles and self.file is None:
+            raise ValueError("give obstacles (Python) or file=PATH (CLI: keepout:file=obstacles.json)")
+        return self
+
+
+_OBSTACLES = TypeAdapter(list[Obstacle])
+
+
+def parse_obstacles(values: list[Any]) -> list[Circle | Polygon]:
+    """Validate inline obstacles (dicts or models); errors are one-line :class:`ParameterError`."""
+    try:
+        return _OBSTACLES.validate_python(values)
+    except ValidationError as exc:
+        raise ParameterError(f"keepout obstacles: {format_validation_error(exc)}") from None
+
+
+def load_obstacles(path: Path) -> list[Circle | Polygon]:
+    """Read and validate an obstacle file ``{"obstacles": [...]}`` (JSON is valid YAML)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+        return ObstacleFile.model_validate(data).obstacles
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterError(f"keepout file {path}: {exc}") from None
+    except ValidationError as exc:
+        raise ParameterError(f"keepout file {path}: {format_validation_error(exc)}") from None
+
+
+class Keepout(Term):
+    """Keep generated futures out of static circles and polygons (squared hinge on signed distance).
+
+    L_keepout = (1/N_a) Σ_i Σ_{k≥H} Σ_o relu(m - d_o(p_k^i))², d_o the signed distance to obstacle o.
+    """
+
+    name = "keepout"
+
+    def __init__(
+        self,
+        obstacles: Sequence[Any] = (),
+        file: Path | None = None,
+        margin: float = 0.2,
+        **window: float,
+    ) -> None:
+        super().__init__(**window)
+        self.obstacles = parse_obstacles(list(obstacles)) + (load_obstacles(file) if file else [])
+        self.margin = margin
+
+    def signed_distances(self, points: Tensor) -> Tensor:
+        """``(..., 2)`` -> ``(..., O)``: the signed distance to every obstacle."""
+        return torch.stack([o.signed_distance(points) for o in self.obstacles], -1)
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        prob = ctx.problem
+        future = ctx.world[:, :, prob.history_steps :]
+        intrusion = torch.relu(self.margin - self.signed_distances(future)).pow(2).sum((-2, -1))
+        mask = prob.agent_mask.to(future.dtype)
+        return (intrusion * mask).sum(-1) / mask.sum(-1).clamp_min(1)
