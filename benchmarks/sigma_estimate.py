@@ -81,7 +81,7 @@ def markdown(record: dict) -> str:
         "",
         f"Command: `{record['command']}`  ",
         f"Machine: {record['machine']['platform']}, {record['machine']['cpu_count']} CPUs  ",
-        f"Date: {record['date']} ({record['seconds']:.1f} s)",
+        f"Date: {record['date']} ({record['seconds']:.1f} s); data root: {record['data_root']}",
         "",
         f"Val windows of all five splits corrupted by `noise` at each true σ; one σ̂ per window, no floor. "
         f"Raw: quadratic-fit residual only; corrected: minus MOTION_STD = {MOTION_STD} m in quadrature "
@@ -127,6 +127,7 @@ def main() -> None:
         "machine": {"platform": platform.platform(), "cpu_count": os.cpu_count(), "torch": torch.__version__},
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "seconds": time.perf_counter() - start,
+        "data_root": str(root),
         "part": args.part,
         "motion_std": MOTION_STD,
         "metrics": "results[variant][true sigma][split or pooled]: mean, median, count of window sigma-hats",

@@ -86,7 +86,8 @@ def plugins_command(
 
 
 def _mount_subcommands() -> None:
-    from gftd_core.cli_data import data_app, eval_command
+    from gftd_core.cli_data import data_app
+    from gftd_core.cli_eval import eval_command
     from gftd_core.cli_sample import sample_command
     from gftd_core.cli_train import train_command
 

@@ -9,27 +9,22 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 import typer
 
-from gftd_core.baselines import ConstantVelocity
-from gftd_core.data.ethucy import EthUcyDataset
 from gftd_core.data.fetch import fetch, verify
 from gftd_core.data.root import ENV_VAR, PARTS, SPLITS, default_data_root, resolve_data_root
 from gftd_core.data.windows import load_part
-from gftd_core.errors import ParameterError, UnknownComponentError
-from gftd_core.evaluation import Predictor, evaluate, export_harness, save_predictions
+from gftd_core.errors import ParameterError
 
 data_app = typer.Typer(
     help="Inspect, verify and fetch the ETH/UCY data (Social-GAN leave-one-out split).",
     no_args_is_help=True,
 )
 
-METHODS: dict[str, Callable[[], Predictor]] = {"cv": ConstantVelocity}
 """Predictors ``gftd eval --method`` knows; the core adds its diffusion methods here."""
 
 DataRootOption = Annotated[
@@ -99,54 +94,6 @@ def parse_corruption(spec: str, registries: Any | None = None) -> Any:
 
         registries = load_registries()
     return registries.corruption.create(name.strip(), **values)
-
-
-def make_predictor(method: str) -> Predictor:
-    """The predictor called ``method`` (see :data:`METHODS`)."""
-    if method not in METHODS:
-        raise UnknownComponentError(f"unknown method '{method}'; available: {', '.join(sorted(METHODS))}")
-    return METHODS[method]()
-
-
-def eval_command(
-    split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)}")] = "eth",
-    method: Annotated[str, typer.Option("--method", help="predictor to evaluate")] = "cv",
-    part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
-    samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
-    seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
-    data_root: DataRootOption = None,
-    corrupt: Annotated[
-        list[str] | None, typer.Option("--corrupt", help="corruption, e.g. noise:sigma=0.15 (repeatable)")
-    ] = None,
-    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="windows per batch")] = 64,
-    save_npz: Annotated[Path | None, typer.Option("--save-npz", help="write predictions (.npz)")] = None,
-    harness_dir: Annotated[
-        Path | None, typer.Option("--export-harness", help="write the joint-metrics harness layout here")
-    ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="print the metrics as JSON")] = False,
-) -> None:
-    """Evaluate a predictor with minJADE/minJFDE (K samples), minADE/minFDE and collision rate."""
-    if split not in SPLITS:
-        raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
-    predictor = make_predictor(method)
-    corruption = [parse_corruption(spec) for spec in corrupt or []] or None
-    windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)
-    keep = save_npz is not None or harness_dir is not None
-    result = evaluate(
-        predictor,
-        windows,
-        samples=samples,
-        seed=seed,
-        batch_size=batch_size,
-        corruption=corruption,
-        keep_predictions=keep,
-    )
-    result.info.update(method=method, split=split, part=part, corruption=list(corrupt or []))
-    if save_npz is not None:
-        save_predictions(result, save_npz)
-    if harness_dir is not None:
-        export_harness(result, harness_dir, method)
-    _print_metrics(result.metrics, result.info, as_json)
 
 
 LABELS = {

@@ -10,7 +10,8 @@ of Weng et al., field notes §1).
 Determinism: a corruption is applied to each window with its own generator
 seeded from ``(seed, window index)``, so the corrupted observation does not
 depend on the batch size or on the method; the predictor gets one generator
-seeded with ``seed``, shared by the batches in their (deterministic) order.
+per batch, seeded from ``(seed, batch index)``, so sharding batches across
+processes gives the same samples as one process.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from torch import Tensor
 from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
 from gftd_core.errors import DataError, SamplingError
-from gftd_core.metrics import COLLISION_RADIUS, MetricAccumulator
+from gftd_core.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_errors
 
 
 class Predictor(Protocol):
@@ -76,6 +77,40 @@ def _check_prediction(pred: Tensor, batch: Batch, samples: int) -> Tensor:
     return pred
 
 
+PER_WINDOW = ("min_jade", "min_jfde", "col_mean", "col_max", "ade_sum", "fde_sum", "agents")
+
+
+def _score(pred: Tensor, batch: Batch, radius: float) -> dict[str, Tensor]:
+    """Per-window values of one batch: joint metrics, collisions, marginal sums, agent count."""
+    values = MetricAccumulator(radius=radius).update(pred, batch.future, batch.agent_mask)
+    ade, fde = marginal_errors(pred.double(), batch.future.double(), batch.agent_mask)
+    values.update(ade_sum=ade.sum(-1), fde_sum=fde.sum(-1), agents=batch.agent_mask.sum(-1).double())
+    return values
+
+
+def _metrics(per_window: dict[str, np.ndarray]) -> dict[str, float]:
+    """Unweighted means over windows (joint), agent-weighted means (marginal); field notes §1."""
+    agents = float(per_window["agents"].sum())
+    out = {k: float(per_window[k].mean()) for k in ("min_jade", "min_jfde", "col_mean", "col_max")}
+    out.update(
+        min_ade=float(per_window["ade_sum"].sum()) / agents,
+        min_fde=float(per_window["fde_sum"].sum()) / agents,
+    )
+    out.update(windows=float(len(per_window["agents"])), agents=agents)
+    return out
+
+
+def _gather(per_window: dict[str, np.ndarray]) -> None:
+    """Sum the per-window arrays of all ranks in place (each rank filled its own windows)."""
+    import torch.distributed as dist
+
+    if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
+        for key, value in per_window.items():
+            tensor = torch.from_numpy(value)
+            dist.all_reduce(tensor)
+            per_window[key] = tensor.numpy()
+
+
 def evaluate(
     predictor: Predictor,
     windows: Sequence[Window],
@@ -86,31 +121,43 @@ def evaluate(
     max_agents: int | None = 2048,
     keep_predictions: bool = False,
     radius: float = COLLISION_RADIUS,
+    shard: tuple[int, int] = (0, 1),
 ) -> EvalResult:
-    """Score ``predictor`` on ``windows`` with best-of-``samples`` metrics (see module doc)."""
+    """Score ``predictor`` on ``windows`` with best-of-``samples`` metrics (see module doc).
+
+    ``shard = (rank, world)`` evaluates every ``world``-th batch; under
+    ``torch.distributed`` the per-window values are then summed across ranks,
+    so every rank returns the metrics of the whole set, identical to one
+    process (each batch has its own generator, seeded from ``(seed, batch)``).
+    """
     windows = list(windows)
     if not windows:
         raise DataError("evaluate: no windows to evaluate")
     if any(w.n_agents == 0 for w in windows):
         raise DataError("evaluate: a window has no agents")
+    rank, world = shard
+    if keep_predictions and world > 1:
+        raise DataError("evaluate: keeping predictions is not supported with sharding")
     seeds = corruption_seeds(seed, len(windows)) if corruption is not None else None
-    generator = torch.Generator().manual_seed(int(seed))
-    acc = MetricAccumulator(radius=radius)
-    per_window = {k: np.zeros(len(windows)) for k in ("min_jade", "min_jfde", "col_mean", "col_max")}
+    per_window = {k: np.zeros(len(windows)) for k in PER_WINDOW}
     kept: dict[str, list[Any]] = {
         "pred": [None] * len(windows),
         "hist": [None] * len(windows),
         "mask": [None] * len(windows),
     }
-    for chunk in bucket_batches(windows, batch_size, max_agents=max_agents):
+    chunks = bucket_batches(windows, batch_size, max_agents=max_agents)
+    batch_seeds = corruption_seeds(seed + 1, len(chunks))
+    for b, chunk in enumerate(chunks):
+        if b % world != rank:
+            continue
         batch = collate(
             [windows[i] for i in chunk],
             corruption,
             seeds=None if seeds is None else [seeds[i] for i in chunk],
         )
+        generator = torch.Generator().manual_seed(batch_seeds[b] % 2**63)
         pred = _check_prediction(predictor.predict(batch, samples, generator), batch, samples)
-        values = acc.update(pred, batch.future, batch.agent_mask)
-        for key, value in values.items():
+        for key, value in _score(pred, batch, radius).items():
             per_window[key][chunk] = value.numpy()
         if keep_predictions:
             for row, index in enumerate(chunk):
@@ -118,7 +165,8 @@ def evaluate(
                 kept["pred"][index] = pred[row, :, :n].to(torch.float32).numpy()
                 kept["hist"][index] = batch.history[row, :n].double().numpy()
                 kept["mask"][index] = batch.history_mask[row, :n].numpy()
-    result = EvalResult(acc.result(), windows, samples, int(seed), per_window)
+    _gather(per_window)
+    result = EvalResult(_metrics(per_window), windows, samples, int(seed), per_window)
     if keep_predictions:
         result.predictions, result.histories, result.history_masks = kept["pred"], kept["hist"], kept["mask"]
     return result

@@ -43,11 +43,11 @@ class Repaint:
 
     def __init__(self, mix: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
         self.mix, self.start, self.stop = mix, start, stop
-        self._cache: tuple[int, Tensor, Tensor, Tensor] | None = None
+        self._cache: tuple[Problem, Tensor, Tensor, Tensor] | None = None
 
     def _setup(self, prob: Problem) -> tuple[Tensor, Tensor, Tensor]:
         """Per-agent masked operator, its pseudo-inverse and the clean local target (cached)."""
-        if self._cache is not None and self._cache[0] == id(prob):
+        if self._cache is not None and self._cache[0] is prob:  # holding prob: its id cannot be reused
             return self._cache[1:]
         if prob.history is None or prob.history_mask is None or "history_operator" not in prob.meta:
             raise ParameterError("repaint needs an observed history and a model with a PCA history operator")
@@ -56,7 +56,7 @@ class Repaint:
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2H, k)
         local = to_local(prob.history, prob.extras["origin"], prob.extras["angle"]).flatten(-2)
         target = torch.where(rows, local - offset, torch.zeros_like(local))  # NaN-safe where missing
-        self._cache = (id(prob), masked, torch.linalg.pinv(masked), target)
+        self._cache = (prob, masked, torch.linalg.pinv(masked), target)
         return masked, self._cache[2], target
 
     def apply(self, z_prev: Tensor, ctx: StepContext) -> Tensor:

@@ -152,9 +152,20 @@ def test_each_broken_term_fails_the_right_check(factory, params, check):
         check_guidance_term(_component(factory, params))
 
 
-def test_parameters_that_do_not_validate_are_reported():
-    with pytest.raises(AssertionError, match="cannot be built from parameters"):
+class NoWindowArguments(Spread):
+    """Forgets to accept weight, start and stop."""
+
+    def __init__(self) -> None:
+        super().__init__()
+
+
+def test_parameters_that_do_not_validate_or_build_are_reported():
+    with pytest.raises(AssertionError, match=r"\(strict_parameters\): cannot be built from parameters"):
         check_guidance_term(_component(Spread), {"weight": -1})
+    with pytest.raises(AssertionError, match="cannot be built .*unexpected keyword argument 'weight'"):
+        check_guidance_term(_component(NoWindowArguments))
+    with pytest.raises(TypeError, match="needs a registered component"):
+        check_guidance_term(Spread)
 
 
 def test_example_params_come_from_the_model_config():

@@ -12,7 +12,8 @@ import typer
 from typer.testing import CliRunner
 
 from gftd_core.baselines import ConstantVelocity, constant_velocity
-from gftd_core.cli_data import data_app, eval_command, parse_corruption
+from gftd_core.cli_data import data_app, parse_corruption
+from gftd_core.cli_eval import eval_command
 from gftd_core.data.batching import Batch, collate
 from gftd_core.data.windows import Window
 from gftd_core.errors import DataError, SamplingError, UnknownComponentError

@@ -72,7 +72,7 @@ def _history_error(result: SampleResult) -> float:
     [
         # constant λ (the default): measured 1.03 m -> 0.37 m (2.8x), history 0.08 m
         ({}, 0.3, 0.1, 2.0),
-        # λ = β_t/√α_t: measured 0.93 m -> 0.14 m (6.6x), history 0.06 m
+        # λ = β_t/√α_t: measured 1.04 m -> 0.19 m (5.4x), history 0.07 m
         ({"step_size": "posterior"}, 10.0, 10.0, 4.0),
     ],
 )
@@ -82,8 +82,8 @@ def test_goal_guidance_moves_final_positions_to_the_goals(
     """With rec + goal the final positions approach the goals by ``factor`` and the history still fits.
 
     The goals are the true endpoints of unseen walks (paper Table II); the
-    baseline is rec alone. The bound 0.15 m on the history error is twice
-    the measured 0.06-0.08 m; without rec it is metres.
+    baseline is rec alone. The bound 0.15 m on the history error is about
+    twice the measured 0.07-0.08 m; goal alone, without rec, gives 0.22 m.
     """
     walks = curved_walks(np.random.default_rng(1), 3)
     goals = {i + 1: (float(w[-1, 0]), float(w[-1, 1])) for i, w in enumerate(walks)}
@@ -249,7 +249,7 @@ def test_estimate_noise_std_tracks_the_true_sigma(sigma):
 
     Curved walks are nearly quadratic over 8 frames; the estimator removes
     0.02 m of natural motion in quadrature, so it reads slightly low here
-    (measured 0.047 for 0.05 and 0.149 for 0.15).
+    (measured 0.044 for 0.05 and 0.144 for 0.15; noise-free: the 0.01 floor).
     """
     walks = curved_walks(np.random.default_rng(2), 80, frames=8).reshape(20, 4, 8, 2)
     clean = torch.from_numpy(walks)

@@ -57,7 +57,7 @@ class Case:
         values = {**self.params, **override}
         try:
             return self.component.create(**values)
-        except GftdError as exc:
+        except (GftdError, TypeError) as exc:  # TypeError: a factory that does not take its parameters
             raise AssertionError(f"cannot be built from parameters {values}: {exc}") from None
 
     def context(self, step: int = DEFAULT_STEP) -> StepContext:
@@ -107,6 +107,7 @@ def _gap(a: Tensor, b: Tensor) -> float:
 
 def strict_parameters(case: Case) -> None:
     """The parameter model has the shared window fields and rejects unknown names."""
+    case.term()
     model = case.component.params
     missing = [name for name in WINDOW_FIELDS if name not in model.model_fields]
     _require(
@@ -236,10 +237,11 @@ def _with_garbage(ctx: StepContext, gen: torch.Generator) -> StepContext:
     def padded(x: Tensor) -> Tensor:
         return fill(x, pad) if x.shape[:2] == pad.shape else x
 
+    problem = _map_tensors(prob, padded)
     problem = replace(
-        _map_tensors(prob, padded),
-        history=fill(prob.history, ~prob.history_mask),
-        goals=fill(prob.goals, ~prob.goal_mask),
+        problem,
+        history=fill(problem.history, ~prob.history_mask),
+        goals=fill(problem.goals, ~prob.goal_mask),
     )
     z = fill(ctx.z_t.detach(), pad).requires_grad_(True)
     return context_at(problem, z, ctx.i, ctx.windows, ctx.samples)
@@ -291,6 +293,11 @@ def check_guidance_term(component: Component, params: Mapping[str, Any] | None =
     ``load_registries().guidance.get("speed")``; ``params`` default to
     :func:`example_params`; ``seed`` picks the synthetic scene.
     """
+    if not isinstance(component, Component):
+        raise TypeError(
+            f"check_guidance_term needs a registered component, e.g. load_registries().guidance.get(name); "
+            f"got {component!r}"
+        )
     case = Case(component, example_params(component) if params is None else dict(params), seed)
     for check in CHECKS:
         try:

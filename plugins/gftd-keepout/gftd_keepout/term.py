@@ -32,7 +32,6 @@ from pydantic import (
     TypeAdapter,
     ValidationError,
     field_validator,
-    model_validator,
 )
 from torch import Tensor
 
@@ -106,12 +105,6 @@ class KeepoutParams(TermParams):
     file: Path | None = Field(None, description="JSON/YAML file {obstacles: [...]} (relative to the cwd)")
     margin: FiniteFloat = Field(0.2, ge=0, description="clearance kept outside every obstacle, metres")
 
-    @model_validator(mode="after")
-    def _has_obstacles(self) -> KeepoutParams:
-        if not self.obstacles and self.file is None:
-            raise ValueError("give obstacles (Python) or file=PATH (CLI: keepout:file=obstacles.json)")
-        return self
-
 
 _OBSTACLES = TypeAdapter(list[Obstacle])
 
@@ -124,13 +117,23 @@ def parse_obstacles(values: list[Any]) -> list[Circle | Polygon]:
         raise ParameterError(f"keepout obstacles: {format_validation_error(exc)}") from None
 
 
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """``line L, column C: problem`` on one line (PyYAML's own message spans several)."""
+    mark, problem = getattr(exc, "problem_mark", None), getattr(exc, "problem", None)
+    if mark is None or problem is None:
+        return " ".join(str(exc).split())
+    return f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+
+
 def load_obstacles(path: Path) -> list[Circle | Polygon]:
     """Read and validate an obstacle file ``{"obstacles": [...]}`` (JSON is valid YAML)."""
     try:
         data = yaml.safe_load(Path(path).read_text())
         return ObstacleFile.model_validate(data).obstacles
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f"keepout file {path}: {exc}") from None
+    except OSError as exc:
+        raise ParameterError(f"keepout file {path}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"keepout file {path}: {_yaml_problem(exc)}") from None
     except ValidationError as exc:
         raise ParameterError(f"keepout file {path}: {format_validation_error(exc)}") from None
 
@@ -152,6 +155,8 @@ class Keepout(Term):
     ) -> None:
         super().__init__(**window)
         self.obstacles = parse_obstacles(list(obstacles)) + (load_obstacles(file) if file else [])
+        if not self.obstacles:
+            raise ParameterError("keepout: give obstacles, or file=PATH (CLI: keepout:file=obstacles.json)")
         self.margin = margin
 
     def signed_distances(self, points: Tensor) -> Tensor:

@@ -10,12 +10,13 @@ pytest.importorskip("gftd_speedlimit", reason="pip install -e plugins/gftd-speed
 from gftd_core.guidance import Problem, StepContext
 from gftd_core.plugins import load_registries
 from gftd_core.schedule import NoiseSchedule
+from gftd_core.testing import check_guidance_term
 
 
 def _ctx(world: torch.Tensor) -> StepContext:
     b, n = world.shape[:2]
     problem = Problem(agent_mask=torch.ones(b, n, dtype=torch.bool), decoder=lambda z, p: z)
-    sched = NoiseSchedule.named("linear", 10)
+    sched = NoiseSchedule.named("cosine", 10)
     return StepContext(0, 0, 0.0, sched, world, world, world, problem, b, 1)
 
 
@@ -34,3 +35,7 @@ def test_speed_term_is_registered_and_scores_rows_independently():
     assert world.grad[0].abs().max() == 0
     # the gradient slows the fast agent: it pulls the last position back
     assert world.grad[1, 0, -1, 0] > 0
+
+
+def test_speed_term_meets_the_guidance_contract():
+    check_guidance_term(load_registries().guidance.get("speed"))

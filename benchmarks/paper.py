@@ -1,0 +1,155 @@
+"""Reproduce the paper's tables (I–IV) and Fig. 4 from the bundled checkpoints.
+
+Each *condition* is a guidance string plus an optional corruption of the
+observed history; every row is scored with K=20 joint samples and printed
+beside the constant-velocity baseline under the same corruption. Results go
+to ``benchmarks/results/<name>.json`` (command, commit, machine, date, one
+record per condition and scene); ``benchmarks/report.py`` builds BENCHMARKS.md.
+
+    python benchmarks/paper.py --part test --name paper_test
+    python benchmarks/paper.py --part val --conditions pred --set pred=rec:weight=2 --limit 150 --name sweep
+
+Choices (guidance weights, steps) are made on ``val`` with this same script;
+``test`` only reports.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+
+import _record
+import numpy as np
+import torch
+
+from gftd_core.baselines import ConstantVelocity
+from gftd_core.checkpoint import load_model
+from gftd_core.data.batching import Batch
+from gftd_core.evaluation import evaluate
+from gftd_core.guidance_spec import build_guidance
+from gftd_core.plugins import load_registries
+from gftd_core.predictor import DiffusionPredictor
+
+SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One table row: guidance, corruption, and whether goals are the true endpoints."""
+
+    table: str
+    guidance: str
+    corruption: str | None = None
+    oracle_goals: bool = False
+
+
+CONDITIONS: dict[str, Condition] = {
+    "pred": Condition("I", "rec"),
+    "repaint": Condition("I", "rec,repaint"),
+    "goal": Condition("II", "rec,goal", oracle_goals=True),
+    "noise0.05": Condition("III", "gauss", "noise:sigma=0.05"),
+    "noise0.15": Condition("III", "gauss", "noise:sigma=0.15"),
+    "missing0.25": Condition("IV", "rec", "missing:ratio=0.25"),
+    "missing0.5": Condition("IV", "rec", "missing:ratio=0.5"),
+    "missing0.75": Condition("IV", "rec", "missing:ratio=0.75"),
+}
+for sigma in (0.05, 0.1, 0.15, 0.2):
+    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "gauss", f"noise:sigma={sigma}")
+    CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "gauss,repaint", f"noise:sigma={sigma}")
+
+
+class OracleGoals:
+    """Goal guidance towards each agent's true final position (paper Table II)."""
+
+    def __init__(self, predictor: DiffusionPredictor) -> None:
+        self.predictor = predictor
+
+    def predict(self, batch: Batch, samples: int, generator: torch.Generator) -> torch.Tensor:
+        world, _ = self.predictor.sample(batch, samples, generator, batch.world[:, :, -1], batch.agent_mask)
+        return world[:, :, :, 8:]
+
+
+def subset(windows: list, limit: int | None, seed: int = 0) -> list:
+    """A fixed random subset of ``limit`` windows (all when None), in the original order."""
+    if limit is None or limit >= len(windows):
+        return windows
+    keep = np.sort(np.random.default_rng(seed).choice(len(windows), limit, replace=False))
+    return [windows[i] for i in keep]
+
+
+def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
+    model, _ = load_model(args.checkpoint.format(split=split), regs)
+    terms, ops = build_guidance(cond.guidance, regs)
+    predictor = DiffusionPredictor(model, terms, ops, args.steps)
+    chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
+    corruption = [regs.corruption.create(*_corruption(cond.corruption, regs))] if cond.corruption else None
+    source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
+    windows = subset(source.windows(args.part), args.limit)
+    start = time.perf_counter()
+    ours = evaluate(chosen, windows, samples=args.samples, seed=args.seed, corruption=corruption).metrics
+    seconds = time.perf_counter() - start
+    cv = evaluate(ConstantVelocity(), windows, samples=1, seed=args.seed, corruption=corruption).metrics
+    return {
+        "condition": name,
+        "table": cond.table,
+        "split": split,
+        "guidance": cond.guidance,
+        "corruption": cond.corruption,
+        "seconds": seconds,
+        "metrics": ours,
+        "cv": cv,
+    }
+
+
+def _corruption(spec: str, regs) -> tuple[str, dict]:
+    from gftd_core.guidance_spec import parse_spec
+
+    [(name, params)] = parse_spec(spec)
+    return name, params
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", default="val", choices=["val", "test"])
+    parser.add_argument(
+        "--conditions", default="pred,repaint,goal,noise0.05,noise0.15,missing0.25,missing0.5,missing0.75"
+    )
+    parser.add_argument("--splits", default=",".join(SPLITS))
+    parser.add_argument("--set", action="append", default=[], help="override a guidance: CONDITION=GUIDANCE")
+    parser.add_argument("--checkpoint", default="{split}", help="checkpoint name/path pattern")
+    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--samples", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--limit", type=int, default=None, help="a fixed random subset of windows per split")
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--name", required=True)
+    args = parser.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    regs = load_registries()
+    overrides = dict(item.split("=", 1) for item in args.set)
+    path = _record.RESULTS / f"{args.name}.json"
+    record = json.loads(path.read_text()) if path.exists() else {"rows": []}
+    record.update(_record.header(), part=args.part, steps=args.steps, samples=args.samples, limit=args.limit)
+    for name in args.conditions.split(","):
+        base = CONDITIONS[name]
+        cond = Condition(base.table, overrides.get(name, base.guidance), base.corruption, base.oracle_goals)
+        for split in args.splits.split(","):
+            row = run_condition(name, cond, split, args, regs)
+            record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (name, split)] + [
+                row
+            ]
+            _record.write(args.name, record)
+            m, c = row["metrics"], row["cv"]
+            print(
+                f"{name:>14} {split:>6} {cond.guidance:<28} {m['min_jade']:.3f}/{m['min_jfde']:.3f} "
+                f"(cv {c['min_jade']:.3f}/{c['min_jfde']:.3f}) {row['seconds']:.0f}s",
+                flush=True,
+            )
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

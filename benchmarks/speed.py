@@ -1,0 +1,194 @@
+"""Sampling speed of guided prediction (issue 6), written to benchmarks/results/speed.{json,md}.
+
+Measures, in one run on this machine: time per window for K=20 with ``rec``
+guidance at N = 1, 6, 26, 60 agents; guided and unguided cost per step; the
+denoiser's achieved FLOP/s (counted by torch's FlopCounterMode on one guided
+step) against the fp32 matrix-multiply rate measured here; scaling in K and
+N; the plain dense per-edge denoiser ("before") at the same sizes; and, with
+``--full``, wall time and peak memory of a five-scene K=20 test evaluation.
+
+    python benchmarks/speed.py [--checkpoint eth] [--steps 100] [--full] [--threads 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+import _record  # noqa: E402
+
+from gftd_core.checkpoint import load_model  # noqa: E402
+from gftd_core.data.batching import collate  # noqa: E402
+from gftd_core.data.windows import Window  # noqa: E402
+from gftd_core.evaluation import evaluate  # noqa: E402
+from gftd_core.plugins import load_registries  # noqa: E402
+from gftd_core.predictor import DiffusionPredictor  # noqa: E402
+
+
+def synthetic_window(n: int, seed: int = 0) -> Window:
+    """``n`` walkers on random straight lines at ~1.2 m/s (timing does not depend on values)."""
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-8, 8, (n, 1, 2))
+    heading = rng.uniform(0, 2 * np.pi, (n, 1))
+    vel = 1.2 * np.stack([np.cos(heading), np.sin(heading)], -1) * 0.4
+    traj = start + vel * np.arange(20)[None, :, None]
+    return Window("synthetic", 70, np.arange(n), traj, np.arange(20) * 10)
+
+
+def matmul_rate(size: int = 1024, reps: int = 20) -> float:
+    a, b = torch.randn(size, size), torch.randn(size, size)
+    a @ b
+    start = time.perf_counter()
+    for _ in range(reps):
+        a @ b
+    return 2 * size**3 * reps / (time.perf_counter() - start)
+
+
+def time_window(predictor: DiffusionPredictor, n: int, k: int, reps: int = 2) -> float:
+    batch = collate([synthetic_window(n)])
+    best = float("inf")
+    for r in range(reps):
+        start = time.perf_counter()
+        predictor.predict(batch, k, torch.Generator().manual_seed(r))
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def guided_step_flops(predictor: DiffusionPredictor, n: int, k: int) -> float:
+    """FLOPs of one guided step: 2 x the forward's matmul FLOPs (counted by torch).
+
+    The backward to z_t costs about the forward's matmul FLOPs again (gftd_core/gat.py
+    docstring); torch's counter cannot follow the custom backward, so it counts the forward.
+    """
+    model = predictor.model
+    batch = collate([synthetic_window(n)])
+    cond = model.denoiser.prepare(model.context(batch), k)
+    z = torch.randn(k, n, model.pca.k)
+    with torch.no_grad(), FlopCounterMode(display=False) as counter:
+        model.denoiser(z, torch.full((k,), 50), cond)
+    return 2.0 * float(counter.get_total_flops())
+
+
+def dense_predictor(model, terms, steps: int) -> DiffusionPredictor:
+    """The same weights evaluated by the plain per-edge dense reference ("before")."""
+    from test_gat import dense_reference
+
+    class Dense(torch.nn.Module):
+        latent_dim = model.denoiser.latent_dim
+
+        def prepare(self, context, samples):
+            return context.edges.repeat_interleave(samples, 0)
+
+        def forward(self, z, t, edges):
+            return torch.stack(
+                [dense_reference(model.denoiser, z[b], t[b], edges[b]) for b in range(z.shape[0])]
+            )
+
+    dense = type(model)(Dense(), model.pca, model.schedule)
+    return DiffusionPredictor(dense, terms, steps=steps)
+
+
+def full_evaluation(checkpoint: str | None, steps: int, regs) -> dict:
+    """Five test splits, K=20, ``rec`` guidance: wall time, peak RSS, minJADE/minJFDE."""
+    out = {}
+    start = time.perf_counter()
+    for split in ("eth", "hotel", "univ", "zara1", "zara2"):
+        model, _ = load_model(checkpoint or split, regs)
+        predictor = DiffusionPredictor(model, [regs.guidance.create("rec")], steps=steps)
+        windows = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split).windows("test")
+        t0 = time.perf_counter()
+        metrics = evaluate(predictor, windows, samples=20, seed=0)
+        out[split] = {
+            "seconds": time.perf_counter() - t0,
+            **{k: metrics.metrics[k] for k in ("min_jade", "min_jfde")},
+        }
+        print(split, out[split], flush=True)
+    out["total_seconds"] = time.perf_counter() - start
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def markdown(rec: dict) -> str:
+    lines = [
+        f"# Sampling speed\n\n`{rec['command']}` at {rec['commit']} on {rec['date']}; "
+        f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}, "
+        f"{rec['steps']} steps, K=20, `rec` guidance.\n",
+        f"fp32 matmul rate: {rec['matmul_gflops']:.1f} GFLOP/s\n",
+        "| N | guided s/window | unguided s/window | guided/unguided | dense (before) s/window | GFLOP/s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in rec["per_n"]:
+        dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
+        lines.append(
+            f"| {row['n']} | {row['guided_s']:.3f} | {row['unguided_s']:.3f} | "
+            f"{row['guided_s'] / row['unguided_s']:.2f} | {dense} | {row['gflops']:.1f} |"
+        )
+    lines += ["", "| K (N=6) | guided s/window |", "|---|---|"]
+    lines += [f"| {k} | {s:.3f} |" for k, s in rec["per_k"].items()]
+    if "full" in rec:
+        f = rec["full"]
+        lines += [
+            "",
+            f"Full five-scene test evaluation: {f['total_seconds']:.0f} s, peak RSS "
+            f"{f['peak_rss_mib']:.0f} MiB",
+            "",
+            "| split | seconds | minJADE | minJFDE |",
+            "|---|---|---|---|",
+        ]
+        lines += [
+            f"| {s} | {f[s]['seconds']:.0f} | {f[s]['min_jade']:.3f} | {f[s]['min_jfde']:.3f} |"
+            for s in ("eth", "hotel", "univ", "zara1", "zara2")
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", default="eth")
+    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--dense", action="store_true", help="also time the dense per-edge reference")
+    parser.add_argument("--full", action="store_true", help="also run the five-scene test evaluation")
+    parser.add_argument("--name", default="speed")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    regs = load_registries()
+    model, _ = load_model(args.checkpoint, regs)
+    steps = args.steps or model.schedule.steps
+    rec_term = [regs.guidance.create("rec")]
+    guided = DiffusionPredictor(model, rec_term, steps=steps)
+    unguided = DiffusionPredictor(model, None, steps=steps)
+    record = {
+        **_record.header(),
+        "steps": steps,
+        "checkpoint": args.checkpoint,
+        "matmul_gflops": matmul_rate() / 1e9,
+    }
+    record["per_n"] = []
+    for n in (1, 6, 26, 60):
+        row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
+        row["gflops"] = guided_step_flops(guided, n, 20) * steps / row["guided_s"] / 1e9
+        if args.dense and n <= 26:
+            row["dense_s"] = time_window(dense_predictor(model, rec_term, steps), n, 20, reps=1)
+        record["per_n"].append(row)
+        print(row, flush=True)
+    record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}
+    if args.full:
+        record["full"] = full_evaluation(None, steps, regs)
+    path = _record.write(args.name, record, markdown(record))
+    print(markdown(record))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,108 @@
+"""``gftd eval``: score a predictor on a split with the joint metrics (field notes §1).
+
+Under ``torchrun --nproc-per-node N`` the batches are sharded across the
+processes and the per-window values gathered: the printed metrics equal a
+single process's with the same seed.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import torch
+import torch.distributed as dist
+import typer
+
+from gftd_core.baselines import ConstantVelocity
+from gftd_core.cli_data import DataRootOption, _print_metrics, parse_corruption
+from gftd_core.data.ethucy import EthUcyDataset
+from gftd_core.data.root import SPLITS
+from gftd_core.errors import ParameterError, UnknownComponentError
+from gftd_core.evaluation import Predictor, evaluate, export_harness, save_predictions
+from gftd_core.training import setup_distributed
+
+METHODS = ("gftd", "cv")
+
+
+def make_predictor(
+    method: str, checkpoint: str, guidance: str, steps: int | None, registries: object | None = None
+) -> Predictor:
+    """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance``)."""
+    if method == "cv":
+        return ConstantVelocity()
+    if method != "gftd":
+        raise UnknownComponentError(f"unknown method '{method}'; available: {', '.join(METHODS)}")
+    from gftd_core.checkpoint import load_model
+    from gftd_core.cli import registries as cli_registries
+    from gftd_core.guidance_spec import build_guidance
+    from gftd_core.predictor import DiffusionPredictor
+
+    regs = registries or cli_registries()
+    model, _ = load_model(checkpoint, regs)
+    terms, conditioners = build_guidance(guidance, regs)
+    return DiffusionPredictor(model, terms, conditioners, steps)
+
+
+def eval_command(
+    split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)}")] = "eth",
+    method: Annotated[
+        str, typer.Option("--method", help="gftd (a checkpoint) or cv (constant velocity)")
+    ] = "cv",
+    checkpoint: Annotated[
+        str | None, typer.Option(help="bundled model name or folder (default: the split's bundled model)")
+    ] = None,
+    guidance: Annotated[
+        str, typer.Option(help="guidance for --method gftd, e.g. rec or rec,repaint")
+    ] = "rec",
+    steps: Annotated[int | None, typer.Option(min=1, help="sampling steps (default: the model's)")] = None,
+    part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
+    samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
+    seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
+    data_root: DataRootOption = None,
+    corrupt: Annotated[
+        list[str] | None, typer.Option("--corrupt", help="corruption, e.g. noise:sigma=0.15 (repeatable)")
+    ] = None,
+    batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="windows per batch")] = 64,
+    limit: Annotated[int | None, typer.Option(min=1, help="evaluate only the first N windows")] = None,
+    threads: Annotated[int | None, typer.Option(min=1, help="torch threads")] = None,
+    save_npz: Annotated[Path | None, typer.Option("--save-npz", help="write predictions (.npz)")] = None,
+    harness_dir: Annotated[
+        Path | None, typer.Option("--export-harness", help="write the joint-metrics harness layout here")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the metrics as JSON")] = False,
+) -> None:
+    """Evaluate a predictor with minJADE/minJFDE (K samples), minADE/minFDE and collision rate."""
+    if split not in SPLITS:
+        raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
+    if threads:
+        torch.set_num_threads(threads)
+    predictor = make_predictor(method, checkpoint or split, guidance, steps)
+    corruption = [parse_corruption(spec) for spec in corrupt or []] or None
+    windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)[:limit]
+    keep = save_npz is not None or harness_dir is not None
+    distributed = setup_distributed()
+    shard = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
+    result = evaluate(
+        predictor,
+        windows,
+        samples=samples,
+        seed=seed,
+        batch_size=batch_size,
+        corruption=corruption,
+        keep_predictions=keep,
+        shard=shard,
+    )
+    if distributed:
+        dist.destroy_process_group()
+        if shard[0] != 0:
+            return
+    info = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
+    if method == "gftd":
+        info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps)
+    result.info.update(info)
+    if save_npz is not None:
+        save_predictions(result, save_npz)
+    if harness_dir is not None:
+        export_harness(result, harness_dir, method)
+    _print_metrics(result.metrics, result.info, as_json)

@@ -1,0 +1,37 @@
+"""Smoke test of ``examples/*.py``: each runs on the tiny checkpoint and writes its PNG.
+
+Numbers printed by the examples are only meaningful with a bundled model;
+here they run with 2 samples and 5 steps, as the user would type them.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from test_sample_cli import tiny_checkpoint  # noqa: F401  (session fixture, one training run)
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.mark.parametrize(
+    "script,expect",
+    [
+        ("goal_and_repeller.py", "rec + goal + rep: goal distance"),
+        ("noisy_sensor_auto_sigma.py", "estimated"),
+        ("missing_frames.py", "repaint: error on observed frames"),
+        ("custom_term.py", "rec + corridor:"),
+    ],
+)
+def test_example_runs_and_writes_a_png(tiny_checkpoint, tmp_path, script, expect):  # noqa: F811
+    png = tmp_path / "out.png"
+    cmd = [sys.executable, str(EXAMPLES / script), "--checkpoint", str(tiny_checkpoint)]
+    cmd += ["--samples", "2", "--steps", "5", "--out", str(png)]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert expect in proc.stdout and f"wrote {png}" in proc.stdout
+    assert png.stat().st_size > 10_000

@@ -1,0 +1,132 @@
+"""``repaint``: hard conditioning of the observed history by projection (paper Alg. 1 lines 8–12).
+
+A noiseless history that lies in the PCA subspace (made by decoding a latent
+through the per-agent rotation and translation) must be reproduced to
+1e-4 m after the last step, where ᾱ = 1 and the projection is exact. Missing
+frames impose nothing: their stored values are never read and, when the
+observed rows leave the latent underdetermined, they vary between samples.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from gftd_core.analytic import GaussianDenoiser
+from gftd_core.data.batching import Batch
+from gftd_core.data.edges import edge_features
+from gftd_core.data.pca import TrajectoryPCA
+from gftd_core.data.windows import Window
+from gftd_core.errors import ParameterError
+from gftd_core.guidance import Problem
+from gftd_core.model import TrajectoryModel
+from gftd_core.plugins import load_registries
+from gftd_core.predictor import DiffusionPredictor
+from gftd_core.schedule import NoiseSchedule
+from gftd_guidance.repaint import Repaint
+
+K, N, SAMPLES = 6, 3, 4
+
+
+@pytest.fixture(scope="module")
+def model() -> TrajectoryModel:
+    """A random orthonormal PCA basis (k=6 of 40) with metre-scale stds and the exact N(0, I) prior."""
+    gen = torch.Generator().manual_seed(0)
+    basis, _ = torch.linalg.qr(torch.randn(40, K, generator=gen, dtype=torch.float64))
+    pca = TrajectoryPCA(torch.zeros(40), basis.T, torch.tensor([3.0, 2.0, 1.0, 0.5, 0.3, 0.2]))
+    schedule = NoiseSchedule.named("cosine", 20)
+    return TrajectoryModel(GaussianDenoiser(torch.zeros(K), torch.eye(K), schedule), pca, schedule)
+
+
+def _truth(model: TrajectoryModel) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """World trajectories ``(1, N, 20, 2)`` decoded from a latent, with their origin and angle."""
+    gen = torch.Generator().manual_seed(1)
+    origin = 4 * torch.randn(1, N, 2, generator=gen)
+    angle = math.pi * (2 * torch.rand(1, N, generator=gen) - 1)
+    latent = torch.randn(1, N, K, generator=gen)
+    problem = Problem(
+        agent_mask=torch.ones(1, N, dtype=torch.bool), extras={"origin": origin, "angle": angle}
+    )
+    return model.decode(latent, problem).float(), origin, angle
+
+
+def _batch(world: torch.Tensor, history: torch.Tensor, observed: torch.Tensor, origin, angle) -> Batch:
+    agents = torch.ones(1, N, dtype=torch.bool)
+    window = Window("decoded", 0, np.arange(N), world[0].numpy(), np.arange(20))
+    return Batch(
+        world, history, observed, agents, origin, angle, edge_features(origin, angle, agents), [window]
+    )
+
+
+def _sample(model: TrajectoryModel, batch: Batch, conditioners, seed: int = 0) -> torch.Tensor:
+    predictor = DiffusionPredictor(model, conditioners=conditioners)
+    world, _ = predictor.sample(batch, SAMPLES, torch.Generator().manual_seed(seed))
+    return world[0]  # (K, N, 20, 2)
+
+
+def test_repaint_reproduces_a_noiseless_history_exactly(model):
+    """All 8 frames observed: history error < 1e-4 m; with 16 rows ≥ k the whole trajectory is pinned."""
+    world, origin, angle = _truth(model)
+    history = world[:, :, :8]
+    batch = _batch(world, history, torch.ones(1, N, 8, dtype=torch.bool), origin, angle)
+    free = _sample(model, batch, [])
+    painted = _sample(model, batch, [Repaint()])
+    assert (free[:, :, :8] - history).norm(dim=-1).mean() > 0.5, "unconditioned samples must not fit"
+    assert (painted[:, :, :8] - history).norm(dim=-1).max() < 1e-4
+    assert (painted[:, :, 8:] - world[:, :, 8:]).norm(dim=-1).max() < 1e-3
+
+
+def test_repaint_leaves_missing_frames_unconstrained(model):
+    """Frames 4 and 7 observed (4 rows < k): those are exact, the missing ones are free.
+
+    Missing frames are filled with +5 m offsets or NaN: the samples are
+    bit-identical either way, are not pulled to the filler, and spread across
+    samples (the observed rows leave 2 latent directions open).
+    """
+    world, origin, angle = _truth(model)
+    observed = torch.zeros(1, N, 8, dtype=torch.bool)
+    observed[:, :, [4, 7]] = True
+    runs = []
+    for filler in (5.0, math.nan):
+        history = torch.where(observed.unsqueeze(-1), world[:, :, :8], world[:, :, :8] + filler)
+        runs.append(_sample(model, _batch(world, history, observed, origin, angle), [Repaint()]))
+    assert torch.equal(runs[0], runs[1])
+    sample = runs[0][:, :, :8]
+    keep = observed[0]
+    assert (sample[:, keep] - world[:, :, :8][:, keep]).norm(dim=-1).max() < 1e-4
+    missing = sample[:, ~keep]
+    assert (missing - (world[:, :, :8][:, ~keep] + 5.0)).norm(dim=-1).min() > 1.0
+    assert missing.std(dim=0).mean() > 0.05
+
+
+def test_one_repaint_serves_many_scenes(model):
+    """A conditioner reused by one sampler for different scenes projects onto each scene's own history."""
+    world, origin, angle = _truth(model)
+    op = Repaint()
+    for shift in (0.0, 3.0, 0.0):
+        moved = world + shift
+        batch = _batch(moved, moved[:, :, :8], torch.ones(1, N, 8, dtype=torch.bool), origin + shift, angle)
+        assert (_sample(model, batch, [op])[:, :, :8] - moved[:, :, :8]).norm(dim=-1).max() < 1e-4
+
+
+def test_repaint_window_and_partial_mix(model):
+    """Stopping halfway, or ``mix`` < 1, leaves a residual: the exactness comes from the final projection."""
+    world, origin, angle = _truth(model)
+    batch = _batch(world, world[:, :, :8], torch.ones(1, N, 8, dtype=torch.bool), origin, angle)
+    for op in (Repaint(stop=0.5), Repaint(mix=0.5)):
+        error = (_sample(model, batch, [op])[:, :, :8] - world[:, :, :8]).norm(dim=-1).max()
+        assert error > 1e-3, f"mix={op.mix} stop={op.stop}"
+
+
+def test_repaint_needs_a_history_operator_and_validates_parameters():
+    """Without the PCA history operator repaint refuses in one line; bad ``mix`` is a ParameterError."""
+    problem = Problem(agent_mask=torch.ones(1, 1, dtype=torch.bool))
+    with pytest.raises(ParameterError, match="history operator"):
+        Repaint()._setup(problem)
+    conditioners = load_registries().conditioner
+    assert isinstance(conditioners.create("repaint", mix=0.5), Repaint)
+    with pytest.raises(ParameterError, match="mix"):
+        conditioners.create("repaint", mix=1.5)
