@@ -1,16 +1,18 @@
-"""The Python API: compose constraints in code and sample a scene.
+"""The Python API: compose constraints in code and sample a scene::
 
 from gftd_core.api import Sampler
-from gftd_guidance.terms import Reconstruction, Repeller, Goal
+from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
-sampler = Sampler("eth", guidance=Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2))
-result = sampler.sample("scene.json", samples=20, seed=0, goals={1: (3.0, 4.0)})
+guidance = Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=0.2)
+result = Sampler("eth", guidance).sample("scene.json", samples=20, seed=0, goals={1: (3.0, 4.0)})
 result.futures            # (K, N, 12, 2) metres
-result.plot("scene.png"); result.to_json()
+result.plot("scene.png")
+result.to_json()
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -109,7 +111,9 @@ class Sampler:
         """Draw ``samples`` joint futures of ``scene`` (a :class:`Scene` or a file path)."""
         scene = scene if isinstance(scene, Scene) else load_scene(Path(scene))
         if goals:
-            scene.goals.update({int(k): tuple(v) for k, v in goals.items()})
+            scene = dataclasses.replace(
+                scene, goals={**scene.goals, **{int(k): tuple(v) for k, v in goals.items()}}
+            )
         g, gm = scene.goal_tensors()
         with torch.random.fork_rng(devices=[]):
             world, out = self.predictor.sample(

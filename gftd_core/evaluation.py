@@ -118,7 +118,7 @@ def evaluate(
     seed: int = 0,
     batch_size: int = 64,
     corruption: Corruption | Sequence[Corruption] | None = None,
-    max_agents: int | None = 2048,
+    max_agents: int | None = 512,
     keep_predictions: bool = False,
     radius: float = COLLISION_RADIUS,
     shard: tuple[int, int] = (0, 1),

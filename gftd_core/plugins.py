@@ -102,10 +102,16 @@ def _register(
     providers: dict[str, Provider],
     provider: Provider,
 ) -> None:
+    if pm.has_plugin(name):
+        raise PluginError(
+            f"plugin '{name}' ({provider.distribution}) clashes with an already loaded plugin of that name"
+        )
     try:
         pm.register(module, name=name)
     except ValueError as exc:
-        raise PluginError(f"plugin '{name}' could not be registered: {exc}") from None
+        raise PluginError(
+            f"plugin '{name}' could not be registered: {str(exc).splitlines()[0][:200]}"
+        ) from None
     except pluggy.PluginValidationError as exc:
         raise PluginError(f"plugin '{name}' is invalid: {exc}") from None
     providers[name] = provider

@@ -26,7 +26,7 @@ from gftd_core.errors import SamplingError
 from gftd_core.guidance import ConditionOperator, Problem, StepContext, Term, as_terms
 from gftd_core.schedule import NoiseSchedule
 
-StepSize = Literal["constant", "posterior"]
+StepSize = Literal["constant", "annealed", "posterior"]
 NonFinitePolicy = Literal["raise", "skip"]
 
 
@@ -36,25 +36,36 @@ class SamplerOptions:
 
     ``step_size``: ``"constant"`` is Alg. 1 with λ_t = 1 per trained step
     (multiplied by the stride of a respaced schedule, so that the total push
-    over the trajectory does not depend on the step count); ``"posterior"``
+    over the trajectory does not depend on the step count); ``"annealed"``
+    multiplies that by √(1-ᾱ_{t-1}), the noise level the step lands on, so
+    steps shrink as the sample sharpens (fewer steps overshoot less); ``"posterior"``
     uses λ_t = β_t/√α_t, which turns a term equal to -log p(c|z_t) into the
     exact posterior score. Terms with ``likelihood = True`` (true negative
     log-likelihoods such as ``gauss``) always get β_t/√α_t. ``clip`` bounds the per-row norm of the guidance
     change of one step (None: no bound). ``variance``: ``"beta"`` (σ_t² = β_t,
     Alg. 1) or ``"posterior"`` (β̃_t). ``guide_last_step``: also guide at t=0.
+    ``min_snr``: no guidance at steps with SNR(t) = ᾱ/(1-ᾱ) below this: x̂0
+    is pure noise there and its Jacobian is amplified by 1/√ᾱ (the clamped
+    last step of the cosine schedule has SNR 2e-7 and would throw samples
+    hundreds of units away).
     """
 
     step_size: StepSize = "constant"
     clip: float | None = None
     variance: Literal["beta", "posterior"] = "beta"
     guide_last_step: bool = False
+    min_snr: float = 1e-5
     on_nonfinite: NonFinitePolicy = "raise"
     record_traces: bool = False
 
 
 @dataclass
 class SampleOutput:
-    """Final latents ``(B, N, D)`` (window-major rows) and per-term losses."""
+    """Final latents ``(B, N, D)`` (window-major rows) and per-term losses.
+
+    ``traces[name]`` is ``(guided steps, B)``: each term's unweighted loss on
+    x̂0 at every guided step; ``final_losses[name]`` ``(B,)`` on the result.
+    """
 
     z0: Tensor
     windows: int
@@ -66,6 +77,22 @@ class SampleOutput:
     def per_window(self, x: Tensor) -> Tensor:
         """Reshape a row-major ``(B, ...)`` tensor to ``(W, K, ...)``."""
         return x.reshape(self.windows, self.samples, *x.shape[1:])
+
+
+def _unweighted(term: Any, loss: Tensor) -> Tensor:
+    """A term's loss without its weight (what traces record)."""
+    weight = getattr(term, "weight", 1.0)
+    return loss / weight if weight else loss
+
+
+def unique_names(terms: Sequence[Any]) -> list[str]:
+    """Term names for traces and losses; repeats get ``#2``, ``#3``, ..."""
+    seen: dict[str, int] = {}
+    names = []
+    for term in terms:
+        seen[term.name] = seen.get(term.name, 0) + 1
+        names.append(term.name if seen[term.name] == 1 else f"{term.name}#{seen[term.name]}")
+    return names
 
 
 class GuidedSampler:
@@ -83,6 +110,7 @@ class GuidedSampler:
         self.denoiser = denoiser
         self.schedule = schedule
         self.terms = as_terms(guidance)
+        self.names = unique_names(self.terms)
         self.conditioners = list(conditioners)
         self.options = options or SamplerOptions()
         self.trained_steps = trained_steps or int(schedule.timesteps[-1]) + 1
@@ -101,12 +129,12 @@ class GuidedSampler:
         cond = self.denoiser.prepare(context, samples)
         n, d = context.mask.shape[1], self.denoiser.latent_dim
         z = torch.randn(windows * samples, n, d, generator=generator)
-        traces: dict[str, list[Tensor]] = {t.name: [] for t in self.terms}
+        traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
             ctx = self._context(i, z, cond, expanded, windows, samples, generator)
             z_prev = self._ancestral_step(ctx, generator)
-            if self.terms and (i > 0 or self.options.guide_last_step):
+            if self._guided(i):
                 delta, losses, bad = self._guidance(ctx)
                 z_prev = z_prev + delta
                 skipped += bad
@@ -133,7 +161,7 @@ class GuidedSampler:
         generator: torch.Generator | None,
     ) -> StepContext:
         """One denoiser call shared by the step and every term (Alg. 1 lines 4–5)."""
-        need_grad = bool(self.terms) and (i > 0 or self.options.guide_last_step)
+        need_grad = self._guided(i)
         z = z.detach().requires_grad_(need_grad)
         t = int(self.schedule.timesteps[i])
         with torch.set_grad_enabled(need_grad):
@@ -141,6 +169,11 @@ class GuidedSampler:
             x0 = self.schedule.predict_x0(z, i, eps)
         progress = t / max(self.trained_steps - 1, 1)
         return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, windows, samples, generator)
+
+    def _guided(self, i: int) -> bool:
+        """Whether step ``i`` takes a guidance step (terms, not the last step, SNR high enough)."""
+        last_ok = i > 0 or self.options.guide_last_step
+        return bool(self.terms) and last_ok and float(self.schedule.snr[i]) >= self.options.min_snr
 
     def _ancestral_step(self, ctx: StepContext, generator: torch.Generator | None) -> Tensor:
         """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + σ_t ε' (Alg. 1 lines 3–4)."""
@@ -159,12 +192,14 @@ class GuidedSampler:
     def _step_size(self, i: int) -> float:
         if self.options.step_size == "posterior":
             return self._posterior_step(i)
+        if self.options.step_size == "annealed":
+            return float(self.schedule.stride[i] * (1 - self.schedule.alpha_bars_prev[i]).sqrt())
         return float(self.schedule.stride[i])
 
     def _guidance(self, ctx: StepContext) -> tuple[Tensor, dict[str, Tensor], int]:
         """λ_t·g with g = -∇_{z_t} Σ w·L (Alg. 1 lines 6–7), clipped per row."""
-        active = [t for t in self.terms if t.active(ctx.progress)]
-        losses = {t.name: t.loss(ctx) for t in active}
+        active = [(n, t) for n, t in zip(self.names, self.terms, strict=True) if t.active(ctx.progress)]
+        losses = {n: t.loss(ctx) for n, t in active}
         for name, value in losses.items():
             if value.shape != (ctx.z_t.shape[0],):
                 raise SamplingError(
@@ -177,7 +212,7 @@ class GuidedSampler:
         ratio = self._posterior_step(ctx.i) / step
         total = sum(
             loss * (ratio if getattr(t, "likelihood", False) else 1.0)
-            for t, loss in zip(active, losses.values(), strict=True)
+            for (_, t), loss in zip(active, losses.values(), strict=True)
         )
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
@@ -186,7 +221,7 @@ class GuidedSampler:
         if self.options.clip is not None:
             norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)
             delta = delta * (self.options.clip / norm).clamp(max=1.0).view(-1, 1, 1)
-        detached = {k: v.detach() for k, v in losses.items()}
+        detached = {n: _unweighted(t, losses[n]).detach() for n, t in active}
         return delta.detach(), detached, bad
 
     def _check_finite(self, delta: Tensor, losses: dict[str, Tensor], ctx: StepContext) -> int:
@@ -220,4 +255,4 @@ class GuidedSampler:
         if not self.terms:
             return {}
         ctx = StepContext(0, 0, 0.0, self.schedule, z0, torch.zeros_like(z0), z0, problem, windows, samples)
-        return {t.name: getattr(t, "raw_loss", t.loss)(ctx) for t in self.terms}
+        return {n: getattr(t, "raw_loss", t.loss)(ctx) for n, t in zip(self.names, self.terms, strict=True)}

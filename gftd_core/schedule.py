@@ -17,10 +17,16 @@ from torch import Tensor
 ScheduleName = Literal["linear", "cosine"]
 
 
-def linear_betas(steps: int, beta_start: float = 1e-4, beta_end: float = 0.02) -> Tensor:
-    """Ho et al. (2020) linear schedule, rescaled so any ``steps`` spans the same noise."""
+def linear_betas(
+    steps: int, beta_start: float = 1e-4, beta_end: float = 0.02, max_beta: float = 0.999
+) -> Tensor:
+    """Ho et al. (2020) linear schedule, rescaled so any ``steps`` spans the same noise.
+
+    Below 21 steps the rescaled end would exceed 1; betas are capped at ``max_beta``.
+    """
     scale = 1000.0 / steps
-    return torch.linspace(beta_start * scale, beta_end * scale, steps, dtype=torch.float64)
+    betas = torch.linspace(beta_start * scale, beta_end * scale, steps, dtype=torch.float64)
+    return betas.clamp(max=max_beta)
 
 
 def cosine_betas(steps: int, offset: float = 0.008, max_beta: float = 0.999) -> Tensor:

@@ -35,19 +35,33 @@ def history_residual(ctx: StepContext) -> Tensor:
 class RecParams(TermParams):
     """Parameters of ``rec``."""
 
+    weight: float = Field(0.05, ge=0, allow_inf_nan=False, description="multiplier of the loss (chosen on val)")
+    per_agent: bool = Field(False, description="sum per-agent norms instead of one joint norm")
+
 
 class Reconstruction(Term):
     """L_rec = ‖c - φ_his(X̂0)‖₂ over all agents and observed frames of a row (paper Eq. L_rec).
 
     φ_his selects the observed history frames; the element-wise mask removes
     missing frames, so they get exactly zero gradient. The norm is not
-    squared (as in DPS), so a step behaves like a normalised gradient.
+    squared (as in DPS), so a step behaves like a normalised gradient. With
+    ``per_agent`` the loss is Σ_i ‖c^i - φ_his(X̂0)^i‖₂: each agent gets a
+    unit-size push whatever the crowd size (the joint norm spreads one unit
+    over all agents, 1/√N each).
     """
 
     name = "rec"
 
+    def __init__(self, per_agent: bool = False, weight: float = 0.05, **window: float) -> None:
+        super().__init__(weight=weight, **window)
+        self.per_agent = per_agent
+
     def raw_loss(self, ctx: StepContext) -> Tensor:
-        return safe_norm(history_residual(ctx), (1, 2, 3))
+        residual = history_residual(ctx)
+        if self.per_agent:
+            norms = safe_norm(residual, (2, 3)) * ctx.problem.agent_mask.to(residual.dtype)
+            return norms.sum(-1)
+        return safe_norm(residual, (1, 2, 3))
 
 
 class GoalParams(TermParams):

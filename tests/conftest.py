@@ -8,6 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from gftd_core.config import load_config
+from gftd_core.plugins import load_registries
+from gftd_core.training import Trainer
+
 
 @pytest.fixture
 def install_fake_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Callable[..., Path]:
@@ -83,3 +87,31 @@ def tiny_config(tmp_path: Path) -> Path:
     path = tmp_path / "tiny.toml"
     path.write_text(TINY_CONFIG)
     return path
+
+
+TINY_EPOCHS = 20
+
+
+@pytest.fixture(scope="session")
+def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny GAT model (10 diffusion steps) trained for 20 epochs on the synthetic data root (~1 s).
+
+    Cached under the session's base temp folder, so modules that import this
+    fixture share one training run.
+    """
+    base = tmp_path_factory.getbasetemp() / "tiny_checkpoint"
+    best = base / "run" / "best"
+    if (best / "model.json").exists():
+        return best
+    root = base / "eth_ucy"
+    for seed, part in enumerate(["train", "val", "test"]):
+        folder = root / "eth" / part
+        folder.mkdir(parents=True)
+        write_synthetic_scene(folder / f"scene_{part}.txt", agents=5 if part == "train" else 3, seed=seed)
+    config = base / "tiny.toml"
+    config.write_text(TINY_CONFIG)
+    regs = load_registries()
+    cfg = load_config(config, [f"epochs={TINY_EPOCHS}", "lr=0.01"], data_root=str(root))
+    source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
+    Trainer(cfg, source.windows("train"), source.windows("val"), regs, base / "run").fit()
+    return best

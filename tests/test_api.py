@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from test_sample_cli import tiny_checkpoint  # noqa: F401  (session fixture, one training run)
 
 from gftd_core.api import Sampler, SampleResult
 from gftd_core.guidance import StepContext, Term, TermSum, as_terms
@@ -22,17 +21,17 @@ SAMPLES = 4
 
 
 def test_weighted_sums_compose_into_leaves():
-    """``Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2)``: three leaves, weights 1, 0.1, 2."""
+    """``Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2)``: three leaves, weights 0.05, 0.1, 2."""
     repeller = Repeller(radius=0.5)
     total = Reconstruction() + 0.1 * repeller + Goal(weight=2)
     leaves = as_terms(total)
     assert isinstance(total, TermSum)
     assert [t.name for t in leaves] == ["rec", "rep", "goal"]
-    assert [t.weight for t in leaves] == pytest.approx([1.0, 0.1, 2.0])
+    assert [t.weight for t in leaves] == pytest.approx([0.05, 0.1, 2.0])  # rec's default weight is 0.05
     assert repeller.weight == 1.0, "scaling copies the term"
     assert leaves[1].radius == 0.5
     halved = as_terms(0.5 * (Reconstruction() + Goal(weight=2)))
-    assert [t.weight for t in halved] == pytest.approx([0.5, 1.0])
+    assert [t.weight for t in halved] == pytest.approx([0.025, 1.0])
 
 
 def _sample(checkpoint: Path, guidance, seed: int = 0, **options) -> SampleResult:
@@ -40,7 +39,7 @@ def _sample(checkpoint: Path, guidance, seed: int = 0, **options) -> SampleResul
     return sampler.sample(DEMO, samples=SAMPLES, seed=seed)
 
 
-def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_path):  # noqa: F811
+def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_path):
     """``Sampler(path).sample(scene)`` returns metres, per-term final losses, per-step traces, JSON, PNG."""
     guidance = Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=0.2)
     result = _sample(tiny_checkpoint, guidance, record_traces=True)
@@ -58,11 +57,11 @@ def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_
     assert png.stat().st_size > 10_000
 
 
-def test_traces_are_off_by_default(tiny_checkpoint):  # noqa: F811
+def test_traces_are_off_by_default(tiny_checkpoint):
     assert _sample(tiny_checkpoint, Reconstruction()).traces == {}
 
 
-def test_a_plain_callable_is_a_term(tiny_checkpoint):  # noqa: F811
+def test_a_plain_callable_is_a_term(tiny_checkpoint):
     """A function ``ctx -> (B,)`` loss is called at every guided step and reported under its name.
 
     ``stand_still`` pulls future positions to the current one: the mean final
@@ -85,7 +84,7 @@ def test_a_plain_callable_is_a_term(tiny_checkpoint):  # noqa: F811
     assert final_displacement(held) * 1.3 < final_displacement(free)
 
 
-def test_a_term_subclass_with_a_window(tiny_checkpoint):  # noqa: F811
+def test_a_term_subclass_with_a_window(tiny_checkpoint):
     """A :class:`Term` active only in the first half of the schedule is traced only there."""
 
     class Still(Term):
@@ -98,12 +97,12 @@ def test_a_term_subclass_with_a_window(tiny_checkpoint):  # noqa: F811
     assert result.traces["rec"].shape[0] == 9 and result.traces["still"].shape[0] == 5
 
 
-def test_same_seed_same_futures(tiny_checkpoint):  # noqa: F811
+def test_same_seed_same_futures(tiny_checkpoint):
     a, b, c = (_sample(tiny_checkpoint, Reconstruction(), seed=s) for s in (1, 1, 2))
     assert np.array_equal(a.futures, b.futures) and not np.array_equal(a.futures, c.futures)
 
 
-def test_goals_argument_and_model_object(tiny_checkpoint):  # noqa: F811
+def test_goals_argument_and_model_object(tiny_checkpoint):
     """``goals=`` adds goals by agent id; a loaded :class:`TrajectoryModel` can be passed directly."""
     model = Sampler(str(tiny_checkpoint)).model
     result = Sampler(model, Reconstruction() + Goal(weight=0.2)).sample(

@@ -12,7 +12,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from test_sample_cli import tiny_checkpoint  # noqa: F401  (session fixture, one training run)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -26,7 +25,7 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
         ("custom_term.py", "rec + corridor:"),
     ],
 )
-def test_example_runs_and_writes_a_png(tiny_checkpoint, tmp_path, script, expect):  # noqa: F811
+def test_example_runs_and_writes_a_png(tiny_checkpoint, tmp_path, script, expect):
     png = tmp_path / "out.png"
     cmd = [sys.executable, str(EXAMPLES / script), "--checkpoint", str(tiny_checkpoint)]
     cmd += ["--samples", "2", "--steps", "5", "--out", str(png)]

@@ -4,8 +4,7 @@ Commands go through :func:`gftd_core.cli.main`, which turns user errors into
 ``error: ...`` and exit code 2; most run in-process (fast), one through
 ``python -m gftd_core.cli`` to check the real entry point.
 
-``tiny_checkpoint`` (session scope) is shared with ``test_api.py`` and
-``test_examples.py``, which import it from here.
+``tiny_checkpoint`` is the session fixture of ``conftest.py``.
 """
 
 from __future__ import annotations
@@ -18,43 +17,14 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import TINY_CONFIG, write_synthetic_scene
+from conftest import write_synthetic_scene
 
 from gftd_core.cli import main
 from gftd_core.cli_sample import _with_noise_std, parse_goal
-from gftd_core.config import load_config
 from gftd_core.errors import ParameterError
 from gftd_core.guidance_spec import build_guidance, parse_spec
 from gftd_core.plugins import load_registries
-from gftd_core.training import Trainer
 from gftd_guidance.noise import GaussianLikelihood
-
-TINY_EPOCHS = 20
-
-
-@pytest.fixture(scope="session")
-def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A tiny GAT model (10 diffusion steps) trained for 20 epochs on the synthetic data root (~1 s).
-
-    Cached under the session's base temp folder, so modules that import this
-    fixture share one training run.
-    """
-    base = tmp_path_factory.getbasetemp() / "tiny_checkpoint"
-    best = base / "run" / "best"
-    if (best / "model.json").exists():
-        return best
-    root = base / "eth_ucy"
-    for seed, part in enumerate(["train", "val", "test"]):
-        folder = root / "eth" / part
-        folder.mkdir(parents=True)
-        write_synthetic_scene(folder / f"scene_{part}.txt", agents=5 if part == "train" else 3, seed=seed)
-    config = base / "tiny.toml"
-    config.write_text(TINY_CONFIG)
-    regs = load_registries()
-    cfg = load_config(config, [f"epochs={TINY_EPOCHS}", "lr=0.01"], data_root=str(root))
-    source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
-    Trainer(cfg, source.windows("train"), source.windows("val"), regs, base / "run").fit()
-    return best
 
 
 def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:

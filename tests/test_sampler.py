@@ -60,7 +60,8 @@ def test_weighted_sums_compose_and_trace_each_leaf():
     total = Pull(3.0, name="a") + 0.5 * Pull(-3.0, name="b")
     assert isinstance(total, TermSum) and [t.weight for t in total.terms()] == [1.0, 0.5]
     out = _sample(total, record_traces=True)
-    assert set(out.traces) == {"a", "b"} and out.traces["a"].shape == (49, W * 5)
+    guided_steps = int((NoiseSchedule.named("linear", 50).snr[1:] >= SamplerOptions().min_snr).sum())
+    assert set(out.traces) == {"a", "b"} and out.traces["a"].shape == (guided_steps, W * 5)
     assert set(out.final_losses) == {"a", "b"}
     assert out.z0.mean() > 0  # the heavier pull wins
 
@@ -69,6 +70,15 @@ def test_a_plain_callable_is_a_term():
     out = _sample(lambda ctx: (ctx.x0 - 2.0).flatten(1).norm(dim=1), record_traces=True)
     assert "<lambda>" in out.traces
     assert out.z0.mean() > 1.0
+
+
+def test_no_guidance_where_snr_is_below_the_floor():
+    """x̂0 is noise at SNR ~ 0; guiding there would throw samples away (min_snr)."""
+    every = _sample(Pull(3.0), record_traces=True, min_snr=0.0)
+    floored = _sample(Pull(3.0), record_traces=True, min_snr=1.0)
+    snr = NoiseSchedule.named("linear", 50).snr[1:]
+    assert every.traces["pull"].shape[0] == 49
+    assert floored.traces["pull"].shape[0] == int((snr >= 1.0).sum()) < 49
 
 
 def test_inactive_window_means_no_guidance():

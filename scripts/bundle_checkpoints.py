@@ -1,0 +1,114 @@
+"""Copy trained runs into the package (gftd_core/checkpoints/<split>/) with a model card each.
+
+    python scripts/bundle_checkpoints.py [--runs runs] [--val benchmarks/results/paper_val.json]
+
+The card is generated from the run's own files (model.json, last/train.json,
+train.log) and from benchmark results, never written by hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DEST = ROOT / "gftd_core" / "checkpoints"
+SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+
+
+def _curve(history: list[dict]) -> list[str]:
+    marks = sorted({1, 10, 25, 50, 100, len(history)} & set(range(1, len(history) + 1)))
+    rows = ["| epoch | train ε-loss | val ε-loss (EMA) |", "|---|---|---|"]
+    for epoch in marks:
+        h = history[epoch - 1]
+        val = f"{h['val_loss']:.4f}" if "val_loss" in h else "-"
+        rows.append(f"| {epoch} | {h['train_loss']:.4f} | {val} |")
+    return rows
+
+
+def _val_rows(split: str, results: list[Path]) -> list[str]:
+    rows = []
+    for path in results:
+        if not path.exists():
+            continue
+        record = json.loads(path.read_text())
+        for r in record["rows"]:
+            if r["split"] == split and record.get("part") == "val":
+                m, c = r["metrics"], r["cv"]
+                rows.append(
+                    f"| `{r['guidance']}` | {record.get('steps') or 'default'} | {record.get('limit') or 'all'} "
+                    f"| {m['min_jade']:.3f} / {m['min_jfde']:.3f} | {c['min_jade']:.3f} / {c['min_jfde']:.3f} |"
+                )
+    if not rows:
+        return ["(no val evaluation recorded yet)"]
+    return [
+        "| guidance | steps | windows | minJADE / minJFDE | CV baseline |",
+        "|---|---|---|---|---|",
+        *rows,
+    ]
+
+
+def card(split: str, meta: dict, train: dict, speed: dict | None, results: list[Path]) -> str:
+    cfg, history = meta["config"], train["history"]
+    wall = sum(h["seconds"] for h in history)
+    lines = [
+        f"# gftd model card: `{split}`",
+        "",
+        f"Leave-one-out model for held-out scene **{split}**: trained on `{split}/train`, best checkpoint chosen by "
+        f"the EMA ε-loss on `{split}/val` (epoch {meta['epoch']}, val loss {meta['val_loss']:.4f}); never saw "
+        f"`{split}/test`.",
+        "",
+        "## Configuration",
+        "",
+        "```json",
+        json.dumps(cfg, indent=1),
+        "```",
+        "",
+        f"PCA: k = {meta['pca']['k']} components fitted on the train part's normalised 20-frame trajectories. "
+        f"Data hashes: `{json.dumps(meta['data'])}`. Versions: `{json.dumps(meta['versions'])}`.",
+        "",
+        "## Training",
+        "",
+        f"{len(history)} epochs, {wall / 60:.1f} min wall on the 2-core development machine "
+        f"(two runs in parallel, 1 thread each, with other work on the machine; "
+        f"mean {wall / len(history):.1f} s/epoch).",
+        "",
+        *_curve(history),
+        "",
+    ]
+    if speed:
+        lines += [
+            f"Throughput measured alone by `{speed['command']}`: {speed['windows_per_s']:.0f} windows/s, "
+            f"{speed['seconds_per_epoch']:.1f} s per epoch ({speed['train_windows']} train windows).",
+            "",
+        ]
+    lines += ["## Validation (minJADE / minJFDE in m, K = 20)", "", *_val_rows(split, results), ""]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", default=str(ROOT / "runs"))
+    parser.add_argument("--val", action="append", default=[], help="paper.py result files with val rows")
+    args = parser.parse_args()
+    speed_path = ROOT / "benchmarks" / "results" / "train_speed.json"
+    speed = json.loads(speed_path.read_text()) if speed_path.exists() else None
+    for split in SPLITS:
+        run = Path(args.runs) / split
+        meta = json.loads((run / "best" / "model.json").read_text())
+        train = json.loads((run / "last" / "train.json").read_text())
+        out = DEST / split
+        out.mkdir(parents=True, exist_ok=True)
+        for name in ("model.json", "model.safetensors"):
+            shutil.copy2(run / "best" / name, out / name)
+        row = next((r for r in speed["rows"] if r["split"] == split), None) if speed else None
+        if row:
+            row = {**row, "command": speed["command"]}
+        (out / "MODEL_CARD.md").write_text(card(split, meta, train, row, [Path(p) for p in args.val]))
+        print(f"bundled {split} -> {out}")
+
+
+if __name__ == "__main__":
+    main()
