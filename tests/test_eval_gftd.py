@@ -1,0 +1,60 @@
+"""Evaluating a trained model: the gftd predictor, sharding identical to one process."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gftd_core.checkpoint import load_model
+from gftd_core.cli_eval import make_predictor
+from gftd_core.evaluation import evaluate
+from gftd_core.plugins import load_registries
+
+
+@pytest.fixture(scope="module")
+def setup(tiny_checkpoint):
+    regs = load_registries()
+    root = tiny_checkpoint.parents[1] / "eth_ucy"
+    windows = regs.dataset.create("eth_ucy", root=str(root), split="eth").windows("test")
+    return regs, root, windows
+
+
+def test_gftd_predictor_is_finite_and_deterministic(tiny_checkpoint, setup):
+    regs, _, windows = setup
+    predictor = make_predictor("gftd", str(tiny_checkpoint), "rec", 5, regs)
+    a = evaluate(predictor, windows, samples=3, seed=1, batch_size=2)
+    b = evaluate(predictor, windows, samples=3, seed=1, batch_size=2)
+    assert a.metrics == b.metrics and np.isfinite(a.metrics["min_jade"])
+
+
+def test_shards_add_up_to_the_single_process_result(tiny_checkpoint, setup):
+    regs, _, windows = setup
+    model, _ = load_model(tiny_checkpoint, regs)
+    predictor = make_predictor("gftd", str(tiny_checkpoint), "rec", 5, regs)
+    whole = evaluate(predictor, windows, samples=3, seed=2, batch_size=2)
+    parts = [evaluate(predictor, windows, samples=3, seed=2, batch_size=2, shard=(r, 2)) for r in (0, 1)]
+    for key, value in whole.per_window.items():
+        assert np.array_equal(value, parts[0].per_window[key] + parts[1].per_window[key]), key
+
+
+def test_torchrun_evaluation_prints_the_single_process_metrics(tiny_checkpoint, setup):
+    torchrun = shutil.which("torchrun")
+    if torchrun is None:
+        pytest.skip("torchrun is not on PATH")
+    _, root, _ = setup
+    args = ["-m", "gftd_core.cli", "eval", "--method", "gftd", "--checkpoint", str(tiny_checkpoint), "--steps", "5",
+            "--samples", "3", "--batch-size", "2", "--data-root", str(root), "--json"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    single = subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True, timeout=120)
+    assert single.returncode == 0, single.stderr[-1500:]
+    multi = subprocess.run([torchrun, "--nproc-per-node", "2", "--master-port", "29523", *args], env=env,
+                           capture_output=True, text=True, timeout=180)
+    assert multi.returncode == 0, multi.stderr[-1500:]
+    one, two = json.loads(single.stdout.strip().splitlines()[-1]), json.loads(multi.stdout.strip().splitlines()[-1])
+    assert one == two
