@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import time
 from dataclasses import dataclass
 
@@ -47,7 +48,7 @@ class Condition:
 
 CONDITIONS: dict[str, Condition] = {
     "pred": Condition("I", "rec"),
-    "repaint": Condition("I", "rec,repaint"),
+    "repaint": Condition("I", "rec:weight=0.05,repaint"),
     "goal": Condition("II", "rec,goal", oracle_goals=True),
     "noise0.05": Condition("III", "gauss", "noise:sigma=0.05"),
     "noise0.15": Condition("III", "gauss", "noise:sigma=0.15"),
@@ -98,6 +99,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "guidance": cond.guidance,
         "corruption": cond.corruption,
         "seconds": seconds,
+        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "metrics": ours,
         "cv": cv,
     }
@@ -138,9 +140,7 @@ def main() -> None:
         cond = Condition(base.table, overrides.get(name, base.guidance), base.corruption, base.oracle_goals)
         for split in args.splits.split(","):
             row = run_condition(name, cond, split, args, regs)
-            record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (name, split)] + [
-                row
-            ]
+            record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (name, split)] + [row]
             _record.write(args.name, record)
             m, c = row["metrics"], row["cv"]
             print(

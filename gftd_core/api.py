@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,13 +25,53 @@ import numpy as np
 import torch
 
 from gftd_core.checkpoint import load_model
-from gftd_core.guidance import ConditionOperator, Term
+from gftd_core.errors import ParameterError, ResourceError, SamplingError
+from gftd_core.guidance import ConditionOperator, Term, as_terms
 from gftd_core.model import TrajectoryModel
 from gftd_core.plotting import plot_scene
 from gftd_core.plugins import Registries, load_registries
 from gftd_core.predictor import DiffusionPredictor
 from gftd_core.sampler import SampleOutput, SamplerOptions
 from gftd_core.scene import Scene, load_scene
+
+DEFAULT_MAX_MEMORY_GIB = 4.0
+"""Bound on the estimated memory of one guided step (:func:`sampling_memory_bytes`); see docs/reliability.md."""
+
+EDGE_BYTES_PER_HIDDEN = 14
+EDGE_BYTES_FIXED = 100
+PAIR_FRAME_BYTES = 24
+"""Measured bytes per (sample, agent, agent) edge: per hidden unit (the GAT's φ, Mish' and block
+temporaries), fixed (attention), and per frame of a pairwise guidance term such as ``rep``."""
+
+
+def sampling_memory_bytes(agents: int, samples: int, hidden: int, frames: int = 20) -> int:
+    """Estimated peak memory of one guided sampling step of one window, in bytes.
+
+    ``samples × agents² × (14·hidden + 100 + 24·frames)``: the GAT keeps ``(K, N, N, hidden)``
+    tensors (φ and its slope) for the guidance gradient, and a pairwise term such as ``rep``
+    ``(K, N, N, frames)`` ones. Fitted to peak RSS on CPU (docs/reliability.md); an upper bound there.
+    """
+    per_edge = EDGE_BYTES_PER_HIDDEN * hidden + EDGE_BYTES_FIXED + PAIR_FRAME_BYTES * frames
+    return samples * agents * agents * per_edge
+
+
+def _goal_items(goals: dict) -> dict[int, Any]:
+    """``{agent id: (x, y)}`` with integer ids; the points are checked by :meth:`Scene.goal_tensors`."""
+    items = {}
+    for key, value in dict(goals).items():
+        if not isinstance(key, (int, np.integer)) or isinstance(key, bool):
+            raise ParameterError(f"goals: keys must be agent ids (integers), got {key!r}")
+        items[int(key)] = tuple(value) if isinstance(value, (list, tuple, np.ndarray)) else value
+    return items
+
+
+def _check_weights(guidance: Any) -> None:
+    for term in as_terms(guidance):
+        weight = getattr(term, "weight", 1.0)
+        ok = isinstance(weight, numbers.Real) and not isinstance(weight, bool)
+        if not ok or not math.isfinite(weight) or weight < 0:
+            name = getattr(term, "name", type(term).__name__)
+            raise ParameterError(f"guidance '{name}': weight {weight!r} must be a finite number >= 0")
 
 
 @dataclass
@@ -93,7 +135,12 @@ class Sampler:
         steps: int | None = None,
         options: SamplerOptions | None = None,
         registries: Registries | None = None,
+        max_memory_gib: float | None = DEFAULT_MAX_MEMORY_GIB,
     ) -> None:
+        _check_weights(guidance)
+        if max_memory_gib is not None and not (math.isfinite(max_memory_gib) and max_memory_gib > 0):
+            raise ParameterError(f"max_memory_gib must be a positive number or None, got {max_memory_gib!r}")
+        self.max_memory_gib = max_memory_gib
         if isinstance(checkpoint, TrajectoryModel):
             self.model = checkpoint
         else:
@@ -108,15 +155,44 @@ class Sampler:
         goals: dict[int, tuple[float, float]] | None = None,
         progress: Callable[[int], None] | None = None,
     ) -> SampleResult:
-        """Draw ``samples`` joint futures of ``scene`` (a :class:`Scene` or a file path)."""
+        """Draw ``samples`` joint futures of ``scene`` (a :class:`Scene` or a file path).
+
+        Refuses (:class:`ResourceError`) a scene whose estimated memory per guided step
+        (:func:`sampling_memory_bytes`) exceeds ``max_memory_gib``.
+        """
+        for label, value, low in (("samples", samples, 1), ("seed", seed, None)):
+            if not isinstance(value, int) or isinstance(value, bool) or (low is not None and value < low):
+                raise ParameterError(f"{label} must be an integer{' >= 1' if low else ''}, got {value!r}")
         scene = scene if isinstance(scene, Scene) else load_scene(Path(scene))
         if goals:
-            scene = dataclasses.replace(
-                scene, goals={**scene.goals, **{int(k): tuple(v) for k, v in goals.items()}}
-            )
+            scene = dataclasses.replace(scene, goals={**scene.goals, **_goal_items(goals)})
         g, gm = scene.goal_tensors()
+        self._check_memory(scene, samples)
         with torch.random.fork_rng(devices=[]):
             world, out = self.predictor.sample(
                 scene.to_batch(), samples, torch.Generator().manual_seed(seed), g, gm, progress
             )
+        finite = torch.isfinite(world[0]).flatten(1).all(dim=1)
+        if not bool(finite.all()):
+            raise SamplingError(
+                f"{scene.name}: {int((~finite).sum())} of {samples} samples hold NaN or inf positions "
+                "(the model's weights or a guidance term or operator produced them)"
+            )
         return SampleResult(scene, world[0].numpy(), out)
+
+    def _check_memory(self, scene: Scene, samples: int) -> None:
+        """Refuse a scene whose estimated memory per guided step exceeds the bound, saying how to proceed."""
+        if self.max_memory_gib is None:
+            return
+        n = len(scene.agent_ids)
+        hidden = int(getattr(getattr(self.model.denoiser, "params", None), "hidden", 128))
+        need = sampling_memory_bytes(n, samples, hidden) / 2**30
+        if need <= self.max_memory_gib:
+            return
+        fit = int(self.max_memory_gib * 2**30 // sampling_memory_bytes(n, 1, hidden))
+        advice = f"lower --samples to {fit} or less, " if fit >= 1 else ""
+        raise ResourceError(
+            f"{scene.name}: {n} agents x {samples} samples need an estimated {need:.1f} GiB per guided step, "
+            f"above the {self.max_memory_gib:g} GiB bound; {advice}split the scene into groups of agents, "
+            f"or raise the bound (--max-memory-gib {math.ceil(need)}, or Sampler(max_memory_gib={math.ceil(need)}))"
+        )

@@ -150,6 +150,12 @@ def resolve(name_or_path: str | Path) -> Path:
     )
 
 
+def _first_reason(exc: Exception) -> str:
+    """The first specific line of a multi-line torch error (``size mismatch for ...``)."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    return (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:300]
+
+
 def load_model(name_or_path: str | Path, registries: Registries) -> tuple[TrajectoryModel, dict[str, Any]]:
     """Load a checkpoint into a :class:`TrajectoryModel` (eval mode) and its metadata."""
     folder = resolve(name_or_path)
@@ -160,23 +166,44 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
         )
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{folder}: unsupported checkpoint format_version {meta.get('format_version')}")
+    where = folder / "model.json"
     try:
         pca = TrajectoryPCA.from_dict(meta["pca"])
         spec, sched = meta["denoiser"], meta["schedule"]
+        if int(sched["steps"]) < 2:
+            raise ValueError(f"schedule steps must be >= 2, got {sched['steps']}")
         schedule = NoiseSchedule.named(sched["name"], int(sched["steps"]))
+        name, params = spec["name"], spec["params"]
+        if not isinstance(name, str) or not isinstance(params, dict):
+            raise TypeError("denoiser must be {'name': str, 'params': {...}}")
     except (KeyError, TypeError, ValueError, GftdError) as exc:
-        raise CheckpointError(f"{folder / 'model.json'}: malformed ({type(exc).__name__}: {exc})") from None
-    denoiser = registries.denoiser.create(spec["name"], **spec["params"])
+        raise CheckpointError(f"{where}: malformed ({type(exc).__name__}: {exc})") from None
+    arrays = {"mean": pca.mean, "components": pca.components, "std": pca.std}
+    bad = [k for k, v in arrays.items() if not bool(v.isfinite().all())]
+    if bad or pca.frames != 20:
+        why = f"PCA {', '.join(bad)} hold NaN or inf" if bad else f"the PCA covers {pca.frames} frames, not 20"
+        raise CheckpointError(f"{where}: malformed ({why})")
+    try:
+        denoiser = registries.denoiser.create(name, **params)
+    except GftdError as exc:
+        raise CheckpointError(f"{where}: {exc}") from None
     if denoiser.latent_dim != pca.k:
         raise CheckpointError(
             f"{folder}: the PCA has k={pca.k} components but the denoiser expects "
             f"latent_dim={denoiser.latent_dim}"
         )
-    state = read_tensors(folder / "model.safetensors", meta.get("files_sha256", {}).get("model.safetensors"))
+    hashes = meta.get("files_sha256")
+    state = read_tensors(
+        folder / "model.safetensors", hashes.get("model.safetensors") if isinstance(hashes, dict) else None
+    )
     try:
         denoiser.load_state_dict(state, strict=True)
     except RuntimeError as exc:
-        first = str(exc).splitlines()[0]
-        raise CheckpointError(f"{folder / 'model.safetensors'} does not fit the denoiser ({first})") from None
+        raise CheckpointError(
+            f"{folder / 'model.safetensors'} does not fit the denoiser ({_first_reason(exc)})"
+        ) from None
+    nonfinite = [k for k, v in state.items() if v.is_floating_point() and not bool(v.isfinite().all())]
+    if nonfinite:
+        raise CheckpointError(f"{folder / 'model.safetensors'}: weights {', '.join(nonfinite[:3])} hold NaN or inf")
     denoiser.eval()
     return TrajectoryModel(denoiser, pca, schedule), meta

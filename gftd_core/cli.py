@@ -100,16 +100,48 @@ def _mount_subcommands() -> None:
 _mount_subcommands()
 
 
+# typer's usage errors: click's classes in older typer, a vendored copy in newer; found by name.
+_USAGE_MRO = {cls.__name__: cls for cls in typer.BadParameter.__mro__}
+ClickException, UsageError = _USAGE_MRO["ClickException"], _USAGE_MRO["UsageError"]
+
+
+def _command_name(ctx: typer.Context | None) -> str:
+    """``gftd sample`` for a usage error's context, whatever the program was called."""
+    names = []
+    while ctx is not None and ctx.parent is not None:
+        names.append(ctx.info_name or "")
+        ctx = ctx.parent
+    return " ".join(["gftd", *reversed(names)])
+
+
+def _usage_line(exc: Exception) -> str:
+    """A typer usage error (bad option value, unknown option or command) as one line."""
+    message = " ".join(exc.format_message().split())
+    if isinstance(exc, UsageError):
+        name = _command_name(exc.ctx)
+        return f"{name}: {message} (see '{name} --help')"
+    return message
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the app, turning user errors into one line."""
+    """Console entry point: run the app, turning user errors (usage errors too) into one line."""
     try:
-        app(args=argv, standalone_mode=True)
+        code = app(args=argv, standalone_mode=False)
+    except ClickException as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `gftd`, `gftd data`: the help, as before
+            app(args=argv, standalone_mode=True)
+        typer.echo(f"error: {_usage_line(exc)}", err=True)
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        typer.echo("error: aborted", err=True)
+        sys.exit(1)
     except GftdError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)
     except ValidationError as exc:
         typer.echo(f"error: {format_validation_error(exc)}", err=True)
         sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from importlib import resources
 from pathlib import Path
 from typing import Annotated
@@ -10,6 +11,7 @@ import typer
 from rich.progress import Progress
 
 from gftd_core.errors import ParameterError
+from gftd_core.sampler import SamplerOptions
 
 DEMO_SCENE = "demo_scene.json"
 
@@ -19,9 +21,21 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
     try:
         agent, xy = text.split(":")
         x, y = xy.split(",")
-        return int(agent), (float(x), float(y))
+        goal = int(agent), (float(x), float(y))
     except ValueError:
         raise ParameterError(f"--goal '{text}' must look like AGENT:X,Y (for example 3:1.5,-2.0)") from None
+    if not all(math.isfinite(v) for v in goal[1]):
+        raise ParameterError(f"--goal '{text}': X and Y must be finite numbers")
+    return goal
+
+
+def sampler_options(on_nonfinite: str, clip: float | None) -> SamplerOptions:
+    """``--on-nonfinite`` and ``--clip`` as :class:`SamplerOptions`."""
+    if on_nonfinite not in ("raise", "skip"):
+        raise ParameterError(f"--on-nonfinite '{on_nonfinite}': expected raise or skip")
+    if clip is not None and not (math.isfinite(clip) and clip > 0):
+        raise ParameterError(f"--clip {clip}: expected a positive number")
+    return SamplerOptions(clip=clip, on_nonfinite=on_nonfinite)  # type: ignore[arg-type]
 
 
 def _with_noise_std(spec: str, noise_std: float | None) -> str:
@@ -58,6 +72,15 @@ def sample_command(
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
+    on_nonfinite: Annotated[
+        str, typer.Option(help="Non-finite guidance gradient: raise (an error naming the term) or skip its rows.")
+    ] = "raise",
+    clip: Annotated[
+        float | None, typer.Option(help="Bound on the norm of each row's guidance change per step.")
+    ] = None,
+    max_memory_gib: Annotated[
+        float, typer.Option(help="Refuse scenes whose estimated memory per guided step exceeds this (GiB).")
+    ] = 4.0,
 ) -> None:
     """Sample K joint futures of a scene under the chosen guidance."""
     from gftd_core.api import Sampler
@@ -65,6 +88,7 @@ def sample_command(
     from gftd_core.guidance_spec import build_guidance
     from gftd_core.scene import load_scene
 
+    options = sampler_options(on_nonfinite, clip)
     regs = registries()
     terms, conditioners = build_guidance(_with_noise_std(guidance, noise_std), regs)
     path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))
@@ -77,10 +101,13 @@ def sample_command(
         )
     if goals and not any(getattr(t, "name", "") == "goal" for t in terms):
         typer.echo("note: --goal has no effect without a 'goal' term (e.g. --guidance rec,goal)", err=True)
-    sampler = Sampler(checkpoint, terms, conditioners, steps, registries=regs)
+    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib)
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))
+    if result.output.skipped_rows:
+        skipped = result.output.skipped_rows
+        typer.echo(f"note: skipped {skipped} non-finite guidance steps of a sample (--on-nonfinite skip)", err=True)
     result.save_json(out)
     png = result.plot(plot or out.with_suffix(".png"), title=f"{path.name}: {guidance}")
     summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())

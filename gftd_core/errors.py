@@ -35,3 +35,7 @@ class SamplingError(GftdError):
 
 class DataError(GftdError):
     """A data file or data root is missing, malformed or fails verification."""
+
+
+class ResourceError(GftdError):
+    """A request would exceed a resource bound (the sampling memory bound, say)."""

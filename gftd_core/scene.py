@@ -19,6 +19,8 @@ JSON (``docs/scene-format.md``)::
 from __future__ import annotations
 
 import json
+import math
+import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,6 +33,14 @@ from gftd_core.data.sgan import read_sgan_file
 from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
 from gftd_core.errors import DataError
+
+MAX_COORDINATE = 1e6
+"""Largest |x| or |y| accepted, metres: float32 (what the model computes in) resolves 6 cm there."""
+
+GOAL_MAX_SPEED = 5.0
+"""Goals farther than this speed (m/s) times the 4.8 s horizon from an agent's current position are refused."""
+
+HORIZON_S = PRED_LEN * 0.4
 
 
 @dataclass
@@ -49,8 +59,23 @@ class Scene:
     def __post_init__(self) -> None:
         if len(self.agent_ids) == 0:
             raise DataError(f"{self.name}: no agent is present at the current frame {self.frame}")
-        if not np.isfinite(self.history[self.mask]).all():
-            raise DataError(f"{self.name}: history holds NaN or infinite coordinates")
+        n = len(self.agent_ids)
+        if np.shape(self.history) != (n, OBS_LEN, 2) or np.shape(self.mask) != (n, OBS_LEN):
+            raise DataError(
+                f"{self.name}: history {np.shape(self.history)} and mask {np.shape(self.mask)} must be "
+                f"({n}, {OBS_LEN}, 2) and ({n}, {OBS_LEN}) for {n} agents"
+            )
+        observed = np.where(self.mask[..., None], self.history, 0.0)
+        bad = ~np.isfinite(observed) | (np.abs(observed) > MAX_COORDINATE)
+        if bad.any():
+            i, j, _ = np.argwhere(bad)[0]
+            finite = bool(np.isfinite(observed[i, j]).all())
+            what = "NaN or infinite coordinates"
+            if finite:
+                what = f"coordinates beyond ±{MAX_COORDINATE:g} m (shift the scene near the origin)"
+            raise DataError(
+                f"{self.name}: agent {self.agent_ids[i]} history[{j}] {self.history[i, j].tolist()} holds {what}"
+            )
         for i, agent in enumerate(self.agent_ids):
             if not self.mask[i, -1]:
                 raise DataError(f"{self.name}: agent {agent} has no position at the current frame")
@@ -91,8 +116,43 @@ class Scene:
                     f"{self.name}: goal for agent {agent}, which is not in the scene "
                     f"(agents: {', '.join(map(str, index))})"
                 )
-            goals[0, index[agent]], mask[0, index[agent]] = torch.tensor(xy), True
+            x, y = _goal_point(xy, f"{self.name}: goal for agent {agent}")
+            here = self.history[index[agent], -1]
+            distance, reach = math.hypot(x - here[0], y - here[1]), GOAL_MAX_SPEED * HORIZON_S
+            if distance > reach:
+                raise DataError(
+                    f"{self.name}: goal ({x:g}, {y:g}) for agent {agent} is {distance:.1f} m from its current "
+                    f"position, beyond reach in {HORIZON_S:g} s (at most {reach:g} m at {GOAL_MAX_SPEED:g} m/s); "
+                    "put the goal on its way, within reach"
+                )
+            goals[0, index[agent]], mask[0, index[agent]] = torch.tensor([x, y]), True
         return goals, mask
+
+
+def _is_number(value: object) -> bool:
+    """A real number that is not a boolean (JSON ``true`` must not read as 1)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _goal_point(xy: object, where: str) -> tuple[float, float]:
+    """A goal ``(x, y)`` of two finite numbers, else a one-line :class:`DataError`."""
+    try:
+        values = list(xy)  # type: ignore[call-overload]
+    except TypeError:
+        values = []
+    if isinstance(xy, (str, bytes)) or len(values) != 2 or not all(_is_number(v) for v in values):
+        raise DataError(f"{where}: expected (x, y), two numbers, got {xy!r}"[:200])
+    x, y = _floats(values, where)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise DataError(f"{where}: coordinates must be finite, got ({x}, {y})")
+    return x, y
+
+
+def _floats(values: list, where: str) -> tuple[float, float]:
+    try:
+        return float(values[0]), float(values[1])
+    except OverflowError:
+        raise DataError(f"{where}: coordinates too large for a float") from None
 
 
 def _frame_step(frames: np.ndarray, source: str) -> int:
@@ -122,6 +182,14 @@ def scene_from_sgan(path: Path, frame: int | None = None) -> Scene:
     wanted = current + step * np.arange(-(OBS_LEN - 1), PRED_LEN + 1)
     if current not in set(data[:, 0].astype(int).tolist()):
         raise DataError(f"{path}: frame {current} does not occur in the file")
+    frames = data[:, 0].astype(np.int64)
+    off_grid = (frames >= wanted[0]) & (frames <= wanted[-1]) & ((frames - current) % step != 0)
+    if off_grid.any():
+        row = int(np.argmax(off_grid))
+        raise DataError(
+            f"{path}: frame {frames[row]} (ped {data[row, 1]:g}) is off the {step}-frame grid of the window "
+            f"ending at frame {current}; frames must be evenly spaced"
+        )
     present = np.unique(data[data[:, 0] == current, 1]).astype(int)
     in_history = np.isin(data[:, 0].astype(int), wanted[:OBS_LEN])
     seen = set(np.unique(data[in_history, 1]).astype(int).tolist())
@@ -149,9 +217,12 @@ def scene_from_sgan(path: Path, frame: int | None = None) -> Scene:
 def _json_point(value: object, where: str) -> tuple[float, float] | None:
     if value is None:
         return None
-    if not (isinstance(value, list) and len(value) == 2 and all(isinstance(v, (int, float)) for v in value)):
+    if not (isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value)):
         raise DataError(f"{where}: expected [x, y] numbers or null, got {json.dumps(value)[:40]}")
-    return float(value[0]), float(value[1])
+    x, y = _floats(value, where)
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise DataError(f"{where}: NaN or infinite coordinate in {json.dumps(value)[:40]}")
+    return x, y
 
 
 def scene_from_json(path: Path) -> Scene:
@@ -171,8 +242,9 @@ def scene_from_json(path: Path) -> Scene:
     )
     for i, agent in enumerate(agents):
         where = f"{path}: agents[{i}]"
-        if not isinstance(agent, dict) or not isinstance(agent.get("id"), int):
-            raise DataError(f"{where}: needs an integer 'id'")
+        agent_id = agent.get("id") if isinstance(agent, dict) else None
+        if not isinstance(agent_id, int) or isinstance(agent_id, bool):
+            raise DataError(f"{where}: needs an integer 'id', got {json.dumps(agent_id)[:40]}")
         points = agent.get("history")
         if not isinstance(points, list) or len(points) != OBS_LEN:
             raise DataError(f"{where}.history: expected {OBS_LEN} entries ([x, y] or null), oldest first")

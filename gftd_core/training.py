@@ -29,6 +29,7 @@ from torch import Tensor, nn
 from gftd_core.checkpoint import (
     FORMAT,
     FORMAT_VERSION,
+    CheckpointError,
     read_json,
     read_tensors,
     recover,
@@ -246,15 +247,32 @@ class Trainer:
 
     def resume(self) -> bool:
         """Continue from ``out/last`` if it exists; returns whether it did."""
+        recover(self.out / "best")  # a crash while swapping best/ leaves it as .best.old-*
         folder = recover(self.out / "last")
         if not (folder / "train.json").exists():
             return False
         info = read_json(folder / "train.json")
+        hashes = info.get("files_sha256")
         tensors = read_tensors(
-            folder / "train.safetensors", info.get("files_sha256", {}).get("train.safetensors")
+            folder / "train.safetensors", hashes.get("train.safetensors") if isinstance(hashes, dict) else None
         )
+        try:
+            self._load_train_state(info, tensors)
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+            detail = (lines[1] if len(lines) > 1 else lines[0] if lines else "")[:300]
+            raise CheckpointError(
+                f"{folder}: cannot resume from it ({type(exc).__name__}: {detail}); "
+                "was it written with another configuration? Use another --out or drop --resume"
+            ) from None
+        return True
+
+    def _load_train_state(self, info: dict[str, Any], tensors: dict[str, Tensor]) -> None:
         self.model.denoiser.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        self.ema = {k[4:]: v.clone() for k, v in tensors.items() if k.startswith("ema.")}
+        ema = {k[4:]: v.clone() for k, v in tensors.items() if k.startswith("ema.")}
+        if ema.keys() != self.ema.keys() or any(ema[k].shape != v.shape for k, v in self.ema.items()):
+            raise ValueError("the EMA weights do not fit the model")
+        self.ema = ema
         state: dict[int, dict[str, Tensor]] = {}
         for key, value in tensors.items():
             if key.startswith("opt."):
@@ -263,7 +281,6 @@ class Trainer:
         self.opt.load_state_dict({"state": state, "param_groups": info["param_groups"]})
         torch.set_rng_state(tensors["rng.torch"])
         self.state = TrainState(int(info["epoch"]), float(info["best_val"]), list(info["history"]))
-        return True
 
     # -- the run -----------------------------------------------------------------------
     def fit(

@@ -14,6 +14,14 @@ using ᾱ_{t-1} (the paper's line 10 writes β; the level of x_{t-1} is ᾱ_{t-1
 After the last step ᾱ = 1 and the projection is exact: a history inside the
 PCA subspace is reproduced to float precision. ``mix`` < 1 applies only
 that fraction of the correction (a softer, DDNM-style partial projection).
+
+With k ≤ 2H latent coordinates the history pins the whole latent, and some
+latent directions move the history by millimetres but the future by metres:
+the exact pseudo-inverse amplifies them (measured: history to 0.014 m, future
+off by 40 m on ETH val). ``ridge`` δ (metres) replaces A⁺ by the ridge
+inverse Aᵀ(A Aᵀ + δ² I)⁻¹, which treats the observation as exact only up to
+δ (about the PCA truncation error) and leaves ill-conditioned directions to
+the prior; ``ridge=0`` is the exact projection.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ class RepaintParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     mix: float = Field(1.0, gt=0, le=1, description="fraction of the projection applied (1: exact)")
+    ridge: float = Field(0.5, ge=0, allow_inf_nan=False, description="ridge δ in metres (0: exact pseudo-inverse)")
     start: float = Field(1.0, ge=0, le=1, description="apply from this progress (1 = first step)")
     stop: float = Field(0.0, ge=0, le=1, description="apply down to this progress (0 = last step)")
 
@@ -41,8 +50,8 @@ class Repaint:
 
     name = "repaint"
 
-    def __init__(self, mix: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
-        self.mix, self.start, self.stop = mix, start, stop
+    def __init__(self, mix: float = 1.0, ridge: float = 0.5, start: float = 1.0, stop: float = 0.0) -> None:
+        self.mix, self.ridge, self.start, self.stop = mix, ridge, start, stop
         self._cache: tuple[Problem, Tensor, Tensor, Tensor] | None = None
 
     def _setup(self, prob: Problem) -> tuple[Tensor, Tensor, Tensor]:
@@ -56,8 +65,16 @@ class Repaint:
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2H, k)
         local = to_local(prob.history, prob.extras["origin"], prob.extras["angle"]).flatten(-2)
         target = torch.where(rows, local - offset, torch.zeros_like(local))  # NaN-safe where missing
-        self._cache = (prob, masked, torch.linalg.pinv(masked), target)
+        self._cache = (prob, masked, self._inverse(masked), target)
         return masked, self._cache[2], target
+
+    def _inverse(self, masked: Tensor) -> Tensor:
+        """A⁺ (``ridge`` = 0) or the ridge inverse Aᵀ (A Aᵀ + δ² I)⁻¹, per agent."""
+        if self.ridge == 0:
+            return torch.linalg.pinv(masked)
+        gram = masked @ masked.transpose(-1, -2)
+        eye = torch.eye(gram.shape[-1], dtype=gram.dtype)
+        return masked.transpose(-1, -2) @ torch.linalg.inv(gram + self.ridge**2 * eye)
 
     def apply(self, z_prev: Tensor, ctx: StepContext) -> Tensor:
         if not self.stop <= ctx.progress <= self.start:

@@ -35,7 +35,7 @@ def history_residual(ctx: StepContext) -> Tensor:
 class RecParams(TermParams):
     """Parameters of ``rec``."""
 
-    weight: float = Field(0.05, ge=0, allow_inf_nan=False, description="multiplier of the loss (chosen on val)")
+    weight: float = Field(0.1, ge=0, allow_inf_nan=False, description="multiplier of the loss (chosen on val)")
     per_agent: bool = Field(False, description="sum per-agent norms instead of one joint norm")
 
 
@@ -52,7 +52,7 @@ class Reconstruction(Term):
 
     name = "rec"
 
-    def __init__(self, per_agent: bool = False, weight: float = 0.05, **window: float) -> None:
+    def __init__(self, per_agent: bool = False, weight: float = 0.1, **window: float) -> None:
         super().__init__(weight=weight, **window)
         self.per_agent = per_agent
 

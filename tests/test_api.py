@@ -21,17 +21,17 @@ SAMPLES = 4
 
 
 def test_weighted_sums_compose_into_leaves():
-    """``Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2)``: three leaves, weights 0.05, 0.1, 2."""
+    """``Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=2)``: three leaves, weights 0.1, 0.1, 2."""
     repeller = Repeller(radius=0.5)
     total = Reconstruction() + 0.1 * repeller + Goal(weight=2)
     leaves = as_terms(total)
     assert isinstance(total, TermSum)
     assert [t.name for t in leaves] == ["rec", "rep", "goal"]
-    assert [t.weight for t in leaves] == pytest.approx([0.05, 0.1, 2.0])  # rec's default weight is 0.05
+    assert [t.weight for t in leaves] == pytest.approx([0.1, 0.1, 2.0])  # rec default weight 0.1
     assert repeller.weight == 1.0, "scaling copies the term"
     assert leaves[1].radius == 0.5
     halved = as_terms(0.5 * (Reconstruction() + Goal(weight=2)))
-    assert [t.weight for t in halved] == pytest.approx([0.025, 1.0])
+    assert [t.weight for t in halved] == pytest.approx([0.05, 1.0])
 
 
 def _sample(checkpoint: Path, guidance, seed: int = 0, **options) -> SampleResult:

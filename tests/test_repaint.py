@@ -73,7 +73,7 @@ def test_repaint_reproduces_a_noiseless_history_exactly(model):
     history = world[:, :, :8]
     batch = _batch(world, history, torch.ones(1, N, 8, dtype=torch.bool), origin, angle)
     free = _sample(model, batch, [])
-    painted = _sample(model, batch, [Repaint()])
+    painted = _sample(model, batch, [Repaint(ridge=0)])
     assert (free[:, :, :8] - history).norm(dim=-1).mean() > 0.5, "unconditioned samples must not fit"
     assert (painted[:, :, :8] - history).norm(dim=-1).max() < 1e-4
     assert (painted[:, :, 8:] - world[:, :, 8:]).norm(dim=-1).max() < 1e-3
@@ -92,7 +92,7 @@ def test_repaint_leaves_missing_frames_unconstrained(model):
     runs = []
     for filler in (5.0, math.nan):
         history = torch.where(observed.unsqueeze(-1), world[:, :, :8], world[:, :, :8] + filler)
-        runs.append(_sample(model, _batch(world, history, observed, origin, angle), [Repaint()]))
+        runs.append(_sample(model, _batch(world, history, observed, origin, angle), [Repaint(ridge=0)]))
     assert torch.equal(runs[0], runs[1])
     sample = runs[0][:, :, :8]
     keep = observed[0]
@@ -105,7 +105,7 @@ def test_repaint_leaves_missing_frames_unconstrained(model):
 def test_one_repaint_serves_many_scenes(model):
     """A conditioner reused by one sampler for different scenes projects onto each scene's own history."""
     world, origin, angle = _truth(model)
-    op = Repaint()
+    op = Repaint(ridge=0)
     for shift in (0.0, 3.0, 0.0):
         moved = world + shift
         batch = _batch(moved, moved[:, :, :8], torch.ones(1, N, 8, dtype=torch.bool), origin + shift, angle)
@@ -116,7 +116,7 @@ def test_repaint_window_and_partial_mix(model):
     """Stopping halfway, or ``mix`` < 1, leaves a residual: the exactness comes from the final projection."""
     world, origin, angle = _truth(model)
     batch = _batch(world, world[:, :, :8], torch.ones(1, N, 8, dtype=torch.bool), origin, angle)
-    for op in (Repaint(stop=0.5), Repaint(mix=0.5)):
+    for op in (Repaint(ridge=0, stop=0.5), Repaint(ridge=0, mix=0.5)):
         error = (_sample(model, batch, [op])[:, :, :8] - world[:, :, :8]).norm(dim=-1).max()
         assert error > 1e-3, f"mix={op.mix} stop={op.stop}"
 
@@ -130,3 +130,13 @@ def test_repaint_needs_a_history_operator_and_validates_parameters():
     assert isinstance(conditioners.create("repaint", mix=0.5), Repaint)
     with pytest.raises(ParameterError, match="mix"):
         conditioners.create("repaint", mix=1.5)
+
+
+def test_ridge_trades_exactness_for_conditioning():
+    """ridge δ > 0 damps ill-conditioned latent directions: the history is still fitted, to within δ."""
+    rng = torch.Generator().manual_seed(0)
+    op = torch.randn(16, 10, generator=rng) * torch.logspace(0, -4, 10)  # badly conditioned columns
+    exact, ridged = Repaint(ridge=0)._inverse(op), Repaint(ridge=0.05)._inverse(op)
+    assert torch.linalg.matrix_norm(ridged, 2) < 1 / 0.05 < torch.linalg.matrix_norm(exact, 2)
+    target = op @ torch.randn(10, generator=rng)
+    assert (op @ (ridged @ target) - target).norm() < 0.05 * 4
