@@ -25,6 +25,7 @@ def machine() -> dict[str, Any]:
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
+        "load_average_1min": os.getloadavg()[0],
     }
 
 
