@@ -191,8 +191,9 @@ class Sampler:
             return
         fit = int(self.max_memory_gib * 2**30 // sampling_memory_bytes(n, 1, hidden))
         advice = f"lower --samples to {fit} or less, " if fit >= 1 else ""
+        shown = f"{need:.1f}" if need >= 0.1 else f"{need:.2g}"
         raise ResourceError(
-            f"{scene.name}: {n} agents x {samples} samples need an estimated {need:.1f} GiB per guided step, "
+            f"{scene.name}: {n} agents x {samples} samples need an estimated {shown} GiB per guided step, "
             f"above the {self.max_memory_gib:g} GiB bound; {advice}split the scene into groups of agents, "
             f"or raise the bound (--max-memory-gib {math.ceil(need)}, or Sampler(max_memory_gib={math.ceil(need)}))"
         )

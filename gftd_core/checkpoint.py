@@ -30,6 +30,7 @@ from torch import Tensor
 
 from gftd_core import __version__
 from gftd_core.data.pca import TrajectoryPCA
+from gftd_core.data.windows import SEQ_LEN
 from gftd_core.errors import GftdError
 from gftd_core.model import TrajectoryModel
 from gftd_core.plugins import Registries
@@ -180,8 +181,8 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
         raise CheckpointError(f"{where}: malformed ({type(exc).__name__}: {exc})") from None
     arrays = {"mean": pca.mean, "components": pca.components, "std": pca.std}
     bad = [k for k, v in arrays.items() if not bool(v.isfinite().all())]
-    if bad or pca.frames != 20:
-        why = f"PCA {', '.join(bad)} hold NaN or inf" if bad else f"the PCA covers {pca.frames} frames, not 20"
+    if bad or pca.frames != SEQ_LEN:
+        why = f"PCA {', '.join(bad)} hold NaN or inf" if bad else f"the PCA covers {pca.frames} frames, not {SEQ_LEN}"
         raise CheckpointError(f"{where}: malformed ({why})")
     try:
         denoiser = registries.denoiser.create(name, **params)

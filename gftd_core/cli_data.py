@@ -39,6 +39,8 @@ def stats_command(
     data_root: DataRootOption = None,
 ) -> None:
     """Windows per part, mean and max agents per window."""
+    if split != "all" and split not in SPLITS:
+        raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)} or all")
     root = resolve_data_root(data_root)
     splits = SPLITS if split == "all" else (split,)
     typer.echo(f"{'split':<6} {'part':<5} {'windows':>7} {'mean agents':>11} {'max agents':>10}")

@@ -15,7 +15,7 @@ each row's gradient unchanged because rows never interact.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import torch
@@ -217,19 +217,21 @@ class GuidedSampler:
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
         delta = -step * grad
-        bad = self._check_finite(delta, losses, ctx)
+        bad = self._check_finite(delta, losses, ctx, dict(active))
         if self.options.clip is not None:
             norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)
             delta = delta * (self.options.clip / norm).clamp(max=1.0).view(-1, 1, 1)
         detached = {n: _unweighted(t, losses[n]).detach() for n, t in active}
         return delta.detach(), detached, bad
 
-    def _check_finite(self, delta: Tensor, losses: dict[str, Tensor], ctx: StepContext) -> int:
+    def _check_finite(
+        self, delta: Tensor, losses: dict[str, Tensor], ctx: StepContext, terms: dict[str, Any] | None = None
+    ) -> int:
         """Name the term behind a non-finite guidance step; raise or zero its rows."""
         rows_ok = torch.isfinite(delta).flatten(1).all(dim=1)
         if bool(rows_ok.all()):
             return 0
-        culprit = self._culprit(losses, ctx)
+        culprit = self._culprit(losses, ctx, terms or {})
         if self.options.on_nonfinite == "raise":
             raise SamplingError(
                 f"guidance '{culprit}' gave a non-finite gradient at step t={ctx.t} "
@@ -239,12 +241,19 @@ class GuidedSampler:
         return int((~rows_ok).sum())
 
     @staticmethod
-    def _culprit(losses: dict[str, Tensor], ctx: StepContext) -> str:
+    def _culprit(losses: dict[str, Tensor], ctx: StepContext, terms: dict[str, Any]) -> str:
         for name, value in losses.items():
             if not bool(torch.isfinite(value).all()):
                 return name
-        for name, value in losses.items():
-            (g,) = torch.autograd.grad(value.sum(), ctx.z_t, retain_graph=True, allow_unused=True)
+        # The guidance backward pass freed the graph: re-evaluate each term on a detached x̂0
+        # (a fresh context per term, so that no term reuses another's decoded world).
+        for name, term in terms.items():
+            x0 = ctx.x0.detach().requires_grad_(True)
+            try:
+                with torch.enable_grad():
+                    (g,) = torch.autograd.grad(term.loss(replace(ctx, x0=x0)).sum(), x0, allow_unused=True)
+            except RuntimeError:  # the term also reads the spent graph (ctx.eps, say)
+                continue
             if g is not None and not bool(torch.isfinite(g).all()):
                 return name
         return "+".join(losses)

@@ -30,6 +30,7 @@ from gftd_core.checkpoint import (
     FORMAT,
     FORMAT_VERSION,
     CheckpointError,
+    _first_reason,
     read_json,
     read_tensors,
     recover,
@@ -259,10 +260,8 @@ class Trainer:
         try:
             self._load_train_state(info, tensors)
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-            lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-            detail = (lines[1] if len(lines) > 1 else lines[0] if lines else "")[:300]
             raise CheckpointError(
-                f"{folder}: cannot resume from it ({type(exc).__name__}: {detail}); "
+                f"{folder}: cannot resume from it ({type(exc).__name__}: {_first_reason(exc)}); "
                 "was it written with another configuration? Use another --out or drop --resume"
             ) from None
         return True
