@@ -72,6 +72,20 @@ TITLES = {
 }
 
 
+PROTOCOL = """## Protocol
+
+Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-out scene, selected by val
+ε-loss). Every choice was made on `val`; `test` only reports:
+
+- `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2 (table "Choices made on val").
+- `repaint`: ridge δ = 0.5 m chosen on ETH-val windows (δ 0.02 → 0.5 lowered minJADE 0.35 → 0.18; the exact
+  pseudo-inverse gave 40 m), with `rec` weight 0.05 (the configuration measured on val).
+- 50 sampling steps (respaced from the trained 100): on ETH-val windows 50 steps matched 100 (0.168 vs 0.170
+  minJADE) while 20 and 10 steps degraded; no guidance below SNR 1e-5 (the clamped first cosine step).
+- `goal` weight 0.1 (the only value tried on val).
+"""
+
+
 def _pair(m: dict) -> str:
     return f"{m['min_jade']:.3f} / {m['min_jfde']:.3f}"
 
@@ -127,7 +141,17 @@ def section(name: str, record: dict) -> list[str]:
         for cond in conditions:
             out += _table(rows, cond)
         out.append("")
-    return out
+    out += [
+        "### Evaluation cost",
+        "",
+        "| condition | splits | wall seconds (sum) | peak RSS (MiB) |",
+        "|---|---|---|---|",
+    ]
+    for cond in sorted({r["condition"] for r in rows}):
+        mine = [r for r in rows if r["condition"] == cond]
+        peak = max((r.get("peak_rss_mib", 0.0) for r in mine), default=0.0)
+        out.append(f"| {cond} | {len(mine)} | {sum(r['seconds'] for r in mine):.0f} | {peak:.0f} |")
+    return [*out, ""]
 
 
 def merged(part: str) -> dict | None:
@@ -176,6 +200,7 @@ def main() -> None:
         "best of K joint samples, field notes §1).",
         "",
     ]
+    lines.append(PROTOCOL)
     record = merged("test")
     if record is not None:
         lines += section("paper tables, test", record)
