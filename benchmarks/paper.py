@@ -85,7 +85,10 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     terms, ops = build_guidance(cond.guidance, regs)
     predictor = DiffusionPredictor(model, terms, ops, args.steps)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
-    corruption = [regs.corruption.create(*_corruption(cond.corruption, regs))] if cond.corruption else None
+    corruption = None
+    if cond.corruption:
+        kind, params = _corruption(cond.corruption, regs)
+        corruption = [regs.corruption.create(kind, **params)]
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
     windows = subset(source.windows(args.part), args.limit)
     start = time.perf_counter()
