@@ -92,7 +92,7 @@ class GaussParams(TermParams):
 
 
 class GaussianLikelihood(Term):
-    """Gaussian log-likelihood of the observed history, σ given or estimated (see module doc)."""
+    """L = Σ r²/(2(σ² + (1-ᾱ)v)): Gaussian likelihood of the observed history, σ given or estimated."""
 
     name = "gauss"
     likelihood = True

@@ -46,7 +46,7 @@ class RepaintParams(BaseModel):
 
 
 class Repaint:
-    """Project z_{t-1} onto the noised observed history after every step (see module doc)."""
+    """RePaint in the PCA latent: ridge projection of z_{t-1} onto the history noised to its level."""
 
     name = "repaint"
 
