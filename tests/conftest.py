@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from gftd_core.cli import main
 from gftd_core.config import load_config
 from gftd_core.plugins import load_registries
 from gftd_core.training import Trainer
@@ -25,9 +26,7 @@ def install_fake_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Call
     monkeypatch.syspath_prepend(str(site))
     monkeypatch.delenv("GFTD_BLOCK_PLUGINS", raising=False)
 
-    def install(
-        ep_name: str, module: str, source: str, dist: str = "fake-plugin", version: str = "0.3"
-    ) -> Path:
+    def install(ep_name: str, module: str, source: str, dist: str = "fake-plugin", version: str = "0.3") -> Path:
         (site / f"{module}.py").write_text(textwrap.dedent(source))
         info = site / f"{dist.replace('-', '_')}-{version}.dist-info"
         info.mkdir(exist_ok=True)
@@ -115,3 +114,12 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
     Trainer(cfg, source.windows("train"), source.windows("val"), regs, base / "run").fit()
     return best
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """``gftd ARGS`` in-process through ``main``: exit code, stdout, stderr."""
+    with pytest.raises(SystemExit) as exit_info:
+        main(args)
+    out = capsys.readouterr()
+    code = exit_info.value.code
+    return (0 if code is None else int(code)), out.out, out.err

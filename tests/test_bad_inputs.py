@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
+from conftest import run_cli
 from safetensors.torch import load_file, save_file
 
 from gftd_core.api import Sampler
@@ -1295,14 +1296,6 @@ def _normalise(message: str, env: Env) -> str:
     for path, label in ((env.tmp, "TMP"), (env.checkpoint, "TINY"), (env.data_root, "DATA")):
         message = message.replace(str(path), label)
     return message
-
-
-def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exit_info:
-        main(args)
-    out = capsys.readouterr()
-    code = exit_info.value.code
-    return (0 if code is None else int(code)), out.out, out.err
 
 
 def test_the_table_is_large_and_ids_are_unique():

@@ -15,23 +15,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import run_cli
 
 from gftd_core.api import Sampler
-from gftd_core.cli import main
 from gftd_core.sampler import SamplerOptions
 from gftd_core.scene import Scene
 from gftd_guidance.noise import GaussianLikelihood
 from gftd_guidance.terms import Reconstruction, Repeller
 
 GUIDANCE = "rec,rep:radius=0.4:weight=0.2"
-
-
-def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exit_info:
-        main(args)
-    out = capsys.readouterr()
-    code = exit_info.value.code
-    return (0 if code is None else int(code)), out.out, out.err
 
 
 def _sample_args(checkpoint: Path, out: Path, seed: int) -> list[str]:

@@ -20,11 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import TINY_CONFIG, write_synthetic_scene
+from conftest import TINY_CONFIG, run_cli, write_synthetic_scene
 
 from gftd_core.api import DEFAULT_MAX_MEMORY_GIB, Sampler, sampling_memory_bytes
 from gftd_core.checkpoint import load_model, read_json, read_tensors, recover, write_checkpoint
-from gftd_core.cli import main
 from gftd_core.cli_sample import sample_command, sampler_options
 from gftd_core.config import load_config
 from gftd_core.errors import ResourceError, SamplingError
@@ -36,14 +35,6 @@ from gftd_core.training import Trainer
 from gftd_guidance.terms import Reconstruction
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
-
-
-def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as exit_info:
-        main(args)
-    out = capsys.readouterr()
-    code = exit_info.value.code
-    return (0 if code is None else int(code)), out.out, out.err
 
 
 def _scene(n: int = 2, seed: int = 0) -> Scene:

@@ -17,23 +17,13 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import write_synthetic_scene
+from conftest import run_cli, write_synthetic_scene
 
-from gftd_core.cli import main
 from gftd_core.cli_sample import _with_noise_std, parse_goal
 from gftd_core.errors import ParameterError
 from gftd_core.guidance_spec import build_guidance, parse_spec
 from gftd_core.plugins import load_registries
 from gftd_guidance.noise import GaussianLikelihood
-
-
-def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """``gftd ARGS`` in-process through ``main``: exit code, stdout, stderr."""
-    with pytest.raises(SystemExit) as exit_info:
-        main(args)
-    out = capsys.readouterr()
-    code = exit_info.value.code
-    return (0 if code is None else int(code)), out.out, out.err
 
 
 def _sample_args(checkpoint: Path, out: Path, *extra: str) -> list[str]:
@@ -76,9 +66,7 @@ def test_the_real_entry_point_exits_2_with_one_line(tiny_checkpoint, tmp_path):
     """``python -m gftd_core.cli`` (what the ``gftd`` script runs): no traceback, exit code 2."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     cmd = [sys.executable, "-m", "gftd_core.cli", *_sample_args(tiny_checkpoint, tmp_path / "o.json")]
-    proc = subprocess.run(
-        [*cmd, "--guidance", "rec,nope"], capture_output=True, text=True, env=env, timeout=60
-    )
+    proc = subprocess.run([*cmd, "--guidance", "rec,nope"], capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.startswith("error: unknown guidance 'nope'") and proc.stderr.count("\n") == 1
 
@@ -94,9 +82,7 @@ def test_the_real_entry_point_exits_2_with_one_line(tiny_checkpoint, tmp_path):
 )
 def test_other_user_errors_are_one_line(tiny_checkpoint, tmp_path, capsys, sgan_scene, extra, match):
     """Bad goals, goal guidance with no goal, unknown checkpoint: one line, exit 2."""
-    code, _, err = run_cli(
-        [*_sample_args(tiny_checkpoint, tmp_path / "o.json", str(sgan_scene)), *extra], capsys
-    )
+    code, _, err = run_cli([*_sample_args(tiny_checkpoint, tmp_path / "o.json", str(sgan_scene)), *extra], capsys)
     assert code == 2 and err.count("\n") <= 2 and match in err.splitlines()[-1], err
 
 
@@ -119,9 +105,7 @@ def _check_output(path: Path, agents: list[int], samples: int = 3) -> dict:
 def test_sample_the_bundled_demo_scene(tiny_checkpoint, tmp_path, capsys):
     """No scene argument: the demo scene; JSON with per-term losses per sample, and the PNG."""
     out = tmp_path / "demo.json"
-    code, stdout, _ = run_cli(
-        _sample_args(tiny_checkpoint, out, "--guidance", "rec,rep:radius=0.4:weight=0.2"), capsys
-    )
+    code, stdout, _ = run_cli(_sample_args(tiny_checkpoint, out, "--guidance", "rec,rep:radius=0.4:weight=0.2"), capsys)
     assert code == 0 and "wrote" in stdout
     doc = _check_output(out, [1, 2, 3, 4])
     assert sorted(doc["losses"]) == ["rec", "rep"] and all(len(v) == 3 for v in doc["losses"].values())
@@ -199,9 +183,7 @@ def test_noise_std_adds_or_sets_gauss():
     assert _with_noise_std("rec", None) == "rec"
     assert _with_noise_std("rec", 0.1) == "rec,gauss:noise_std=0.1"
     assert _with_noise_std("rec,gauss:floor=0.01", 0.2) == "rec,gauss:floor=0.01:noise_std=0.2"
-    terms, conditioners = build_guidance(
-        _with_noise_std("rec,gauss:noise_std=0.5,repaint", 0.2), load_registries()
-    )
+    terms, conditioners = build_guidance(_with_noise_std("rec,gauss:noise_std=0.5,repaint", 0.2), load_registries())
     gauss = [t for t in terms if isinstance(t, GaussianLikelihood)]
     assert len(gauss) == 1 and gauss[0].noise_std == 0.2
     assert [c.name for c in conditioners] == ["repaint"]
