@@ -28,6 +28,7 @@ import torch
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch
+from gftd_core.data.windows import OBS_LEN
 from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
@@ -69,7 +70,7 @@ class OracleGoals:
 
     def predict(self, batch: Batch, samples: int, generator: torch.Generator) -> torch.Tensor:
         world, _ = self.predictor.sample(batch, samples, generator, batch.world[:, :, -1], batch.agent_mask)
-        return world[:, :, :, 8:]
+        return world[:, :, :, OBS_LEN:]
 
 
 def subset(windows: list, limit: int | None, seed: int = 0) -> list:

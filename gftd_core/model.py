@@ -17,6 +17,7 @@ from torch import Tensor
 from gftd_core.data.batching import Batch
 from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.transforms import to_world
+from gftd_core.data.windows import OBS_LEN
 from gftd_core.denoiser import Denoiser, SceneContext
 from gftd_core.guidance import Problem
 from gftd_core.schedule import NoiseSchedule
@@ -49,6 +50,7 @@ class TrajectoryModel:
         return Problem(
             agent_mask=batch.agent_mask,
             decoder=self.decode,
+            history_steps=OBS_LEN,
             history=batch.history,
             history_mask=batch.history_mask,
             goals=goals,

@@ -14,6 +14,7 @@ import torch
 from torch import Tensor
 
 from gftd_core.data.batching import Batch
+from gftd_core.data.windows import OBS_LEN
 from gftd_core.guidance import ConditionOperator, StepContext, Term
 from gftd_core.model import TrajectoryModel
 from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
@@ -58,4 +59,4 @@ class DiffusionPredictor:
     def predict(self, batch: Batch, samples: int, generator: torch.Generator | None = None) -> Tensor:
         """Futures ``(W, K, N, 12, 2)`` in metres (the evaluation protocol)."""
         world, self.last = self.sample(batch, samples, generator)
-        return world[:, :, :, self.model.problem(batch).history_steps :]
+        return world[:, :, :, OBS_LEN:]

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
-from conftest import run_cli
+from conftest import TINY_CONFIG, run_cli
 from safetensors.torch import load_file, save_file
 
 from gftd_core.api import Sampler
@@ -189,18 +189,6 @@ def _crowd(n: int) -> dict:
     rng = np.random.default_rng(0)
     starts = rng.uniform(-30, 30, (n, 2))
     return {"agents": [{"id": i + 1, "history": _walk(tuple(starts[i]), (1.0, 0.0))} for i in range(n)]}
-
-
-TINY_TOML = """
-split = "eth"
-pca_k = 4
-diffusion_steps = 10
-epochs = 2
-batch_size = 8
-[denoiser]
-name = "gat"
-params = { hidden = 16, layers = 1, time_embed_dim = 8 }
-"""
 
 
 def _train(env: Env, *extra: str) -> list[str]:
@@ -925,21 +913,23 @@ CASES = [
         "train-config-unknown-key",
         "cli",
         "a misspelt setting",
-        lambda e: _train(e, "--config", str(e.config("key.toml", "epochz = 3\n" + TINY_TOML))),
+        lambda e: _train(e, "--config", str(e.config("key.toml", "epochz = 3\n" + TINY_CONFIG))),
         r"config .*key\.toml: epochz: Extra inputs are not permitted",
     ),
     Case(
         "train-config-wrong-type",
         "cli",
         "epochs = 'many'",
-        lambda e: _train(e, "--config", str(e.config("type.toml", TINY_TOML.replace("epochs = 2", "epochs = 'many'")))),
+        lambda e: _train(
+            e, "--config", str(e.config("type.toml", TINY_CONFIG.replace("epochs = 2", "epochs = 'many'")))
+        ),
         r"config .*type\.toml: epochs: Input should be a valid integer",
     ),
     Case(
         "train-config-out-of-range",
         "cli",
         "pca_k = 0",
-        lambda e: _train(e, "--config", str(e.config("range.toml", TINY_TOML.replace("pca_k = 4", "pca_k = 0")))),
+        lambda e: _train(e, "--config", str(e.config("range.toml", TINY_CONFIG.replace("pca_k = 4", "pca_k = 0")))),
         r"config .*range\.toml: pca_k: Input should be greater than or equal to 1",
     ),
     Case(
@@ -954,7 +944,7 @@ CASES = [
         "cli",
         "hidden not a multiple of heads",
         lambda e: _train(
-            e, "--config", str(e.config("den.toml", TINY_TOML.replace("hidden = 16", "hidden = 15, heads = 2")))
+            e, "--config", str(e.config("den.toml", TINY_CONFIG.replace("hidden = 16", "hidden = 15, heads = 2")))
         ),
         r"denoiser 'gat': value: Value error, hidden \(15\) must be a multiple of heads \(2\)",
     ),
@@ -985,7 +975,7 @@ CASES = [
             "--no-progress",
             "--resume",
             "--config",
-            str(e.config("big.toml", TINY_TOML.replace("hidden = 16", "hidden = 32"))),
+            str(e.config("big.toml", TINY_CONFIG.replace("hidden = 16", "hidden = 32"))),
         ],
         r"run/last: cannot resume from it \(RuntimeError: size mismatch for .*\); was it written with another config",
     ),
@@ -1004,7 +994,7 @@ CASES = [
                 "--no-progress",
                 "--resume",
                 "--config",
-                str(e.config("t.toml", TINY_TOML)),
+                str(e.config("t.toml", TINY_CONFIG)),
             ],
         )[1],
         r"run/last/train\.safetensors does not match the sha256 recorded in its JSON",
