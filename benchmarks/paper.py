@@ -8,6 +8,10 @@ record per condition and scene); ``benchmarks/report.py`` builds BENCHMARKS.md.
 
     python benchmarks/paper.py --part test --name paper_test
     python benchmarks/paper.py --part val --conditions pred --set pred=rec:weight=2 --limit 150 --name sweep
+    torchrun --standalone --nproc-per-node 2 benchmarks/paper.py --part test --threads 1 --name paper_test
+
+Under ``torchrun`` the windows' batches are sharded across the processes (the metrics equal
+one process's with the same seed) and rank 0 writes the results.
 
 Choices (guidance weights, steps) are made on ``val`` with this same script;
 ``test`` only reports.
@@ -24,6 +28,7 @@ from dataclasses import dataclass
 import _record
 import numpy as np
 import torch
+import torch.distributed as dist
 
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.checkpoint import load_model
@@ -33,6 +38,7 @@ from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import DiffusionPredictor
+from gftd_core.training import setup_distributed
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
@@ -51,15 +57,16 @@ CONDITIONS: dict[str, Condition] = {
     "pred": Condition("I", "rec"),
     "repaint": Condition("I", "rec:weight=0.05,repaint"),
     "goal": Condition("II", "rec,goal", oracle_goals=True),
-    "noise0.05": Condition("III", "gauss", "noise:sigma=0.05"),
-    "noise0.15": Condition("III", "gauss", "noise:sigma=0.15"),
+    "noise0.05": Condition("III", "rec", "noise:sigma=0.05"),
+    "noise0.15": Condition("III", "rec", "noise:sigma=0.15"),
     "missing0.25": Condition("IV", "rec", "missing:ratio=0.25"),
     "missing0.5": Condition("IV", "rec", "missing:ratio=0.5"),
     "missing0.75": Condition("IV", "rec", "missing:ratio=0.75"),
 }
-for sigma in (0.05, 0.1, 0.15, 0.2):
-    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "gauss", f"noise:sigma={sigma}")
-    CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "gauss,repaint", f"noise:sigma={sigma}")
+for sigma in (0.0, 0.05, 0.1, 0.15, 0.2):
+    noise = f"noise:sigma={sigma}" if sigma else None
+    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "rec", noise)
+    CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "rec:weight=0.05,repaint", noise)
 
 
 class OracleGoals:
@@ -84,7 +91,7 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
-    predictor = DiffusionPredictor(model, terms, ops, args.steps)
+    predictor = DiffusionPredictor(model, terms, ops, args.steps, agent_frame=args.agent_frame)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
     if cond.corruption:
@@ -92,10 +99,11 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         corruption = [regs.corruption.create(kind, **params)]
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
     windows = subset(source.windows(args.part), args.limit)
+    shard = (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
     start = time.perf_counter()
-    ours = evaluate(chosen, windows, samples=args.samples, seed=args.seed, corruption=corruption).metrics
+    ours = evaluate(chosen, windows, samples=args.samples, seed=args.seed, corruption=corruption, shard=shard)
     seconds = time.perf_counter() - start
-    cv = evaluate(ConstantVelocity(), windows, samples=1, seed=args.seed, corruption=corruption).metrics
+    cv = evaluate(ConstantVelocity(), windows, samples=1, seed=args.seed, corruption=corruption, shard=shard)
     return {
         "condition": name,
         "table": cond.table,
@@ -104,8 +112,9 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "corruption": cond.corruption,
         "seconds": seconds,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "metrics": ours,
-        "cv": cv,
+        "processes": shard[1],
+        "metrics": ours.metrics,
+        "cv": cv.metrics,
     }
 
 
@@ -130,20 +139,28 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--limit", type=int, default=None, help="a fixed random subset of windows per split")
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
     args = parser.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
+    distributed = setup_distributed()
+    lead = not distributed or dist.get_rank() == 0
     regs = load_registries()
     overrides = dict(item.split("=", 1) for item in args.set)
     path = _record.RESULTS / f"{args.name}.json"
     record = json.loads(path.read_text()) if path.exists() else {"rows": []}
-    record.update(_record.header(), part=args.part, steps=args.steps, samples=args.samples, limit=args.limit)
+    record.update(
+        _record.header(), part=args.part, steps=args.steps, samples=args.samples, limit=args.limit,
+        agent_frame=args.agent_frame,
+    )  # fmt: skip
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
         cond = Condition(base.table, overrides.get(name, base.guidance), base.corruption, base.oracle_goals)
         for split in args.splits.split(","):
             row = run_condition(name, cond, split, args, regs)
+            if not lead:
+                continue
             record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (name, split)] + [row]
             _record.write(args.name, record)
             m, c = row["metrics"], row["cv"]
@@ -152,7 +169,10 @@ def main() -> None:
                 f"(cv {c['min_jade']:.3f}/{c['min_jfde']:.3f}) {row['seconds']:.0f}s",
                 flush=True,
             )
-    print(f"wrote {path}")
+    if distributed:
+        dist.destroy_process_group()
+    if lead:
+        print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -13,7 +13,10 @@ N; the plain dense per-edge denoiser ("before") at the same sizes; and, with
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import resource
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -30,7 +33,6 @@ import _record  # noqa: E402
 from gftd_core.checkpoint import load_model  # noqa: E402
 from gftd_core.data.batching import collate  # noqa: E402
 from gftd_core.data.windows import Window  # noqa: E402
-from gftd_core.evaluation import evaluate  # noqa: E402
 from gftd_core.plugins import load_registries  # noqa: E402
 from gftd_core.predictor import DiffusionPredictor  # noqa: E402
 
@@ -98,23 +100,25 @@ def dense_predictor(model, terms, steps: int) -> DiffusionPredictor:
     return DiffusionPredictor(dense, terms, steps=steps)
 
 
-def full_evaluation(checkpoint: str | None, steps: int, regs) -> dict:
-    """Five test splits, K=20, ``rec`` guidance: wall time, peak RSS, minJADE/minJFDE."""
-    out = {}
+def full_evaluation(steps: int, processes: int) -> dict:
+    """Five test splits, K=20, ``rec`` guidance, under ``torchrun`` with one thread a process.
+
+    Runs ``benchmarks/paper.py --conditions pred`` (the Table I row) and returns its wall time,
+    the per-split seconds and metrics, and the largest peak RSS of one process.
+    """
+    name = f"speed_full_{steps}"
+    command = [
+        "torchrun", "--standalone", f"--nproc-per-node={processes}", str(Path(__file__).parent / "paper.py"),
+        "--part", "test", "--conditions", "pred", "--threads", "1", "--steps", str(steps), "--name", name,
+    ]  # fmt: skip
     start = time.perf_counter()
-    for split in ("eth", "hotel", "univ", "zara1", "zara2"):
-        model, _ = load_model(checkpoint or split, regs)
-        predictor = DiffusionPredictor(model, [regs.guidance.create("rec")], steps=steps)
-        windows = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split).windows("test")
-        t0 = time.perf_counter()
-        metrics = evaluate(predictor, windows, samples=20, seed=0)
-        out[split] = {
-            "seconds": time.perf_counter() - t0,
-            **{k: metrics.metrics[k] for k in ("min_jade", "min_jfde")},
-        }
-        print(split, out[split], flush=True)
-    out["total_seconds"] = time.perf_counter() - start
-    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    subprocess.run(command, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    out: dict = {"total_seconds": time.perf_counter() - start, "processes": processes}
+    out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    rows = json.loads((_record.RESULTS / f"{name}.json").read_text())["rows"]
+    for row in rows:
+        out[row["split"]] = {"seconds": row["seconds"], **{k: row["metrics"][k] for k in ("min_jade", "min_jfde")}}
+    (_record.RESULTS / f"{name}.json").unlink()
     return out
 
 
@@ -139,8 +143,8 @@ def markdown(rec: dict) -> str:
         f = rec["full"]
         lines += [
             "",
-            f"Full five-scene test evaluation: {f['total_seconds']:.0f} s, peak RSS "
-            f"{f['peak_rss_mib']:.0f} MiB",
+            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, `paper.py --conditions pred`): "
+            f"{f['total_seconds']:.0f} s wall, peak RSS {f['peak_rss_mib']:.0f} MiB per process",
             "",
             "| split | seconds | minJADE | minJFDE |",
             "|---|---|---|---|",
@@ -159,6 +163,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--dense", action="store_true", help="also time the dense per-edge reference")
     parser.add_argument("--full", action="store_true", help="also run the five-scene test evaluation")
+    parser.add_argument("--processes", type=int, default=2, help="torchrun processes of the full evaluation")
     parser.add_argument("--name", default="speed")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -184,7 +189,7 @@ def main() -> None:
         print(row, flush=True)
     record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}
     if args.full:
-        record["full"] = full_evaluation(None, steps, regs)
+        record["full"] = full_evaluation(steps, args.processes)
     path = _record.write(args.name, record, markdown(record))
     print(markdown(record))
     print(f"wrote {path}")

@@ -30,7 +30,7 @@ from gftd_core.guidance import ConditionOperator, Term, as_terms
 from gftd_core.model import TrajectoryModel
 from gftd_core.plotting import plot_scene
 from gftd_core.plugins import Registries, load_registries
-from gftd_core.predictor import DiffusionPredictor
+from gftd_core.predictor import AgentFrame, DiffusionPredictor
 from gftd_core.sampler import SampleOutput, SamplerOptions
 from gftd_core.scene import Scene, load_scene
 
@@ -125,7 +125,10 @@ class SampleResult:
 
 
 class Sampler:
-    """A checkpoint plus guidance, ready to sample scenes."""
+    """A checkpoint plus guidance, ready to sample scenes.
+
+    ``agent_frame``: the agent frames sampled in, see :class:`~gftd_core.predictor.DiffusionPredictor`.
+    """
 
     def __init__(
         self,
@@ -136,6 +139,7 @@ class Sampler:
         options: SamplerOptions | None = None,
         registries: Registries | None = None,
         max_memory_gib: float | None = DEFAULT_MAX_MEMORY_GIB,
+        agent_frame: AgentFrame = "auto",
     ) -> None:
         _check_weights(guidance)
         if max_memory_gib is not None and not (math.isfinite(max_memory_gib) and max_memory_gib > 0):
@@ -145,7 +149,7 @@ class Sampler:
             self.model = checkpoint
         else:
             self.model, _ = load_model(checkpoint, registries or load_registries())
-        self.predictor = DiffusionPredictor(self.model, guidance, conditioners, steps, options)
+        self.predictor = DiffusionPredictor(self.model, guidance, conditioners, steps, options, agent_frame)
 
     def sample(
         self,

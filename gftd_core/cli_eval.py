@@ -26,7 +26,12 @@ METHODS = ("gftd", "cv")
 
 
 def make_predictor(
-    method: str, checkpoint: str, guidance: str, steps: int | None, registries: object | None = None
+    method: str,
+    checkpoint: str,
+    guidance: str,
+    steps: int | None,
+    registries: object | None = None,
+    agent_frame: str = "auto",
 ) -> Predictor:
     """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance``)."""
     if method == "cv":
@@ -36,12 +41,12 @@ def make_predictor(
     from gftd_core.checkpoint import load_model
     from gftd_core.cli import registries as cli_registries
     from gftd_core.guidance_spec import build_guidance
-    from gftd_core.predictor import DiffusionPredictor
+    from gftd_core.predictor import DiffusionPredictor, check_agent_frame
 
     regs = registries or cli_registries()
     model, _ = load_model(checkpoint, regs)
     terms, conditioners = build_guidance(guidance, regs)
-    return DiffusionPredictor(model, terms, conditioners, steps)
+    return DiffusionPredictor(model, terms, conditioners, steps, agent_frame=check_agent_frame(agent_frame))
 
 
 def eval_command(
@@ -55,7 +60,12 @@ def eval_command(
     guidance: Annotated[
         str, typer.Option(help="guidance for --method gftd, e.g. rec or rec,repaint")
     ] = "rec",
-    steps: Annotated[int | None, typer.Option(min=1, help="sampling steps (default: the model's)")] = None,
+    steps: Annotated[
+        int | None, typer.Option(min=1, help="sampling steps (default: 50, or all the model's if fewer)")
+    ] = None,
+    agent_frame: Annotated[
+        str, typer.Option(help="agent frames: auto (line fit on noisy histories), observed or fitted")
+    ] = "auto",
     part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
     samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
@@ -77,7 +87,7 @@ def eval_command(
         raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
     if threads:
         torch.set_num_threads(threads)
-    predictor = make_predictor(method, checkpoint or split, guidance, steps)
+    predictor = make_predictor(method, checkpoint or split, guidance, steps, agent_frame=agent_frame)
     corruption = [parse_corruption(spec) for spec in corrupt or []] or None
     windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)[:limit]
     keep = save_npz is not None or harness_dir is not None
@@ -99,7 +109,7 @@ def eval_command(
             return
     info = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
     if method == "gftd":
-        info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps)
+        info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame)
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)

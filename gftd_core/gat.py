@@ -34,7 +34,8 @@ every gradient against a dense per-edge evaluation):
 * :meth:`GATDenoiser.prepare`, once per sampling run or training batch, computes
   ``A = W_e E + b_1`` at window granularity ``(W, N, N, H)`` (broadcast over the ``samples``
   rows by a view inside ``forward``), the masks and the parameter-only folds;
-* a step forms φ and ``Mish'`` once, blockwise in cache (:func:`mish_with_slope`); φ is read by
+* a step forms φ and ``Mish'`` once (:func:`~gftd_core.edge_kernels.mish_with_slope`: blockwise
+  in cache, or one fused compiled kernel on large scenes); φ is read by
   the edge logits of all layers (one matmul) and by one ``α``-weighted sum per layer. The
   backward to ``z_t`` reads φ and the stored slope but never forms a ``(B, N, N, H)`` gradient
   (:class:`EdgeHidden`); gradients that reach only parameters run only when asked for
@@ -68,16 +69,13 @@ from torch import Tensor, nn
 from torch.autograd.function import once_differentiable
 
 from gftd_core.denoiser import Denoiser, SceneContext
+from gftd_core.edge_kernels import mish_slope, mish_with_slope, tanh_softplus
 
 MASKED_LOGIT = -1e9
 """Logit given to pairs with a padding agent: finite, so a row with no real pair stays NaN-free."""
 
 LEAKY_SLOPE = 0.2
 """Negative slope of the LeakyReLU in the attention logits (GAT's value)."""
-
-EDGE_BLOCK = 1 << 16
-"""Elements per block of the edge hidden layer's elementwise passes (256 KiB of float32)."""
-
 
 class GATParams(BaseModel):
     """Parameters of :class:`GATDenoiser` (defaults: paper §V-A *Implementation Details*)."""
@@ -132,27 +130,12 @@ def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:
     return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
-def _tanh_softplus(x: Tensor) -> tuple[Tensor, Tensor]:
-    """``σ = sigmoid(x)`` and ``tanh(softplus(x)) = σ(1 + s) / (1 + s²)`` with ``s = 1 - σ`` (exact).
-
-    Mish from one vectorised sigmoid: ATen's CPU Mish goes through a slow ``log1p``.
-    """
-    sig = torch.sigmoid(x)
-    s = torch.rsub(sig, 1.0)
-    return sig, torch.addcmul(sig, sig, s).div_(s.square_().add_(1.0))
-
-
-def _mish_slope(x: Tensor, sig: Tensor, tsp: Tensor, out: Tensor) -> Tensor:
-    """``Mish'(x) = tanh(softplus(x)) + x·σ·(1 - tanh²(softplus(x)))`` written into ``out``."""
-    return torch.mul(tsp, tsp, out=out).neg_().add_(1.0).mul_(sig).mul_(x).add_(tsp)
-
-
 class _Mish(torch.autograd.Function):
     """Mish ``x·tanh(softplus(x))`` (§V-A) with the same values and gradient as ATen's, faster."""
 
     @staticmethod
     def forward(ctx: Any, x: Tensor) -> Tensor:
-        sig, tsp = _tanh_softplus(x)
+        sig, tsp = tanh_softplus(x)
         ctx.save_for_backward(x, sig, tsp)
         return x * tsp
 
@@ -160,7 +143,7 @@ class _Mish(torch.autograd.Function):
     @once_differentiable
     def backward(ctx: Any, grad: Tensor) -> Tensor:
         x, sig, tsp = ctx.saved_tensors
-        return _mish_slope(x, sig, tsp, out=torch.empty_like(x)).mul_(grad)
+        return mish_slope(x, sig, tsp, out=torch.empty_like(x)).mul_(grad)
 
 
 class Mish(nn.Module):
@@ -168,30 +151,6 @@ class Mish(nn.Module):
 
     def forward(self, x: Tensor) -> Tensor:
         return _Mish.apply(x)
-
-
-@torch.no_grad()
-def mish_with_slope(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[Tensor, Tensor | None]:
-    """``Mish(A + c)`` and, if ``slope``, ``Mish'(A + c)``, as ``(W, S, N, N, H)``, without autograd.
-
-    ``A`` is ``(W, N, N, H)``, ``c`` ``(W, S, N, 1, H)``. Evaluated in blocks of about
-    :data:`EDGE_BLOCK` elements of (window, sample) rows, so that the dozen elementwise passes stay
-    in cache and only the results take fresh memory.
-    """
-    windows, samples, n, _, hid = node_part.shape
-    phi = edge_pre.new_empty(windows, samples, n, n, hid)
-    deriv = torch.empty_like(phi) if slope else None
-    rows = max(1, EDGE_BLOCK // (n * n * hid))
-    win_step, sample_step = max(1, rows // samples), min(samples, rows)
-    for w0 in range(0, windows, win_step):
-        for s0 in range(0, samples, sample_step):
-            block = (slice(w0, w0 + win_step), slice(s0, s0 + sample_step))
-            pre = edge_pre[block[0], None] + node_part[block]
-            sig, tsp = _tanh_softplus(pre)
-            if deriv is not None:
-                _mish_slope(pre, sig, tsp, out=deriv[block])
-            torch.mul(pre, tsp, out=phi[block])
-    return phi, deriv
 
 
 class _EdgeReduce(torch.autograd.Function):

@@ -8,20 +8,44 @@ each batch's observed history and returns the future part φ_fut(x0) in metres.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, Literal, get_args
 
 import torch
 from torch import Tensor
 
 from gftd_core.data.batching import Batch
+from gftd_core.data.frames import NOISY_STD, estimate_noise_std, fitted_frame
 from gftd_core.data.windows import OBS_LEN
+from gftd_core.errors import ParameterError
 from gftd_core.guidance import ConditionOperator, StepContext, Term
 from gftd_core.model import TrajectoryModel
 from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
 
+AgentFrame = Literal["auto", "observed", "fitted"]
+
+DEFAULT_STEPS = 50
+"""Sampling steps when none are given (respaced from the trained schedule; a model trained with
+fewer uses all of its own). Chosen on val: with the bundled 100-step models, 50 steps are within
+0.3 % of the full schedule's average minJADE, 35 steps 4.6 % and 25 steps 26 % worse
+(``benchmarks/results/val_steps_*.json``)."""
+
+
+def check_agent_frame(value: str) -> AgentFrame:
+    """``value`` as an :data:`AgentFrame`, or a one-line :class:`ParameterError`."""
+    if value not in get_args(AgentFrame):
+        raise ParameterError(f"agent frame '{value}': expected one of {', '.join(get_args(AgentFrame))}")
+    return value  # type: ignore[return-value]
+
 
 class DiffusionPredictor:
-    """Guided sampling of K joint futures per window with a :class:`TrajectoryModel`."""
+    """Guided sampling of K joint futures per window with a :class:`TrajectoryModel`.
+
+    ``agent_frame`` sets the agent frames the model samples in: ``"observed"`` (the current position
+    and latest heading, as in training), ``"fitted"`` (a line through each agent's observed
+    frames, robust to sensor noise) or ``"auto"``: fitted for windows whose estimated history
+    noise exceeds :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise
+    (:mod:`gftd_core.data.frames`).
+    """
 
     def __init__(
         self,
@@ -30,10 +54,13 @@ class DiffusionPredictor:
         conditioners: Sequence[ConditionOperator] = (),
         steps: int | None = None,
         options: SamplerOptions | None = None,
+        agent_frame: AgentFrame = "auto",
     ) -> None:
         self.model = model
+        self.agent_frame = agent_frame
         schedule = model.schedule
-        if steps is not None and steps != schedule.steps:
+        steps = min(DEFAULT_STEPS, schedule.steps) if steps is None else steps
+        if steps != schedule.steps:
             schedule = schedule.respaced(steps)
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, options, trained_steps=model.schedule.steps
@@ -50,11 +77,23 @@ class DiffusionPredictor:
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""
+        batch = self.framed(batch)
         problem = self.model.problem(batch, goals, goal_mask)
         out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress)
         with torch.no_grad():
             world = self.model.decode(out.z0, problem.expand(samples))
         return out.per_window(world), out
+
+    def framed(self, batch: Batch) -> Batch:
+        """``batch`` in the agent frames chosen by ``agent_frame`` (see the class docstring)."""
+        if self.agent_frame == "observed":
+            return batch
+        origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle)
+        if self.agent_frame == "auto":
+            noisy = estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
+            origin = torch.where(noisy[:, None, None], origin, batch.origin)
+            angle = torch.where(noisy[:, None], angle, batch.angle)
+        return batch.reframed(origin, angle)
 
     def predict(self, batch: Batch, samples: int, generator: torch.Generator | None = None) -> Tensor:
         """Futures ``(W, K, N, 12, 2)`` in metres (the evaluation protocol)."""

@@ -126,7 +126,8 @@ class GuidedSampler:
         """Draw ``samples`` joint samples for each window of ``context``."""
         windows = context.windows
         expanded = problem.expand(samples)
-        cond = self.denoiser.prepare(context, samples)
+        with torch.no_grad():  # sampling never differentiates the window's own work
+            cond = self.denoiser.prepare(context, samples)
         n, d = context.mask.shape[1], self.denoiser.latent_dim
         z = torch.randn(windows * samples, n, d, generator=generator)
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}

@@ -13,11 +13,11 @@ over-fitting. The term is a true -log p(c | z_t), so the sampler scales it
 by β_t/√α_t (``likelihood = True``): σ alone sets the guidance strength.
 
 With ``noise_std`` unset, σ is estimated per window from the observed
-history itself (:func:`estimate_noise_std`): the residual of a quadratic
+history itself (:func:`gftd_core.data.frames.estimate_noise_std`): the residual of a quadratic
 fit through each agent's observed frames, pooled over agents with enough
 frames, with the degrees of freedom of the fit taken out. Walking is not
 exactly quadratic over 8 frames: on clean ETH/UCY histories the raw estimate
-is about 0.02 m (:data:`MOTION_STD`), which is removed in quadrature
+is about 0.02 m (:data:`gftd_core.data.frames.MOTION_STD`), which is removed in quadrature
 (``benchmarks/sigma_estimate.py`` measures both).
 """
 
@@ -27,6 +27,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
+from gftd_core.data.frames import estimate_noise_std
 from gftd_core.guidance import StepContext, Term, TermParams
 from gftd_guidance.terms import history_residual
 
@@ -44,39 +45,6 @@ class GaussianNoise:
         """``residual`` ``(B, N, H, 2)``; ``mask`` and ``variance`` broadcastable to ``(B, N, H)``."""
         sq = (residual**2).sum(-1) * mask.to(residual.dtype)
         return (sq / (2 * variance)).sum((1, 2))
-
-
-MOTION_STD = 0.02
-"""Metres the raw estimate reports on noise-free ETH/UCY histories (median over the five
-train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walking."""
-
-
-def estimate_noise_std(
-    history: Tensor, mask: Tensor, floor: float = 0.01, motion_std: float = MOTION_STD
-) -> Tensor:
-    """Per-window σ̂ ``(W,)`` from the residual of per-agent quadratic fits to the history.
-
-    σ̂² = Σ_i RSS_i / Σ_i 2 (n_i - 3) - motion_std² over agents with n_i ≥ 4
-    observed frames (3 coefficients per coordinate), then ``max(σ̂, floor)``;
-    windows with no such agent get ``floor``. Values at unobserved frames are
-    never read (they may be NaN). ``motion_std=0`` gives the raw estimate.
-    """
-    h = history.shape[-2]
-    s = torch.linspace(-1, 1, h, dtype=torch.float64)
-    basis = torch.stack([torch.ones_like(s), s, s * s], -1)  # (H, 3)
-    mask = mask.bool()
-    x = torch.where(mask.unsqueeze(-1), history, torch.zeros_like(history)).to(torch.float64)
-    m = mask.to(torch.float64)
-    weighted = basis * m.unsqueeze(-1)  # (W, N, H, 3)
-    gram = weighted.transpose(-1, -2) @ basis + 1e-9 * torch.eye(3, dtype=torch.float64)
-    coef = torch.linalg.solve(gram, weighted.transpose(-1, -2) @ x)
-    rss = (((basis @ coef) - x) ** 2).sum(-1).mul(m).sum(-1)  # (W, N)
-    count = m.sum(-1)
-    usable = count >= 4
-    dof = (2 * (count - 3)).clamp_min(0) * usable
-    var = (rss * usable).sum(-1) / dof.sum(-1).clamp_min(1) - motion_std**2
-    sigma = var.clamp_min(0).sqrt().clamp_min(floor)
-    return torch.where(dof.sum(-1) > 0, sigma, torch.full_like(sigma, floor)).to(history.dtype)
 
 
 class GaussParams(TermParams):

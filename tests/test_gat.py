@@ -8,7 +8,7 @@ import torch.nn.functional as F
 from pydantic import ValidationError
 from torch import Tensor
 
-from gftd_core import gat
+from gftd_core import edge_kernels
 from gftd_core.denoiser import SceneContext
 from gftd_core.gat import GATDenoiser, GATParams, Mish, sinusoidal_embedding
 
@@ -62,7 +62,7 @@ def test_default_config_builds_from_params_and_keeps_shape() -> None:
     assert out.shape == z.shape and out.dtype == z.dtype and torch.isfinite(out).all()
 
 
-BLOCKS = [(1, gat.EDGE_BLOCK), (2, gat.EDGE_BLOCK), (1, 1), (2, 800), (1, 2800)]
+BLOCKS = [(1, edge_kernels.EDGE_BLOCK), (2, edge_kernels.EDGE_BLOCK), (1, 1), (2, 800), (1, 2800)]
 
 
 @pytest.mark.parametrize(("heads", "block"), BLOCKS)
@@ -74,7 +74,7 @@ def test_matches_dense_reference_values_and_gradients(
     Blocks of the edge hidden layer (N·N·H = 400 elements a row here): 1 and 800 split the
     samples of a window (3), 2800 takes two windows at a time.
     """
-    monkeypatch.setattr(gat, "EDGE_BLOCK", block)
+    monkeypatch.setattr(edge_kernels, "EDGE_BLOCK", block)
     model = tiny(heads)
     samples = 3
     ctx, (z, t) = scene(2, 5), inputs(2 * samples, 5)

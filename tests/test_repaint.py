@@ -62,7 +62,8 @@ def _batch(world: torch.Tensor, history: torch.Tensor, observed: torch.Tensor, o
 
 
 def _sample(model: TrajectoryModel, batch: Batch, conditioners, seed: int = 0) -> torch.Tensor:
-    predictor = DiffusionPredictor(model, conditioners=conditioners)
+    # the observed frame: the decoded random latents are wiggly enough for "auto" to fit a line
+    predictor = DiffusionPredictor(model, conditioners=conditioners, agent_frame="observed")
     world, _ = predictor.sample(batch, SAMPLES, torch.Generator().manual_seed(seed))
     return world[0]  # (K, N, 20, 2)
 

@@ -12,7 +12,7 @@ not pad 63 small ones.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -81,6 +81,16 @@ class Batch:
     def local_world(self) -> Tensor:
         """``(W, N, 20, 2)`` ground truth in each agent's frame (training targets)."""
         return to_local(self.world, self.origin, self.angle)
+
+    def reframed(self, origin: Tensor, angle: Tensor) -> Batch:
+        """The same windows in other agent frames ``origin`` ``(W, N, 2)``, ``angle`` ``(W, N)``.
+
+        The edge features are recomputed from the new frames; padding agents keep zeros.
+        """
+        real = self.agent_mask
+        origin = origin * real.unsqueeze(-1).to(origin.dtype)
+        angle = angle * real.to(angle.dtype)
+        return replace(self, origin=origin, angle=angle, edges=edge_features(origin, angle, real))
 
 
 def pad_windows(windows: Sequence[Window], dtype: torch.dtype = torch.float32) -> tuple[Tensor, Tensor]:

@@ -1,0 +1,115 @@
+"""Mish and its slope on the GAT's edge hidden layer: an eager blockwise path and a fused kernel.
+
+``φ = Mish(A + c)`` and ``Mish'(A + c)`` over ``(W, S, N, N, H)`` is the largest elementwise job
+of a sampling step: about a dozen passes over ``B·N²·H`` values, one per torch operation.
+:func:`torch.compile` fuses them into one vectorised loop, about five times faster on this
+machine's CPU (``benchmarks/speed.py``). Compiling costs seconds once per process (inductor's
+on-disk cache makes later processes quicker), so only tensors of at least
+:data:`FUSE_MIN_ELEMENTS` take the fused kernel. ``GFTD_COMPILE=0`` turns it off; a failed
+compilation (no working C++ compiler, say) warns once and falls back to the eager path. Both
+paths compute the same closed forms, equal to float32 rounding.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import warnings
+from collections.abc import Callable
+
+import torch
+from torch import Tensor
+
+COMPILE_ENV = "GFTD_COMPILE"
+"""Environment variable; ``0`` keeps the edge hidden layer on the eager path."""
+
+FUSE_MIN_ELEMENTS = 1 << 20
+"""Edge hidden layers with at least this many values use the fused kernel (UNIV-sized scenes)."""
+
+EDGE_BLOCK = 1 << 16
+"""Elements per block of the eager path's elementwise passes (256 KiB of float32)."""
+
+_broken: list[str] = []
+"""Why the fused kernel failed in this process (empty while it works or was never tried)."""
+
+
+def tanh_softplus(x: Tensor) -> tuple[Tensor, Tensor]:
+    """``σ = sigmoid(x)`` and ``tanh(softplus(x)) = σ(1 + s) / (1 + s²)`` with ``s = 1 - σ`` (exact).
+
+    Mish from one vectorised sigmoid: ATen's CPU Mish goes through a slow ``log1p``.
+    """
+    sig = torch.sigmoid(x)
+    s = torch.rsub(sig, 1.0)
+    return sig, torch.addcmul(sig, sig, s).div_(s.square_().add_(1.0))
+
+
+def mish_slope(x: Tensor, sig: Tensor, tsp: Tensor, out: Tensor) -> Tensor:
+    """``Mish'(x) = tanh(softplus(x)) + x·σ·(1 - tanh²(softplus(x)))`` written into ``out``."""
+    return torch.mul(tsp, tsp, out=out).neg_().add_(1.0).mul_(sig).mul_(x).add_(tsp)
+
+
+def _fused(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[Tensor, Tensor | None]:
+    """The closed forms of :func:`tanh_softplus` and :func:`mish_slope` as one expression to compile."""
+    pre = edge_pre[:, None] + node_part
+    sig = torch.sigmoid(pre)
+    s = 1.0 - sig
+    tsp = (sig + sig * s) / (1.0 + s * s)
+    phi = pre * tsp
+    return phi, (tsp + pre * sig * (1.0 - tsp * tsp)) if slope else None
+
+
+@functools.cache
+def _compiled() -> Callable[..., tuple[Tensor, Tensor | None]]:
+    return torch.compile(_fused, dynamic=True)
+
+
+def fused_enabled(elements: int) -> bool:
+    """Whether an edge hidden layer of ``elements`` values takes the fused kernel."""
+    return elements >= FUSE_MIN_ELEMENTS and os.environ.get(COMPILE_ENV, "1") != "0" and not _broken
+
+
+def _blockwise(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[Tensor, Tensor | None]:
+    """The eager path, in blocks of about :data:`EDGE_BLOCK` elements of (window, sample) rows.
+
+    The dozen elementwise passes of a block stay in cache and only the results take fresh memory.
+    """
+    windows, samples, n, _, hid = node_part.shape
+    phi = edge_pre.new_empty(windows, samples, n, n, hid)
+    deriv = torch.empty_like(phi) if slope else None
+    rows = max(1, EDGE_BLOCK // (n * n * hid))
+    win_step, sample_step = max(1, rows // samples), min(samples, rows)
+    for w0 in range(0, windows, win_step):
+        for s0 in range(0, samples, sample_step):
+            block = (slice(w0, w0 + win_step), slice(s0, s0 + sample_step))
+            pre = edge_pre[block[0], None] + node_part[block]
+            sig, tsp = tanh_softplus(pre)
+            if deriv is not None:
+                mish_slope(pre, sig, tsp, out=deriv[block])
+            torch.mul(pre, tsp, out=phi[block])
+    return phi, deriv
+
+
+@torch.no_grad()
+def mish_with_slope(
+    edge_pre: Tensor, node_part: Tensor, slope: bool, fused: bool | None = None
+) -> tuple[Tensor, Tensor | None]:
+    """``Mish(A + c)`` and, if ``slope``, ``Mish'(A + c)``, as ``(W, S, N, N, H)``, without autograd.
+
+    ``A`` is ``(W, N, N, H)``, ``c`` ``(W, S, N, 1, H)``. ``fused`` forces a path (tests);
+    None chooses by size (:func:`fused_enabled`).
+    """
+    windows, samples, n, _, hid = node_part.shape
+    if fused is None:
+        fused = fused_enabled(windows * samples * n * n * hid)
+    if fused:
+        try:
+            return _compiled()(edge_pre, node_part, slope)
+        except Exception as err:  # noqa: BLE001 - inductor raises many types when it cannot build
+            _broken.append(f"{type(err).__name__}: {err}".splitlines()[0])
+            warnings.warn(
+                f"gftd: the fused edge kernel failed to compile ({_broken[-1]}); using the eager path. "
+                f"Set {COMPILE_ENV}=0 to skip the attempt.",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+    return _blockwise(edge_pre, node_part, slope)
