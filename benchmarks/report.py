@@ -75,14 +75,21 @@ TITLES = {
 PROTOCOL = """## Protocol
 
 Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-out scene, selected by val
-ε-loss). Every choice was made on `val`; `test` only reports:
+ε-loss). Every choice was made on `val` (table "Choices made on val" below); `test` only reports:
 
-- `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2 (table "Choices made on val").
+- `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2.
 - `repaint`: ridge δ = 0.5 m chosen on ETH-val windows (δ 0.02 → 0.5 lowered minJADE 0.35 → 0.18; the exact
   pseudo-inverse gave 40 m), with `rec` weight 0.05 (the configuration measured on val).
-- 50 sampling steps (respaced from the trained 100): on ETH-val windows 50 steps matched 100 (0.168 vs 0.170
-  minJADE) while 20 and 10 steps degraded; no guidance below SNR 1e-5 (the clamped first cosine step).
-- `goal` weight 0.1 (the only value tried on val).
+- 50 sampling steps (respaced from the trained 100; the default): average val minJADE 0.414 at 50 steps
+  against 0.413 at 100, 0.432 at 35 and 0.520 at 25 (`val_steps_*`, 60 windows a split). No guidance below
+  SNR 1e-5 (the clamped first cosine step).
+- Agent frames `auto`: a line fit through each agent's observed frames gives the origin and heading when
+  a window's estimated history noise exceeds 0.075 m, else the observed current position and heading
+  (`val_frame_*`: the fit lost at σ = 0.05 and won at σ = 0.1 and 0.15). Rows written before this
+  option existed (no `agent_frame` in their record) used the observed frame.
+- Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
+  constant-velocity baseline (`val_noise0.15_gauss`).
+- Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
 """
 
 
@@ -170,8 +177,10 @@ def val_choices() -> list[str]:
     out = [
         "## Choices made on val",
         "",
-        "| sweep | guidance | steps | windows/split | " + " | ".join(s.upper() for s in SPLITS) + " | AVG |",
-        "|---" * 10 + "|",
+        "| sweep | guidance | corruption | agent frame | steps | windows/split | "
+        + " | ".join(s.upper() for s in SPLITS)
+        + " | AVG |",
+        "|---" * 12 + "|",
     ]
     for path in sorted(RESULTS.glob("val_*.json")):
         rec = json.loads(path.read_text())
@@ -182,9 +191,10 @@ def val_choices() -> list[str]:
             if len(by) == len(SPLITS):
                 avg = f"{sum(by[s]['metrics']['min_jade'] for s in SPLITS) / 5:.3f} / "
                 avg += f"{sum(by[s]['metrics']['min_jfde'] for s in SPLITS) / 5:.3f}"
-            guidance = next(iter(by.values()))["guidance"]
+            first = next(iter(by.values()))
             out.append(
-                f"| {path.stem} | `{guidance}` | {rec['steps']} | {rec['limit'] or 'all'} | "
+                f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
+                f"{rec.get('agent_frame', 'observed')} | {rec['steps']} | {rec['limit'] or 'all'} | "
                 + " | ".join(cells)
                 + f" | {avg} |"
             )

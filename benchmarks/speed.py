@@ -7,7 +7,7 @@ step) against the fp32 matrix-multiply rate measured here; scaling in K and
 N; the plain dense per-edge denoiser ("before") at the same sizes; and, with
 ``--full``, wall time and peak memory of a five-scene K=20 test evaluation.
 
-    python benchmarks/speed.py [--checkpoint eth] [--steps 100] [--full] [--threads 2]
+    python benchmarks/speed.py [--checkpoint eth] [--steps 50] [--full] [--processes 2] [--threads 1]
 """
 
 from __future__ import annotations
@@ -33,8 +33,9 @@ import _record  # noqa: E402
 from gftd_core.checkpoint import load_model  # noqa: E402
 from gftd_core.data.batching import collate  # noqa: E402
 from gftd_core.data.windows import Window  # noqa: E402
+from gftd_core.edge_kernels import COMPILE_ENV  # noqa: E402
 from gftd_core.plugins import load_registries  # noqa: E402
-from gftd_core.predictor import DiffusionPredictor  # noqa: E402
+from gftd_core.predictor import DEFAULT_STEPS, DiffusionPredictor  # noqa: E402
 
 
 def synthetic_window(n: int, seed: int = 0) -> Window:
@@ -128,14 +129,15 @@ def markdown(rec: dict) -> str:
         f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}, "
         f"{rec['steps']} steps, K=20, `rec` guidance.\n",
         f"fp32 matmul rate: {rec['matmul_gflops']:.1f} GFLOP/s\n",
-        "| N | guided s/window | unguided s/window | guided/unguided | dense (before) s/window | GFLOP/s |",
-        "|---|---|---|---|---|---|",
+        "| N | guided s/window | unguided s/window | guided/unguided | guided, eager edge layer | "
+        "dense (before) s/window | GFLOP/s |",
+        "|---|---|---|---|---|---|---|",
     ]
     for row in rec["per_n"]:
         dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
         lines.append(
             f"| {row['n']} | {row['guided_s']:.3f} | {row['unguided_s']:.3f} | "
-            f"{row['guided_s'] / row['unguided_s']:.2f} | {dense} | {row['gflops']:.1f} |"
+            f"{row['guided_s'] / row['unguided_s']:.2f} | {row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} |"
         )
     lines += ["", "| K (N=6) | guided s/window |", "|---|---|"]
     lines += [f"| {k} | {s:.3f} |" for k, s in rec["per_k"].items()]
@@ -169,7 +171,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     regs = load_registries()
     model, _ = load_model(args.checkpoint, regs)
-    steps = args.steps or model.schedule.steps
+    steps = args.steps or min(DEFAULT_STEPS, model.schedule.steps)
     rec_term = [regs.guidance.create("rec")]
     guided = DiffusionPredictor(model, rec_term, steps=steps)
     unguided = DiffusionPredictor(model, None, steps=steps)
@@ -182,6 +184,9 @@ def main() -> None:
     record["per_n"] = []
     for n in (1, 6, 26, 60):
         row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
+        os.environ[COMPILE_ENV] = "0"
+        row["guided_eager_s"] = time_window(guided, n, 20)
+        del os.environ[COMPILE_ENV]
         row["gflops"] = guided_step_flops(guided, n, 20) * steps / row["guided_s"] / 1e9
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term, steps), n, 20, reps=1)

@@ -60,7 +60,10 @@ class TrajectoryModel:
                 "angle": batch.angle,
                 "history_var": self.history_variance(batch),
             },
-            meta={"history_operator": tuple(x.float() for x in self.pca.history_operator())},
+            meta={
+                "history_operator": tuple(x.float() for x in self.pca.history_operator()),
+                "goal_operator": tuple(x.float() for x in self.pca.frame_operator([self.pca.frames - 1])),
+            },
         )
 
     def history_variance(self, batch: Batch) -> Tensor:

@@ -19,9 +19,11 @@ def register_guidance(register: Registrar) -> None:
 
 @hookimpl
 def register_conditioners(register: Registrar) -> None:
+    from gftd_guidance.goalpin import GoalPin, GoalPinParams
     from gftd_guidance.repaint import Repaint, RepaintParams
 
     register("repaint", Repaint, RepaintParams)
+    register("goalpin", GoalPin, GoalPinParams)
 
 
 @hookimpl

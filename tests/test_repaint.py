@@ -141,3 +141,27 @@ def test_ridge_trades_exactness_for_conditioning():
     assert torch.linalg.matrix_norm(ridged, 2) < 1 / 0.05 < torch.linalg.matrix_norm(exact, 2)
     target = op @ torch.randn(10, generator=rng)
     assert (op @ (ridged @ target) - target).norm() < 0.05 * 4
+
+
+def test_goalpin_puts_each_goal_agent_on_its_goal_and_leaves_the_others_free(model):
+    """``goalpin`` with δ = 0: the final position equals the goal (1e-4 m) for agents with one."""
+    from gftd_guidance.goalpin import GoalPin
+
+    world, origin, angle = _truth(model)
+    batch = _batch(world, world[:, :, :8], torch.ones(1, N, 8, dtype=torch.bool), origin, angle)
+    goals = torch.tensor([[[3.0, -2.0], [0.0, 0.0], [-5.0, 4.0]]])
+    goal_mask = torch.tensor([[True, False, True]])
+    predictor = DiffusionPredictor(model, conditioners=[GoalPin(ridge=0)], agent_frame="observed")
+    pinned, _ = predictor.sample(batch, SAMPLES, torch.Generator().manual_seed(0), goals, goal_mask)
+    end = pinned[0, :, :, -1]  # (K, N, 2)
+    assert (end[:, goal_mask[0]] - goals[0, goal_mask[0]]).norm(dim=-1).max() < 1e-4
+    assert (end[:, 1] - goals[0, 1]).norm(dim=-1).min() > 0.1, "an agent without a goal must stay free"
+
+
+def test_goalpin_without_goals_is_a_one_line_error(model):
+    from gftd_guidance.goalpin import GoalPin
+
+    world, origin, angle = _truth(model)
+    batch = _batch(world, world[:, :, :8], torch.ones(1, N, 8, dtype=torch.bool), origin, angle)
+    with pytest.raises(ParameterError, match="goalpin needs goals"):
+        DiffusionPredictor(model, conditioners=[GoalPin()], agent_frame="observed").sample(batch, SAMPLES)

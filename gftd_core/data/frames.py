@@ -7,7 +7,7 @@ heading of a pedestrian (0.5 m per step) is off by about 20° and the prior, whi
 current position exactly at the origin, inherits the position error. :func:`fitted_frame`
 takes both from a least-squares line through the agent's observed frames instead, and
 :func:`estimate_noise_std` tells whether a window's history is noisy enough for that to pay
-(the predictor's ``frame="auto"``, chosen on val: ``benchmarks/results/val_frame*.json``).
+(the predictor's ``agent_frame="auto"``, chosen on val: :data:`NOISY_STD`).
 """
 
 from __future__ import annotations
@@ -19,8 +19,12 @@ MOTION_STD = 0.02
 """Metres the raw estimate reports on noise-free ETH/UCY histories (median over the five
 train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walking."""
 
-NOISY_STD = 0.03
-"""Estimated noise (metres) above which ``frame="auto"`` uses :func:`fitted_frame` for a window."""
+NOISY_STD = 0.075
+"""Estimated noise (metres) above which ``agent_frame="auto"`` uses :func:`fitted_frame` for a window.
+
+Chosen on val (40 windows a split, ``rec``): the fitted frame lost at σ = 0.05 (average minJADE
+0.508 against 0.473 observed) and won at σ = 0.1 and 0.15 (``benchmarks/results/val_frame_*.json``);
+the threshold sits halfway. Clean ETH/UCY histories estimate a median of 0 m."""
 
 MIN_SPEED = 0.05
 """Fitted metres per step below which the line gives no heading (the observed one is kept)."""

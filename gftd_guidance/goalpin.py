@@ -1,0 +1,51 @@
+"""``goalpin``: hard conditioning of each agent's final position on its goal (RePaint for goals).
+
+The ``goal`` term pulls x̂0's endpoint towards the goal by gradient, which reaches it only up
+to the last steps' step size. ``goalpin`` instead applies :class:`~gftd_guidance.repaint.Repaint`'s
+projection to the final frame: after every step z_{t-1} is projected onto the latents whose
+final position (the PCA's frame-19 operator) equals the goal noised to the level ᾱ_{t-1}, for
+agents with a goal; after the last step the endpoint equals the goal up to the ridge δ.
+"""
+
+from __future__ import annotations
+
+import torch
+from pydantic import Field
+from torch import Tensor
+
+from gftd_core.data.transforms import to_local
+from gftd_core.errors import ParameterError
+from gftd_core.guidance import Problem
+from gftd_guidance.repaint import Repaint, RepaintParams
+
+
+class GoalPinParams(RepaintParams):
+    """Parameters of ``goalpin``."""
+
+    ridge: float = Field(0.05, ge=0, allow_inf_nan=False, description="ridge δ in metres (0: exact pseudo-inverse)")
+
+
+class GoalPin(Repaint):
+    """Ridge projection of z_{t-1} onto the agents' goals at the final frame, noised to its level."""
+
+    name = "goalpin"
+
+    def __init__(self, mix: float = 1.0, ridge: float = 0.05, start: float = 1.0, stop: float = 0.0) -> None:
+        super().__init__(mix, ridge, start, stop)
+
+    def _setup(self, prob: Problem) -> tuple[Tensor, Tensor, Tensor]:
+        """Per-agent masked final-frame operator, its inverse and the local goal (cached)."""
+        if self._cache is not None and self._cache[0] is prob:
+            return self._cache[1:]
+        if prob.goals is None or prob.goal_mask is None:
+            raise ParameterError("goalpin needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
+        if "goal_operator" not in prob.meta:
+            raise ParameterError("goalpin needs a model with a PCA final-frame operator")
+        op, offset = (x.to(prob.goals.dtype) for x in prob.meta["goal_operator"])
+        rows = (prob.goal_mask & prob.agent_mask).unsqueeze(-1).expand(*prob.goal_mask.shape, 2)  # (B, N, 2)
+        masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2, k)
+        goals = torch.where(rows, prob.goals, torch.zeros_like(prob.goals))  # NaN-safe without a goal
+        local = to_local(goals.unsqueeze(-2), prob.extras["origin"], prob.extras["angle"]).squeeze(-2)
+        target = torch.where(rows, local - offset, torch.zeros_like(local))
+        self._cache = (prob, masked, self._inverse(masked), target)
+        return masked, self._cache[2], target
