@@ -57,6 +57,7 @@ CONDITIONS: dict[str, Condition] = {
     "pred": Condition("I", "rec"),
     "repaint": Condition("I", "rec:weight=0.05,repaint"),
     "goal": Condition("II", "rec,goal:weight=0.1", oracle_goals=True),
+    "goalpin": Condition("II", "rec,goalpin", oracle_goals=True),
     "noise0.05": Condition("III", "rec", "noise:sigma=0.05"),
     "noise0.15": Condition("III", "rec", "noise:sigma=0.15"),
     "missing0.25": Condition("IV", "rec", "missing:ratio=0.25"),

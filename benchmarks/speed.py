@@ -101,13 +101,13 @@ def dense_predictor(model, terms, steps: int) -> DiffusionPredictor:
     return DiffusionPredictor(dense, terms, steps=steps)
 
 
-def full_evaluation(steps: int, processes: int) -> dict:
+def full_evaluation(steps: int, processes: int, name: str) -> dict:
     """Five test splits, K=20, ``rec`` guidance, under ``torchrun`` with one thread a process.
 
-    Runs ``benchmarks/paper.py --conditions pred`` (the Table I row) and returns its wall time,
-    the per-split seconds and metrics, and the largest peak RSS of one process.
+    Runs ``benchmarks/paper.py --conditions pred --name NAME`` (the Table I row, kept in
+    ``results/NAME.json`` for the report) and returns its wall time, the per-split seconds and
+    metrics, and the largest peak RSS of one process.
     """
-    name = f"speed_full_{steps}"
     command = [
         "torchrun", "--standalone", f"--nproc-per-node={processes}", str(Path(__file__).parent / "paper.py"),
         "--part", "test", "--conditions", "pred", "--threads", "1", "--steps", str(steps), "--name", name,
@@ -119,7 +119,6 @@ def full_evaluation(steps: int, processes: int) -> dict:
     rows = json.loads((_record.RESULTS / f"{name}.json").read_text())["rows"]
     for row in rows:
         out[row["split"]] = {"seconds": row["seconds"], **{k: row["metrics"][k] for k in ("min_jade", "min_jfde")}}
-    (_record.RESULTS / f"{name}.json").unlink()
     return out
 
 
@@ -166,6 +165,7 @@ def main() -> None:
     parser.add_argument("--dense", action="store_true", help="also time the dense per-edge reference")
     parser.add_argument("--full", action="store_true", help="also run the five-scene test evaluation")
     parser.add_argument("--processes", type=int, default=2, help="torchrun processes of the full evaluation")
+    parser.add_argument("--full-name", default="paper_test_pred", help="result file of the full evaluation")
     parser.add_argument("--name", default="speed")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -194,7 +194,7 @@ def main() -> None:
         print(row, flush=True)
     record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}
     if args.full:
-        record["full"] = full_evaluation(steps, args.processes)
+        record["full"] = full_evaluation(steps, args.processes, args.full_name)
     path = _record.write(args.name, record, markdown(record))
     print(markdown(record))
     print(f"wrote {path}")
