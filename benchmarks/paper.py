@@ -158,11 +158,12 @@ def main() -> None:
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
         cond = Condition(base.table, overrides.get(name, base.guidance), base.corruption, base.oracle_goals)
+        label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         for split in args.splits.split(","):
-            row = run_condition(name, cond, split, args, regs)
+            row = run_condition(label, cond, split, args, regs)
             if not lead:
                 continue
-            record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (name, split)] + [row]
+            record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (label, split)] + [row]
             _record.write(args.name, record)
             m, c = row["metrics"], row["cv"]
             print(

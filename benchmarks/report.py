@@ -119,8 +119,9 @@ def _table(rows: list[dict], condition: str) -> list[str]:
         f"| gftd `{guidance}` ({condition}, corruption: {corruption}) | " + " | ".join(cells) + f" | {avg} |",
         "| constant velocity, same input | " + " | ".join(cv_cells) + f" | {cv_avg} |",
     ]
-    if condition in PAPER:
-        lines.append("| paper | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in PAPER[condition]) + " |")
+    paper = PAPER.get(condition.split("@")[0])  # "pred@observed": pred with another agent frame
+    if paper:
+        lines.append("| paper | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in paper) + " |")
     return lines
 
 
@@ -167,6 +168,10 @@ def merged(part: str) -> dict | None:
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
     if not records:
         return None
+    for rec in records:  # written before agent frames were an option: the observed frame, a row of its own
+        if "agent_frame" not in rec:
+            for r in rec["rows"]:
+                r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({rec["command"] for rec in records})

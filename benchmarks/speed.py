@@ -114,7 +114,8 @@ def full_evaluation(steps: int, processes: int, name: str) -> dict:
     ]  # fmt: skip
     start = time.perf_counter()
     subprocess.run(command, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    out: dict = {"total_seconds": time.perf_counter() - start, "processes": processes}
+    out: dict = {"total_seconds": time.perf_counter() - start, "processes": processes, "steps": steps}
+    out.update(date=_record.header()["date"], commit=_record.commit())
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     rows = json.loads((_record.RESULTS / f"{name}.json").read_text())["rows"]
     for row in rows:
@@ -144,7 +145,9 @@ def markdown(rec: dict) -> str:
         f = rec["full"]
         lines += [
             "",
-            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, `paper.py --conditions pred`): "
+            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, `paper.py --conditions pred`, "
+            f"{f.get('steps', rec['steps'])} steps; run {f.get('date', rec['date'])} "
+            f"at {f.get('commit', rec['commit'])}): "
             f"{f['total_seconds']:.0f} s wall, peak RSS {f['peak_rss_mib']:.0f} MiB per process",
             "",
             "| split | seconds | minJADE | minJFDE |",
@@ -193,8 +196,11 @@ def main() -> None:
         record["per_n"].append(row)
         print(row, flush=True)
     record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}
+    previous = _record.RESULTS / f"{args.name}.json"
     if args.full:
         record["full"] = full_evaluation(steps, args.processes, args.full_name)
+    elif previous.exists() and "full" in json.loads(previous.read_text()):
+        record["full"] = json.loads(previous.read_text())["full"]  # kept from the last --full run
     path = _record.write(args.name, record, markdown(record))
     print(markdown(record))
     print(f"wrote {path}")
