@@ -163,6 +163,7 @@ def main() -> None:
             row = run_condition(label, cond, split, args, regs)
             if not lead:
                 continue
+            row["command"] = record["command"]  # a file can gather rows of several runs
             record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (label, split)] + [row]
             _record.write(args.name, record)
             m, c = row["metrics"], row["cv"]

@@ -174,7 +174,7 @@ def merged(part: str) -> dict | None:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
-    commands = sorted({rec["command"] for rec in records})
+    commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
     return {**newest, "command": "`; `".join(commands), "rows": list(rows.values())}
 
 
