@@ -130,7 +130,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", default="val", choices=["val", "test"])
     parser.add_argument(
-        "--conditions", default="pred,repaint,goal,noise0.05,noise0.15,missing0.25,missing0.5,missing0.75"
+        "--conditions", default="pred,repaint,goal,goalpin,noise0.05,noise0.15,missing0.25,missing0.5,missing0.75"
     )
     parser.add_argument("--splits", default=",".join(SPLITS))
     parser.add_argument("--set", action="append", default=[], help="override a guidance: CONDITION=GUIDANCE")
