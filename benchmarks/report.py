@@ -166,6 +166,7 @@ def section(name: str, record: dict) -> list[str]:
 def merged(part: str) -> dict | None:
     """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
+    records = [rec for rec in records if any(r["table"] in TITLES for r in rec["rows"])]  # Fig. 4: its own page
     if not records:
         return None
     for rec in records:  # written before agent frames were an option: the observed frame, a row of its own

@@ -190,12 +190,13 @@ def main() -> None:
         os.environ[COMPILE_ENV] = "0"
         row["guided_eager_s"] = time_window(guided, n, 20)
         del os.environ[COMPILE_ENV]
-        row["gflops"] = guided_step_flops(guided, n, 20) * steps / row["guided_s"] / 1e9
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term, steps), n, 20, reps=1)
         record["per_n"].append(row)
         print(row, flush=True)
     record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}
+    for row in record["per_n"]:  # last: compiled kernels run slower after FlopCounterMode has seen them
+        row["gflops"] = guided_step_flops(guided, row["n"], 20) * steps / row["guided_s"] / 1e9
     previous = _record.RESULTS / f"{args.name}.json"
     if args.full:
         record["full"] = full_evaluation(steps, args.processes, args.full_name)

@@ -48,19 +48,28 @@ def mish_slope(x: Tensor, sig: Tensor, tsp: Tensor, out: Tensor) -> Tensor:
     return torch.mul(tsp, tsp, out=out).neg_().add_(1.0).mul_(sig).mul_(x).add_(tsp)
 
 
-def _fused(edge_pre: Tensor, node_part: Tensor, slope: bool) -> tuple[Tensor, Tensor | None]:
-    """The closed forms of :func:`tanh_softplus` and :func:`mish_slope` as one expression to compile."""
+def _fused_parts(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """``A + c``, σ and ``tanh(softplus)``: the closed forms of :func:`tanh_softplus`, to compile."""
     pre = edge_pre[:, None] + node_part
     sig = torch.sigmoid(pre)
     s = 1.0 - sig
-    tsp = (sig + sig * s) / (1.0 + s * s)
-    phi = pre * tsp
-    return phi, (tsp + pre * sig * (1.0 - tsp * tsp)) if slope else None
+    return pre, sig, (sig + sig * s) / (1.0 + s * s)
+
+
+def _fused_phi(edge_pre: Tensor, node_part: Tensor) -> Tensor:
+    pre, _, tsp = _fused_parts(edge_pre, node_part)
+    return pre * tsp
+
+
+def _fused_phi_slope(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor]:
+    pre, sig, tsp = _fused_parts(edge_pre, node_part)
+    return pre * tsp, tsp + pre * sig * (1.0 - tsp * tsp)
 
 
 @functools.cache
-def _compiled() -> Callable[..., tuple[Tensor, Tensor | None]]:
-    return torch.compile(_fused, dynamic=True)
+def _compiled(slope: bool) -> Callable[[Tensor, Tensor], Tensor | tuple[Tensor, Tensor]]:
+    """One compiled kernel per variant, so that neither spends its recompilations on the other."""
+    return torch.compile(_fused_phi_slope if slope else _fused_phi, dynamic=True)
 
 
 def fused_enabled(elements: int) -> bool:
@@ -103,7 +112,8 @@ def mish_with_slope(
         fused = fused_enabled(windows * samples * n * n * hid)
     if fused:
         try:
-            return _compiled()(edge_pre, node_part, slope)
+            out = _compiled(slope)(edge_pre, node_part)
+            return out if slope else (out, None)
         except Exception as err:  # noqa: BLE001 - inductor raises many types when it cannot build
             _broken.append(f"{type(err).__name__}: {err}".splitlines()[0])
             warnings.warn(

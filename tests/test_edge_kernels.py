@@ -44,7 +44,7 @@ def test_fused_kernel_matches_eager_path(slope: bool, monkeypatch: pytest.Monkey
 
 
 def test_failed_compilation_warns_once_and_falls_back(monkeypatch: pytest.MonkeyPatch) -> None:
-    def broken() -> None:
+    def broken(slope: bool) -> None:
         raise RuntimeError("no compiler\nlong log")
 
     monkeypatch.setattr(edge_kernels, "_compiled", broken)
