@@ -536,6 +536,13 @@ CASES = [
         r"unknown guidance 'bogus'; available: .*rec",
     ),
     Case(
+        "agent-frame-unknown",
+        "cli",
+        "an unknown --agent-frame",
+        lambda e: e.sample("--agent-frame", "smooth"),
+        r"agent frame 'smooth': expected one of auto, observed, fitted",
+    ),
+    Case(
         "guidance-unknown-parameter",
         "cli",
         "a misspelt parameter",
