@@ -201,7 +201,8 @@ def main() -> None:
     if args.full:
         record["full"] = full_evaluation(steps, args.processes, args.full_name)
     elif previous.exists() and "full" in json.loads(previous.read_text()):
-        record["full"] = json.loads(previous.read_text())["full"]  # kept from the last --full run
+        last = json.loads(previous.read_text())  # the full evaluation is kept from the last --full run
+        record["full"] = {"date": last["date"], "commit": last["commit"], **last["full"]}
     path = _record.write(args.name, record, markdown(record))
     print(markdown(record))
     print(f"wrote {path}")
