@@ -13,7 +13,7 @@ from __future__ import annotations
 import _record
 import numpy as np
 import torch
-from paper import CONDITIONS
+from paper import CONDITIONS, OracleGoals
 
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import collate
@@ -52,10 +52,8 @@ def main() -> None:
         windows = regs.dataset.create("eth_ucy", root=_record.data_root(), split=scene).windows("test")
         window = windows[busiest(windows)]
         batch = collate([window])
-        world, _ = DiffusionPredictor(model, terms, ops).sample(
-            batch, 20, torch.Generator().manual_seed(0), batch.world[:, :, -1], batch.agent_mask
-        )
-        future = world[0, :, :, OBS_LEN:].numpy()
+        oracle = OracleGoals(DiffusionPredictor(model, terms, ops))
+        future = oracle.predict(batch, 20, torch.Generator().manual_seed(0))[0].numpy()
         reach = np.linalg.norm(future[:, :, -1] - window.traj[None, :, -1], axis=-1).mean()
         goals = {int(a): tuple(window.traj[i, -1]) for i, a in enumerate(window.agent_ids)}
         name = f"fig3_{scene}.png"

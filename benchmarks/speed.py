@@ -20,6 +20,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from unittest import mock
 
 import numpy as np
 import torch
@@ -57,13 +58,15 @@ def matmul_rate(size: int = 1024, reps: int = 20) -> float:
     return 2 * size**3 * reps / (time.perf_counter() - start)
 
 
-def time_window(predictor: DiffusionPredictor, n: int, k: int, reps: int = 2) -> float:
+def time_window(predictor: DiffusionPredictor, n: int, k: int, reps: int = 2, env: dict | None = None) -> float:
+    """Best of ``reps`` wall times of one ``n``-agent window, ``k`` samples (``env``: set meanwhile)."""
     batch = collate([synthetic_window(n)])
     best = float("inf")
-    for r in range(reps):
-        start = time.perf_counter()
-        predictor.predict(batch, k, torch.Generator().manual_seed(r))
-        best = min(best, time.perf_counter() - start)
+    with mock.patch.dict(os.environ, env or {}):
+        for r in range(reps):
+            start = time.perf_counter()
+            predictor.predict(batch, k, torch.Generator().manual_seed(r))
+            best = min(best, time.perf_counter() - start)
     return best
 
 
@@ -187,9 +190,7 @@ def main() -> None:
     record["per_n"] = []
     for n in (1, 6, 26, 60):
         row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
-        os.environ[COMPILE_ENV] = "0"
-        row["guided_eager_s"] = time_window(guided, n, 20)
-        del os.environ[COMPILE_ENV]
+        row["guided_eager_s"] = time_window(guided, n, 20, env={COMPILE_ENV: "0"})
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term, steps), n, 20, reps=1)
         record["per_n"].append(row)

@@ -16,6 +16,7 @@ import typer
 
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.cli_data import DataRootOption, _print_metrics, parse_corruption
+from gftd_core.cli_sample import AgentFrameOption, StepsOption
 from gftd_core.data.ethucy import EthUcyDataset
 from gftd_core.data.root import SPLITS
 from gftd_core.errors import ParameterError, UnknownComponentError
@@ -41,12 +42,12 @@ def make_predictor(
     from gftd_core.checkpoint import load_model
     from gftd_core.cli import registries as cli_registries
     from gftd_core.guidance_spec import build_guidance
-    from gftd_core.predictor import DiffusionPredictor, check_agent_frame
+    from gftd_core.predictor import DiffusionPredictor
 
     regs = registries or cli_registries()
     model, _ = load_model(checkpoint, regs)
     terms, conditioners = build_guidance(guidance, regs)
-    return DiffusionPredictor(model, terms, conditioners, steps, agent_frame=check_agent_frame(agent_frame))
+    return DiffusionPredictor(model, terms, conditioners, steps, agent_frame=agent_frame)
 
 
 def eval_command(
@@ -60,12 +61,8 @@ def eval_command(
     guidance: Annotated[
         str, typer.Option(help="guidance for --method gftd, e.g. rec or rec,repaint")
     ] = "rec",
-    steps: Annotated[
-        int | None, typer.Option(min=1, help="sampling steps (default: 50, or all the model's if fewer)")
-    ] = None,
-    agent_frame: Annotated[
-        str, typer.Option(help="agent frames: auto (line fit on noisy histories), observed or fitted")
-    ] = "auto",
+    steps: StepsOption = None,
+    agent_frame: AgentFrameOption = "auto",
     part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
     samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,

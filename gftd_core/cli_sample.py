@@ -15,6 +15,14 @@ from gftd_core.sampler import SamplerOptions
 
 DEMO_SCENE = "demo_scene.json"
 
+StepsOption = Annotated[
+    int | None, typer.Option(min=1, help="Sampling steps (default: 50, or all the model's if fewer).")
+]
+AgentFrameOption = Annotated[
+    str, typer.Option(help="Agent frames: auto (line fit on noisy histories), observed or fitted.")
+]
+"""Options of both ``gftd sample`` and ``gftd eval``."""
+
 
 def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
     """``AGENT:X,Y`` -> ``(agent, (x, y))``."""
@@ -65,15 +73,11 @@ def sample_command(
     ] = None,
     samples: Annotated[int, typer.Option(min=1, help="Joint samples K.")] = 20,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
-    steps: Annotated[
-        int | None, typer.Option(min=1, help="Sampling steps (default: 50, or all the model's if fewer).")
-    ] = None,
+    steps: StepsOption = None,
     frame: Annotated[
         int | None, typer.Option(help="Current frame of a text scene (default: its last).")
     ] = None,
-    agent_frame: Annotated[
-        str, typer.Option(help="Agent frames: auto (line fit on noisy histories), observed or fitted.")
-    ] = "auto",
+    agent_frame: AgentFrameOption = "auto",
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -91,7 +95,6 @@ def sample_command(
     from gftd_core.api import Sampler
     from gftd_core.cli import registries
     from gftd_core.guidance_spec import build_guidance
-    from gftd_core.predictor import check_agent_frame
     from gftd_core.scene import load_scene
 
     options = sampler_options(on_nonfinite, clip)
@@ -107,9 +110,7 @@ def sample_command(
         )
     if goals and not any(getattr(t, "name", "") == "goal" for t in terms):
         typer.echo("note: --goal has no effect without a 'goal' term (e.g. --guidance rec,goal)", err=True)
-    sampler = Sampler(
-        checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, check_agent_frame(agent_frame)
-    )
+    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame)
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))

@@ -49,28 +49,23 @@ def mish_slope(x: Tensor, sig: Tensor, tsp: Tensor, out: Tensor) -> Tensor:
     return torch.mul(tsp, tsp, out=out).neg_().add_(1.0).mul_(sig).mul_(x).add_(tsp)
 
 
-def _fused_parts(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """``A + c``, σ and ``tanh(softplus)``: the closed forms of :func:`tanh_softplus`, to compile."""
+def _phi(edge_pre: Tensor, node_part: Tensor) -> Tensor:
+    """``Mish(A + c)`` in one expression (the fused kernel's source)."""
     pre = edge_pre[:, None] + node_part
-    sig = torch.sigmoid(pre)
-    s = 1.0 - sig
-    return pre, sig, (sig + sig * s) / (1.0 + s * s)
+    return pre * tanh_softplus(pre)[1]
 
 
-def _fused_phi(edge_pre: Tensor, node_part: Tensor) -> Tensor:
-    pre, _, tsp = _fused_parts(edge_pre, node_part)
-    return pre * tsp
-
-
-def _fused_phi_slope(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor]:
-    pre, sig, tsp = _fused_parts(edge_pre, node_part)
-    return pre * tsp, tsp + pre * sig * (1.0 - tsp * tsp)
+def _phi_slope(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor]:
+    """``Mish(A + c)`` and ``Mish'(A + c)`` in one expression (the fused kernel's source)."""
+    pre = edge_pre[:, None] + node_part
+    sig, tsp = tanh_softplus(pre)
+    return pre * tsp, mish_slope(pre, sig, tsp, out=torch.empty_like(pre))
 
 
 @functools.cache
 def _compiled(slope: bool) -> Callable[[Tensor, Tensor], Tensor | tuple[Tensor, Tensor]]:
     """One compiled kernel per variant, so that neither spends its recompilations on the other."""
-    return torch.compile(_fused_phi_slope if slope else _fused_phi, dynamic=True)
+    return torch.compile(_phi_slope if slope else _phi, dynamic=True)
 
 
 def fused_enabled(elements: int) -> bool:

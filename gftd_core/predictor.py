@@ -57,7 +57,7 @@ class DiffusionPredictor:
         agent_frame: AgentFrame = "auto",
     ) -> None:
         self.model = model
-        self.agent_frame = agent_frame
+        self.agent_frame = check_agent_frame(agent_frame)
         schedule = model.schedule
         steps = min(DEFAULT_STEPS, schedule.steps) if steps is None else steps
         if steps != schedule.steps:

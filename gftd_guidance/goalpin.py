@@ -33,10 +33,8 @@ class GoalPin(Repaint):
     def __init__(self, mix: float = 1.0, ridge: float = 0.05, start: float = 1.0, stop: float = 0.0) -> None:
         super().__init__(mix, ridge, start, stop)
 
-    def _setup(self, prob: Problem) -> tuple[Tensor, Tensor, Tensor]:
-        """Per-agent masked final-frame operator, its inverse and the local goal (cached)."""
-        if self._cache is not None and self._cache[0] is prob:
-            return self._cache[1:]
+    def _observation(self, prob: Problem) -> tuple[Tensor, Tensor]:
+        """The goals: masked final-frame operator ``(B, N, 2, k)`` and local goal ``(B, N, 2)``."""
         if prob.goals is None or prob.goal_mask is None:
             raise ParameterError("goalpin needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
         if "goal_operator" not in prob.meta:
@@ -46,6 +44,4 @@ class GoalPin(Repaint):
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2, k)
         goals = torch.where(rows, prob.goals, torch.zeros_like(prob.goals))  # NaN-safe without a goal
         local = to_local(goals.unsqueeze(-2), prob.extras["origin"], prob.extras["angle"]).squeeze(-2)
-        target = torch.where(rows, local - offset, torch.zeros_like(local))
-        self._cache = (prob, masked, self._inverse(masked), target)
-        return masked, self._cache[2], target
+        return masked, torch.where(rows, local - offset, torch.zeros_like(local))

@@ -58,15 +58,19 @@ class Repaint:
         """Per-agent masked operator, its pseudo-inverse and the clean local target (cached)."""
         if self._cache is not None and self._cache[0] is prob:  # holding prob: its id cannot be reused
             return self._cache[1:]
+        masked, target = self._observation(prob)
+        self._cache = (prob, masked, self._inverse(masked), target)
+        return masked, self._cache[2], target
+
+    def _observation(self, prob: Problem) -> tuple[Tensor, Tensor]:
+        """The observed history: masked operator ``(B, N, 2H, k)`` and local target ``(B, N, 2H)``."""
         if prob.history is None or prob.history_mask is None or "history_operator" not in prob.meta:
             raise ParameterError("repaint needs an observed history and a model with a PCA history operator")
         op, offset = (x.to(prob.history.dtype) for x in prob.meta["history_operator"])
         rows = (prob.history_mask & prob.agent_mask.unsqueeze(-1)).repeat_interleave(2, dim=-1)  # (B, N, 2H)
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2H, k)
         local = to_local(prob.history, prob.extras["origin"], prob.extras["angle"]).flatten(-2)
-        target = torch.where(rows, local - offset, torch.zeros_like(local))  # NaN-safe where missing
-        self._cache = (prob, masked, self._inverse(masked), target)
-        return masked, self._cache[2], target
+        return masked, torch.where(rows, local - offset, torch.zeros_like(local))  # NaN-safe where missing
 
     def _inverse(self, masked: Tensor) -> Tensor:
         """A⁺ (``ridge`` = 0) or the ridge inverse Aᵀ (A Aᵀ + δ² I)⁻¹, per agent."""
