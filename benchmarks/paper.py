@@ -37,7 +37,8 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
-from gftd_core.predictor import DiffusionPredictor
+from gftd_core.predictor import DEFAULT_TEMPERATURE, DiffusionPredictor
+from gftd_core.sampler import SamplerOptions
 from gftd_core.training import setup_distributed
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
@@ -92,14 +93,16 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
-    predictor = DiffusionPredictor(model, terms, ops, args.steps, agent_frame=args.agent_frame)
+    options = SamplerOptions(temperature=args.temperature)
+    predictor = DiffusionPredictor(model, terms, ops, args.steps, options, agent_frame=args.agent_frame)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
     if cond.corruption:
         kind, params = _corruption(cond.corruption, regs)
         corruption = [regs.corruption.create(kind, **params)]
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
-    windows = subset(source.windows(args.part), args.limit)
+    windows = [w for w in source.windows(args.part) if w.n_agents >= args.min_agents]
+    windows = subset(windows, args.limit)
     shard = (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
     start = time.perf_counter()
     ours = evaluate(chosen, windows, samples=args.samples, seed=args.seed, corruption=corruption, shard=shard)
@@ -114,6 +117,8 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "seconds": seconds,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "processes": shard[1],
+        "temperature": predictor.sampler.options.tau,
+        "agent_frame": args.agent_frame,
         "metrics": ours.metrics,
         "cv": cv.metrics,
     }
@@ -139,6 +144,8 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--limit", type=int, default=None, help="a fixed random subset of windows per split")
+    parser.add_argument("--min-agents", type=int, default=1, help="only windows with at least this many agents")
+    parser.add_argument("--temperature", type=float, default=None, help="sampling temperature (default: predictor's)")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
@@ -153,12 +160,13 @@ def main() -> None:
     record = json.loads(path.read_text()) if path.exists() else {"rows": []}
     record.update(
         _record.header(), part=args.part, steps=args.steps, samples=args.samples, limit=args.limit,
-        agent_frame=args.agent_frame,
+        min_agents=args.min_agents, agent_frame=args.agent_frame,
     )  # fmt: skip
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
         cond = Condition(base.table, overrides.get(name, base.guidance), base.corruption, base.oracle_goals)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
+        label += "" if args.temperature in (None, DEFAULT_TEMPERATURE) else f"@T{args.temperature:g}"
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

@@ -173,10 +173,21 @@ def merged(part: str) -> dict | None:
         if "agent_frame" not in rec:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
+        for r in rec["rows"]:  # written before temperatures were an option: T = 1, a row of its own
+            if "temperature" not in r:
+                r["condition"] += "@T1"
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
     return {**newest, "command": "`; `".join(commands), "rows": list(rows.values())}
+
+
+def _temperature(row: dict) -> float:
+    """A row's sampling temperature: stored, else from its ``@T`` label, else 1 (rows from before the option)."""
+    if "temperature" in row:
+        return float(row["temperature"])
+    tagged = [part[1:] for part in row["condition"].split("@") if part.startswith("T")]
+    return float(tagged[0]) if tagged else 1.0
 
 
 def val_choices() -> list[str]:
@@ -184,10 +195,10 @@ def val_choices() -> list[str]:
     out = [
         "## Choices made on val",
         "",
-        "| sweep | guidance | corruption | agent frame | steps | windows/split | "
+        "| sweep | guidance | corruption | agent frame | T | steps | windows/split | "
         + " | ".join(s.upper() for s in SPLITS)
         + " | AVG |",
-        "|---" * 12 + "|",
+        "|---" * 13 + "|",
     ]
     for path in sorted(RESULTS.glob("val_*.json")):
         rec = json.loads(path.read_text())
@@ -199,9 +210,11 @@ def val_choices() -> list[str]:
                 avg = f"{sum(by[s]['metrics']['min_jade'] for s in SPLITS) / 5:.3f} / "
                 avg += f"{sum(by[s]['metrics']['min_jfde'] for s in SPLITS) / 5:.3f}"
             first = next(iter(by.values()))
+            crowd = rec.get("min_agents", 1)
+            windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {rec['steps']} | {rec['limit'] or 'all'} | "
+                f"{rec.get('agent_frame', 'observed')} | {_temperature(first):g} | {rec['steps']} | {windows} | "
                 + " | ".join(cells)
                 + f" | {avg} |"
             )

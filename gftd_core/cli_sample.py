@@ -21,6 +21,10 @@ StepsOption = Annotated[
 AgentFrameOption = Annotated[
     str, typer.Option(help="Agent frames: auto (line fit on noisy histories), observed or fitted.")
 ]
+TemperatureOption = Annotated[
+    float | None,
+    typer.Option(help="Sampling temperature: 1 is Alg. 1, lower trades diversity for accuracy (default: 0.75)."),
+]
 """Options of both ``gftd sample`` and ``gftd eval``."""
 
 
@@ -37,13 +41,17 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
     return goal
 
 
-def sampler_options(on_nonfinite: str, clip: float | None) -> SamplerOptions:
-    """``--on-nonfinite`` and ``--clip`` as :class:`SamplerOptions`."""
+def sampler_options(
+    on_nonfinite: str = "raise", clip: float | None = None, temperature: float | None = None
+) -> SamplerOptions:
+    """``--on-nonfinite``, ``--clip`` and ``--temperature`` as :class:`SamplerOptions`."""
     if on_nonfinite not in ("raise", "skip"):
         raise ParameterError(f"--on-nonfinite '{on_nonfinite}': expected raise or skip")
     if clip is not None and not (math.isfinite(clip) and clip > 0):
         raise ParameterError(f"--clip {clip}: expected a positive number")
-    return SamplerOptions(clip=clip, on_nonfinite=on_nonfinite)  # type: ignore[arg-type]
+    if temperature is not None and not (math.isfinite(temperature) and temperature > 0):
+        raise ParameterError(f"--temperature {temperature}: expected a positive number")
+    return SamplerOptions(clip=clip, on_nonfinite=on_nonfinite, temperature=temperature)  # type: ignore[arg-type]
 
 
 def _with_noise_std(spec: str, noise_std: float | None) -> str:
@@ -78,6 +86,7 @@ def sample_command(
         int | None, typer.Option(help="Current frame of a text scene (default: its last).")
     ] = None,
     agent_frame: AgentFrameOption = "auto",
+    temperature: TemperatureOption = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -97,7 +106,7 @@ def sample_command(
     from gftd_core.guidance_spec import build_guidance
     from gftd_core.scene import load_scene
 
-    options = sampler_options(on_nonfinite, clip)
+    options = sampler_options(on_nonfinite, clip, temperature)
     regs = registries()
     terms, conditioners = build_guidance(_with_noise_std(guidance, noise_std), regs)
     path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))

@@ -12,6 +12,10 @@ seeded from ``(seed, window index)``, so the corrupted observation does not
 depend on the batch size or on the method; the predictor gets one generator
 per batch, seeded from ``(seed, batch index)``, so sharding batches across
 processes gives the same samples as one process.
+
+Speed: batches hold at most :data:`EVAL_MAX_AGENTS` padded agents. A guided step keeps
+``(B, N, N, H)`` edge tensors alive; past a few tens of MB each they no longer stay in cache
+and every step faults in fresh pages, so small batches are faster per window.
 """
 
 from __future__ import annotations
@@ -31,6 +35,13 @@ from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
 from gftd_core.errors import DataError, SamplingError
 from gftd_core.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_errors
+
+EVAL_MAX_AGENTS = 64
+"""Padded agent slots per evaluation batch (``len(batch) × largest N``; a lone window always fits).
+
+Chosen by timing (2-core machine, K = 20, ``rec``, 50 steps): on 40 UNIV test windows 2.32 s a
+window with 512 slots, 1.23 s with 128 and 1.14 s with 64; on 120 ZARA2 windows 0.28 s with 512
+and 0.18 s with 64 (``benchmarks/speed.py`` times the full evaluation)."""
 
 
 class Predictor(Protocol):
@@ -118,7 +129,7 @@ def evaluate(
     seed: int = 0,
     batch_size: int = 64,
     corruption: Corruption | Sequence[Corruption] | None = None,
-    max_agents: int | None = 512,
+    max_agents: int | None = EVAL_MAX_AGENTS,
     keep_predictions: bool = False,
     radius: float = COLLISION_RADIUS,
     shard: tuple[int, int] = (0, 1),

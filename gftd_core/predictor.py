@@ -8,6 +8,7 @@ each batch's observed history and returns the future part φ_fut(x0) in metres.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any, Literal, get_args
 
 import torch
@@ -28,6 +29,16 @@ DEFAULT_STEPS = 50
 fewer uses all of its own). Chosen on val: with the bundled 100-step models, 50 steps are within
 0.3 % of the full schedule's average minJADE, 35 steps 4.6 % and 25 steps 26 % worse
 (``benchmarks/results/val_steps_*.json``)."""
+
+
+DEFAULT_TEMPERATURE = 0.75
+"""Sampling temperature when the options leave it unset (``SamplerOptions.temperature=None``).
+
+Chosen on val. Average minJADE / minJFDE over the five splits (60 windows each,
+``benchmarks/results/val_temperature*.json``): 0.427 / 0.861 at 1 (Alg. 1), 0.410 / 0.831 at 0.75,
+0.435 / 0.909 at 0.5. By agent count (``temperature_by_n.md``) 0.75 matches 1 up to 6 agents and
+wins from 7 on (15+ agents: 0.541 → 0.492 on ETH's val windows): a best-of-K joint metric cannot
+pick a different sample per agent, so in crowds the accuracy of each sample counts, not diversity."""
 
 
 def check_agent_frame(value: str) -> AgentFrame:
@@ -62,6 +73,9 @@ class DiffusionPredictor:
         steps = min(DEFAULT_STEPS, schedule.steps) if steps is None else steps
         if steps != schedule.steps:
             schedule = schedule.respaced(steps)
+        options = options or SamplerOptions()
+        if options.temperature is None:
+            options = replace(options, temperature=DEFAULT_TEMPERATURE)
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, options, trained_steps=model.schedule.steps
         )

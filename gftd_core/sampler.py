@@ -14,6 +14,7 @@ each row's gradient unchanged because rows never interact.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -47,7 +48,10 @@ class SamplerOptions:
     ``min_snr``: no guidance at steps with SNR(t) = ᾱ/(1-ᾱ) below this: x̂0
     is pure noise there and its Jacobian is amplified by 1/√ᾱ (the clamped
     last step of the cosine schedule has SNR 2e-7 and would throw samples
-    hundreds of units away).
+    hundreds of units away). ``temperature`` τ scales the initial noise and every ancestral
+    noise draw (z_T ~ N(0, τ²I), σ_t → τσ_t), trading sample diversity for the accuracy of
+    each sample; None is τ = 1 (Alg. 1) here and the val-chosen
+    :data:`~gftd_core.predictor.DEFAULT_TEMPERATURE` in a ``DiffusionPredictor``.
     """
 
     step_size: StepSize = "constant"
@@ -57,6 +61,16 @@ class SamplerOptions:
     min_snr: float = 1e-5
     on_nonfinite: NonFinitePolicy = "raise"
     record_traces: bool = False
+    temperature: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.temperature is not None and not (self.temperature > 0 and math.isfinite(self.temperature)):
+            raise ValueError(f"temperature must be a positive number, got {self.temperature}")
+
+    @property
+    def tau(self) -> float:
+        """The temperature in use: ``temperature``, or 1 (Alg. 1) when None."""
+        return 1.0 if self.temperature is None else self.temperature
 
 
 @dataclass
@@ -129,7 +143,7 @@ class GuidedSampler:
         with torch.no_grad():  # sampling never differentiates the window's own work
             cond = self.denoiser.prepare(context, samples)
         n, d = context.mask.shape[1], self.denoiser.latent_dim
-        z = torch.randn(windows * samples, n, d, generator=generator)
+        z = torch.randn(windows * samples, n, d, generator=generator) * self.options.tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
@@ -184,7 +198,7 @@ class GuidedSampler:
         if i == 0:
             return mean
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
-        return mean + var.sqrt() * torch.randn(z.shape, generator=generator)
+        return mean + self.options.tau * var.sqrt() * torch.randn(z.shape, generator=generator)
 
     def _posterior_step(self, i: int) -> float:
         """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""

@@ -613,6 +613,13 @@ CASES = [
         r"--clip -1\.0: expected a positive number",
     ),
     Case(
+        "temperature-zero",
+        "cli",
+        "--temperature 0",
+        lambda e: e.sample("--temperature", "0"),
+        r"--temperature 0\.0: expected a positive number",
+    ),
+    Case(
         "max-memory-zero",
         "cli",
         "--max-memory-gib 0",

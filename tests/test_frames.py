@@ -16,7 +16,8 @@ from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import Window
 from gftd_core.errors import ParameterError
 from gftd_core.plugins import load_registries
-from gftd_core.predictor import DiffusionPredictor, check_agent_frame
+from gftd_core.predictor import DEFAULT_TEMPERATURE, DiffusionPredictor, check_agent_frame
+from gftd_core.sampler import SamplerOptions
 
 
 def walkers(count: int, seed: int = 0) -> torch.Tensor:
@@ -99,3 +100,12 @@ def test_auto_frames_only_the_noisy_windows(predictors) -> None:
 def test_an_unknown_agent_frame_is_a_one_line_error() -> None:
     with pytest.raises(ParameterError, match="agent frame 'smooth': expected one of auto, observed, fitted"):
         check_agent_frame("smooth")
+
+
+def test_the_predictor_fills_in_the_default_temperature_and_keeps_an_explicit_one(predictors) -> None:
+    model = predictors["auto"].model
+    assert predictors["auto"].sampler.options.tau == DEFAULT_TEMPERATURE
+    assert DiffusionPredictor(model, None, steps=2, options=SamplerOptions(clip=1.0)).sampler.options.tau == (
+        DEFAULT_TEMPERATURE
+    )
+    assert DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=1.0)).sampler.options.tau == 1

@@ -12,6 +12,7 @@ entry ≤ 0.03; the 200-step discretisation adds well under 0.02 here
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from gftd_core.analytic import GaussianDenoiser, gaussian_posterior
@@ -132,3 +133,17 @@ def test_hard_conditioning_enforces_the_observation_and_moves_the_rest():
     post_mean, _ = gaussian_posterior(MEAN, COV, A, OBS, 1e-4)
     gap_prior = (MEAN.double() - post_mean)[1:].norm()
     assert (x.mean(0).double() - post_mean)[1:].norm() < 0.5 * gap_prior
+
+
+def test_temperature_keeps_the_prior_mean_and_scales_the_covariance_by_its_square():
+    """Every noise draw scaled by τ scales the (linear) sampler's random part by τ: Σ -> τ²Σ."""
+    schedule, denoiser, context, problem = _setup()
+    cold = GuidedSampler(denoiser, schedule, options=SamplerOptions(temperature=0.5))
+    mean, cov = _run(cold, context, problem)
+    assert torch.allclose(mean, MEAN.double(), atol=0.08), mean
+    assert torch.allclose(cov, 0.25 * COV.double(), atol=0.03), cov
+
+
+def test_temperature_must_be_positive():
+    with pytest.raises(ValueError, match="temperature"):
+        SamplerOptions(temperature=0.0)

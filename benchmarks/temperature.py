@@ -1,0 +1,104 @@
+"""Val minJADE against sampling temperature, per agent-count bucket: results/temperature_by_n.{json,md}.
+
+Best-of-K joint metrics reward diversity when a window has few agents (one of K samples can
+be right for all of them) and per-sample accuracy in crowds (no single sample is right for
+30 agents at once). This script measures that trade-off on ``val`` windows, stratified by
+agent count, for each temperature (``SamplerOptions.temperature``), so the predictor's
+crowd temperature is chosen on val.
+
+    python benchmarks/temperature.py [--splits eth,zara1] [--per-bucket 24] [--temperatures 1,0.75,0.5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _record  # noqa: E402
+
+from gftd_core.checkpoint import load_model  # noqa: E402
+from gftd_core.evaluation import evaluate  # noqa: E402
+from gftd_core.plugins import load_registries  # noqa: E402
+from gftd_core.predictor import DiffusionPredictor  # noqa: E402
+from gftd_core.sampler import SamplerOptions  # noqa: E402
+
+BUCKETS = ((1, 1), (2, 3), (4, 6), (7, 14), (15, 10_000))
+"""Agent-count buckets, inclusive bounds."""
+
+
+def stratified(windows: list, per_bucket: int, seed: int = 0) -> tuple[list, np.ndarray]:
+    """Up to ``per_bucket`` random windows of each :data:`BUCKETS` entry, and each one's bucket index."""
+    rng = np.random.default_rng(seed)
+    counts = np.array([w.n_agents for w in windows])
+    chosen, labels = [], []
+    for b, (lo, hi) in enumerate(BUCKETS):
+        index = np.flatnonzero((counts >= lo) & (counts <= hi))
+        keep = np.sort(rng.choice(index, min(per_bucket, len(index)), replace=False))
+        chosen += [windows[i] for i in keep]
+        labels += [b] * len(keep)
+    return chosen, np.array(labels)
+
+
+def run_split(split: str, args, regs) -> list[dict]:
+    model, _ = load_model(split, regs)
+    source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
+    windows, labels = stratified(source.windows("val"), args.per_bucket)
+    rows = []
+    for temperature in (float(t) for t in args.temperatures.split(",")):
+        options = SamplerOptions(temperature=temperature)
+        predictor = DiffusionPredictor(model, [regs.guidance.create("rec")], options=options)
+        result = evaluate(predictor, windows, samples=20, seed=args.seed)
+        for b, (lo, hi) in enumerate(BUCKETS):
+            mask = labels == b
+            if mask.any():
+                jade = float(result.per_window["min_jade"][mask].mean())
+                jfde = float(result.per_window["min_jfde"][mask].mean())
+                rows.append({"split": split, "temperature": temperature, "agents": [lo, hi],
+                             "windows": int(mask.sum()), "min_jade": jade, "min_jfde": jfde})  # fmt: skip
+                print(f"{split:>6} T={temperature:<5g} N {lo}-{hi}: {jade:.3f}/{jfde:.3f} ({mask.sum()})", flush=True)
+    return rows
+
+
+def markdown(rec: dict) -> str:
+    temps = sorted({r["temperature"] for r in rec["rows"]}, reverse=True)
+    lines = [
+        f"# Val minJADE / minJFDE against temperature, by agent count\n\n`{rec['command']}` at {rec['commit']} "
+        f"on {rec['date']}; K=20, `rec`, default steps; up to {rec['per_bucket']} val windows per bucket and split.\n",
+        "| split | agents | windows | " + " | ".join(f"T={t:g}" for t in temps) + " |",
+        "|---|---|---|" + "---|" * len(temps),
+    ]
+    keys = sorted({(r["split"], tuple(r["agents"])) for r in rec["rows"]}, key=lambda k: (k[0], k[1][0]))
+    for split, agents in keys:
+        cells = {r["temperature"]: r for r in rec["rows"] if r["split"] == split and tuple(r["agents"]) == agents}
+        count = next(iter(cells.values()))["windows"]
+        vals = " | ".join(
+            f"{cells[t]['min_jade']:.3f} / {cells[t]['min_jfde']:.3f}" if t in cells else "-" for t in temps
+        )
+        lines.append(f"| {split} | {agents[0]}-{agents[1]} | {count} | {vals} |")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--splits", default="eth,zara1")
+    parser.add_argument("--per-bucket", type=int, default=24)
+    parser.add_argument("--temperatures", default="1,0.75,0.5")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    regs = load_registries()
+    record = {**_record.header(), "per_bucket": args.per_bucket, "rows": []}
+    for split in args.splits.split(","):
+        record["rows"] += run_split(split, args, regs)
+        _record.write("temperature_by_n", record, markdown(record))
+
+
+if __name__ == "__main__":
+    main()
