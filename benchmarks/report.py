@@ -8,6 +8,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from gftd_core.predictor import DEFAULT_TEMPERATURE
+
 RESULTS = Path(__file__).resolve().parent / "results"
 OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
@@ -173,21 +175,23 @@ def merged(part: str) -> dict | None:
         if "agent_frame" not in rec:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
-        for r in rec["rows"]:  # written before temperatures were an option: T = 1, a row of its own
-            if "temperature" not in r:
-                r["condition"] += "@T1"
+        for r in rec["rows"]:  # a temperature other than the default: a row of its own
+            tau = r.get("temperature", 1.0)  # rows from before the option: T = 1
+            if tau != DEFAULT_TEMPERATURE and "@T" not in r["condition"]:
+                r["condition"] += f"@T{tau:g}"
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
     return {**newest, "command": "`; `".join(commands), "rows": list(rows.values())}
 
 
-def _temperature(row: dict) -> float:
+def _temperature(row: dict) -> str:
     """A row's sampling temperature: stored, else from its ``@T`` label, else 1 (rows from before the option)."""
     if "temperature" in row:
-        return float(row["temperature"])
+        tau = row["temperature"]
+        return tau if isinstance(tau, str) else f"{tau:g}"
     tagged = [part[1:] for part in row["condition"].split("@") if part.startswith("T")]
-    return float(tagged[0]) if tagged else 1.0
+    return tagged[0] if tagged else "1"
 
 
 def val_choices() -> list[str]:
@@ -214,7 +218,7 @@ def val_choices() -> list[str]:
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {_temperature(first):g} | {rec['steps']} | {windows} | "
+                f"{rec.get('agent_frame', 'observed')} | {_temperature(first)} | {rec['steps']} | {windows} | "
                 + " | ".join(cells)
                 + f" | {avg} |"
             )

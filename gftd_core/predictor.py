@@ -35,10 +35,12 @@ DEFAULT_TEMPERATURE = 0.75
 """Sampling temperature when the options leave it unset (``SamplerOptions.temperature=None``).
 
 Chosen on val. Average minJADE / minJFDE over the five splits (60 windows each,
-``benchmarks/results/val_temperature*.json``): 0.427 / 0.861 at 1 (Alg. 1), 0.410 / 0.831 at 0.75,
-0.435 / 0.909 at 0.5. By agent count (``temperature_by_n.md``) 0.75 matches 1 up to 6 agents and
-wins from 7 on (15+ agents: 0.541 → 0.492 on ETH's val windows): a best-of-K joint metric cannot
-pick a different sample per agent, so in crowds the accuracy of each sample counts, not diversity."""
+``benchmarks/results/val_temperature*.json``): 0.427 / 0.861 at 1 (Alg. 1), 0.409 / 0.832 at 0.75,
+0.435 / 0.91 at 0.5; keeping 1 for windows of up to 6 agents scored 0.416 / 0.841
+(``val_temperature_rule``). By agent count (``temperature_by_n.md``) 0.75 is about even with 1 up
+to 6 agents and wins from 7 on (15+ agents: 0.541 → 0.492 on ETH's val windows): a best-of-K joint
+metric cannot pick a different sample per agent, so in crowds the accuracy of each sample counts
+more than the diversity of the set."""
 
 
 def check_agent_frame(value: str) -> AgentFrame:
