@@ -90,6 +90,17 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   a window's estimated history noise exceeds 0.075 m, else the observed current position and heading
   (`val_frame_*`: the fit lost at σ = 0.05 and won at σ = 0.1 and 0.15). Rows written before this
   option existed (no `agent_frame` in their record) used the observed frame.
+- Temperature 0.75 (every diffusion step's noise scaled by 0.75; the default): average val minJADE /
+  minJFDE 0.409 / 0.832 against 0.427 / 0.861 at 1 and 0.435 / 0.91 at 0.5, and 0.416 / 0.841 for 1 below
+  7 agents (`val_temperature*`, 60 windows a split). By agent count (`temperature_by_n.md`) it is even
+  with 1 in small groups and better from 7 agents on. Rows labelled `@T1` ran at 1 (written before the
+  option existed).
+- 75 % missing history (Table IV) uses `rec:per_agent=true` (each agent's own history norm instead of one
+  joint norm): val 0.430 / 0.854 against 0.449 / 0.873 for `rec` (`val_missing0.75_*`), and on crowded
+  val windows (15+ agents) 0.599 against 0.696 (`val_crowd_*`). For prediction it lost on val (0.429 against
+  0.409, `val_pred_per_agent`), so Table I keeps `rec`.
+- Evaluation batches hold at most 64 padded agents (speed only; `eval_batch.md`); this changes which
+  windows share a batch, hence the random streams, against rows run before it.
 - Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
   constant-velocity baseline (`val_noise0.15_gauss`).
 - Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
@@ -218,7 +229,8 @@ def val_choices() -> list[str]:
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {_temperature(first)} | {rec['steps']} | {windows} | "
+                f"{rec.get('agent_frame', 'observed')} | {_temperature(first)} | {rec['steps'] or 'default'} | "
+                f"{windows} | "
                 + " | ".join(cells)
                 + f" | {avg} |"
             )

@@ -39,9 +39,9 @@ from gftd_core.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_erro
 EVAL_MAX_AGENTS = 64
 """Padded agent slots per evaluation batch (``len(batch) × largest N``; a lone window always fits).
 
-Chosen by timing (2-core machine, K = 20, ``rec``, 50 steps): on 40 UNIV test windows 2.32 s a
-window with 512 slots, 1.23 s with 128 and 1.14 s with 64; on 120 ZARA2 windows 0.28 s with 512
-and 0.18 s with 64 (``benchmarks/speed.py`` times the full evaluation)."""
+Chosen by timing (``benchmarks/results/eval_batch.md``: one process, K = 20, ``rec``, 50 steps,
+40 test windows): UNIV 2.20 s a window with 512 slots, 1.34 with 128, 1.25 with 64 and 1.50 with 32;
+ZARA2 0.42, 0.26, 0.23 and 0.25 s."""
 
 
 class Predictor(Protocol):
