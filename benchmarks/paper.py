@@ -46,12 +46,13 @@ SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 @dataclass(frozen=True)
 class Condition:
-    """One table row: guidance, corruption, and whether goals are the true endpoints."""
+    """One table row: guidance, corruption, whether goals are the true endpoints, temperature (None: default)."""
 
     table: str
     guidance: str
     corruption: str | None = None
     oracle_goals: bool = False
+    temperature: float | None = None
 
 
 CONDITIONS: dict[str, Condition] = {
@@ -59,16 +60,16 @@ CONDITIONS: dict[str, Condition] = {
     "repaint": Condition("I", "rec:weight=0.05,repaint"),
     "goal": Condition("II", "rec,goal:weight=0.1", oracle_goals=True),
     "goalpin": Condition("II", "rec,goalpin", oracle_goals=True),
-    "noise0.05": Condition("III", "rec", "noise:sigma=0.05"),
-    "noise0.15": Condition("III", "rec", "noise:sigma=0.15"),
+    "noise0.05": Condition("III", "rec", "noise:sigma=0.05", temperature=1.0),  # T chosen on σ = 0.15 val
+    "noise0.15": Condition("III", "rec", "noise:sigma=0.15", temperature=1.0),
     "missing0.25": Condition("IV", "rec", "missing:ratio=0.25"),
     "missing0.5": Condition("IV", "rec", "missing:ratio=0.5"),
     "missing0.75": Condition("IV", "rec:per_agent=true", "missing:ratio=0.75"),  # chosen on val
 }
 for sigma in (0.0, 0.05, 0.1, 0.15, 0.2):
     noise = f"noise:sigma={sigma}" if sigma else None
-    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "rec", noise)
-    CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "rec:weight=0.05,repaint", noise)
+    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "rec", noise, temperature=1.0)
+    CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "rec:weight=0.05,repaint", noise, temperature=1.0)
 
 
 class OracleGoals:
@@ -93,7 +94,7 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
-    options = SamplerOptions(temperature=args.temperature)
+    options = SamplerOptions(temperature=cond.temperature)
     predictor = DiffusionPredictor(model, terms, ops, args.steps, options, agent_frame=args.agent_frame)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
@@ -164,9 +165,11 @@ def main() -> None:
     )  # fmt: skip
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
-        cond = Condition(base.table, overrides.get(name, base.guidance), base.corruption, base.oracle_goals)
+        temperature = base.temperature if args.temperature is None else args.temperature
+        guidance = overrides.get(name, base.guidance)
+        cond = Condition(base.table, guidance, base.corruption, base.oracle_goals, temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
-        label += "" if args.temperature in (None, DEFAULT_TEMPERATURE) else f"@T{args.temperature:g}"
+        label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

@@ -101,6 +101,9 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   0.409, `val_pred_per_agent`), so Table I keeps `rec`.
 - Evaluation batches hold at most 64 padded agents (speed only; `eval_batch.md`); this changes which
   windows share a batch, hence the random streams, against rows run before it.
+- Noisy history (Table III, Fig. 4) samples at temperature 1, not 0.75: on σ = 0.15 val 0.557 / 0.984 at 1
+  against 0.568 / 1.006 at 0.75 (`val_noise0.15_temperature*`, 40 windows a split); σ = 0.05 follows σ = 0.15
+  (not measured on val separately). The `noise*` rows without `@T1` ran at 0.75 and are shown for comparison.
 - Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
   constant-velocity baseline (`val_noise0.15_gauss`).
 - Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
