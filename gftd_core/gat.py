@@ -153,44 +153,74 @@ class Mish(nn.Module):
         return _Mish.apply(x)
 
 
-class _EdgeReduce(torch.autograd.Function):
-    """``w @ φ`` per (row, agent), ``(k, N) @ (N, H)``, for ``φ = Mish(A + c)`` given with its slope.
+class _SlopeHub(torch.autograd.Function):
+    """The one backward read of the stored slope: the gradient to ``c`` of every read-out of φ.
 
-    Backward: to ``w`` (reads φ) and to ``c`` as ``Σ_k G_k ⊙ (w_k @ slope)`` (reads the slope), so
-    the ``(B, N, N, H)`` gradient of φ is never formed.
+    Each read-out's ``∂/∂c`` has the form ``Σ_r U_r ⊙ (T_r @ slope)`` per (row, agent), with a
+    ``(k, N)`` weight ``T`` and a ``(k, H)`` coefficient ``U`` of its own. The read-outs' backward
+    passes only append their ``(T, U)`` to ``pending`` and send a zero to ``token`` (this node's
+    output, an input of every read-out); autograd runs this node after all of them, and it reads
+    the slope once for all: one ``(R, N) @ (N, H)`` product instead of ``R`` passes of ``(1, N)``.
     """
 
     @staticmethod
-    def forward(ctx: Any, w: Tensor, c: Tensor, phi: Tensor, slope: Tensor) -> Tensor:
-        ctx.save_for_backward(w, phi, slope)
+    def forward(ctx: Any, c: Tensor, slope: Tensor, pending: list[tuple[Tensor, Tensor]]) -> Tensor:
+        ctx.save_for_backward(slope)
+        ctx.pending = pending
+        return c.new_zeros(())
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, _: Tensor) -> tuple[Tensor | None, ...]:
+        (slope,) = ctx.saved_tensors
+        weights, coefs = zip(*ctx.pending, strict=True)
+        ctx.pending.clear()
+        summed = torch.cat(weights, dim=-2) @ slope
+        return (summed.mul_(torch.cat(coefs, dim=-2))).sum(-2), None, None
+
+
+class _EdgeReduce(torch.autograd.Function):
+    """``w @ φ`` per (row, agent), ``(k, N) @ (N, H)``, for ``φ = Mish(A + c)``.
+
+    Backward: to ``w`` (reads φ); to ``c`` it is ``Σ_k G_k ⊙ (w_k @ slope)``, left to
+    :class:`_SlopeHub` as ``(T, U) = (w, G)``, so the ``(B, N, N, H)`` gradient of φ is never formed.
+    """
+
+    @staticmethod
+    def forward(ctx: Any, w: Tensor, token: Tensor, phi: Tensor, pending: list) -> Tensor:
+        ctx.save_for_backward(w, phi)
+        ctx.pending = pending
         return w @ phi
 
     @staticmethod
     @once_differentiable
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
-        w, phi, slope = ctx.saved_tensors
+        w, phi = ctx.saved_tensors
+        ctx.pending.append((w, grad))
         grad_w = grad @ phi.transpose(-1, -2) if ctx.needs_input_grad[0] else None
-        grad_c = (grad * (w @ slope)).sum(-2) if ctx.needs_input_grad[1] else None
-        return grad_w, grad_c, None, None
+        return grad_w, grad.new_zeros(()), None, None
 
 
 class _EdgeProject(torch.autograd.Function):
-    """``φ @ u`` per edge, ``(H,) @ (H, m)``, for ``φ = Mish(A + c)`` given with its slope.
+    """``φ @ u`` per edge, ``(H,) @ (H, m)``, for ``φ = Mish(A + c)``.
 
-    Backward: to ``c`` only, as ``Σ_m u_m ⊙ (G_m^T @ slope)`` (reads the slope); ``u`` comes
-    detached, its gradient is :class:`_EdgeParamGrads`' job.
+    Backward: to ``c`` only, ``Σ_m u_m ⊙ (G_m^T @ slope)``, left to :class:`_SlopeHub` as
+    ``(T, U) = (G^T, u^T)``; ``u`` comes detached, its gradient is :class:`_EdgeParamGrads`' job.
     """
 
     @staticmethod
-    def forward(ctx: Any, u: Tensor, c: Tensor, phi: Tensor, slope: Tensor) -> Tensor:
-        ctx.save_for_backward(u, slope)
+    def forward(ctx: Any, u: Tensor, token: Tensor, phi: Tensor, pending: list) -> Tensor:
+        ctx.save_for_backward(u)
+        ctx.pending = pending
         return phi @ u
 
     @staticmethod
     @once_differentiable
     def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
-        u, slope = ctx.saved_tensors
-        return None, ((grad.transpose(-1, -2) @ slope) * u.T).sum(-2), None, None
+        (u,) = ctx.saved_tensors
+        weights = grad.transpose(-1, -2)
+        ctx.pending.append((weights, u.T.expand(*weights.shape[:-1], u.shape[0])))
+        return None, grad.new_zeros(()), None, None
 
 
 class _EdgeParamGrads(torch.autograd.Function):
@@ -228,15 +258,16 @@ class EdgeHidden:
     """``φ^{ij} = Mish(A^{ij} + c^i)`` of one forward pass (``A = W_e E + b_1``, ``c = W_n n``).
 
     φ is stored as a constant ``(B, N, N, H)``; its linear read-outs :meth:`reduce` and
-    :meth:`project` carry the exact gradients: to ``c`` through the stored slope (never forming
-    a ``(B, N, N, H)`` gradient), to the read-out weights ``w`` directly, and to ``A`` and ``u``
-    (parameters only) through :class:`_EdgeParamGrads`. ``slope`` is None when no gradient can
-    be asked for.
+    :meth:`project` carry the exact gradients: to the read-out weights ``w`` directly, to ``c``
+    through one read of the stored slope for all read-outs (:class:`_SlopeHub`, never forming a
+    ``(B, N, N, H)`` gradient), and to ``A`` and ``u`` (parameters only) through
+    :class:`_EdgeParamGrads`. ``slope`` and ``token`` are None when no gradient can be asked for.
     """
 
     phi: Tensor
     slope: Tensor | None
-    node_part: Tensor
+    token: Tensor | None
+    pending: list[tuple[Tensor, Tensor]]
     edge_pre: Tensor
 
     @classmethod
@@ -246,14 +277,18 @@ class EdgeHidden:
         grad = torch.is_grad_enabled() and (node_part.requires_grad or edge_pre.requires_grad)
         c = node_part.detach().view(edge_pre.shape[0], -1, n, 1, hid)
         phi, slope = mish_with_slope(edge_pre.detach(), c, slope=grad)
-        slope = None if slope is None else slope.view(b, n, n, hid)
-        return cls(phi.view(b, n, n, hid), slope, node_part, edge_pre)
+        pending: list[tuple[Tensor, Tensor]] = []
+        if slope is None:
+            return cls(phi.view(b, n, n, hid), None, None, pending, edge_pre)
+        slope = slope.view(b, n, n, hid)
+        token = _SlopeHub.apply(node_part, slope, pending)
+        return cls(phi.view(b, n, n, hid), slope, token, pending, edge_pre)
 
     def reduce(self, w: Tensor) -> Tensor:
         """``Σ_j w[b, i, k, j] φ^{ij}`` as ``(B, N, k, H)`` for weights ``w`` ``(B, N, k, N)``."""
         if self.slope is None:
             return w @ self.phi
-        out = _EdgeReduce.apply(w, self.node_part, self.phi, self.slope)
+        out = _EdgeReduce.apply(w, self.token, self.phi, self.pending)
         if self.edge_pre.requires_grad:
             out = out + _EdgeParamGrads.apply(self.edge_pre, w.detach(), self.phi, self.slope, False)
         return out
@@ -262,7 +297,7 @@ class EdgeHidden:
         """``φ^{ij} @ u`` as ``(B, N, N, m)`` for ``u`` ``(H, m)``."""
         if self.slope is None:
             return self.phi @ u
-        out = _EdgeProject.apply(u.detach(), self.node_part, self.phi, self.slope)
+        out = _EdgeProject.apply(u.detach(), self.token, self.phi, self.pending)
         if self.edge_pre.requires_grad or u.requires_grad:
             out = out + _EdgeParamGrads.apply(self.edge_pre, u, self.phi, self.slope, True)
         return out
