@@ -23,7 +23,7 @@ import argparse
 import json
 import resource
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import _record
 import numpy as np
@@ -166,8 +166,7 @@ def main() -> None:
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
         temperature = base.temperature if args.temperature is None else args.temperature
-        guidance = overrides.get(name, base.guidance)
-        cond = Condition(base.table, guidance, base.corruption, base.oracle_goals, temperature)
+        cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         for split in args.splits.split(","):

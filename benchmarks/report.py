@@ -179,6 +179,15 @@ def section(name: str, record: dict) -> list[str]:
     return [*out, ""]
 
 
+def _temperature(row: dict) -> float | str:
+    """A row's sampling temperature: stored (a number, or a rule's description), else from its ``@T``
+    label, else 1 (rows from before the option)."""
+    if "temperature" in row:
+        return row["temperature"]
+    tagged = [part[1:] for part in row["condition"].split("@") if part.startswith("T")]
+    return float(tagged[0]) if tagged else 1.0
+
+
 def merged(part: str) -> dict | None:
     """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
@@ -190,7 +199,7 @@ def merged(part: str) -> dict | None:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
         for r in rec["rows"]:  # a temperature other than the default: a row of its own
-            tau = r.get("temperature", 1.0)  # rows from before the option: T = 1
+            tau = _temperature(r)
             if tau != DEFAULT_TEMPERATURE and "@T" not in r["condition"]:
                 r["condition"] += f"@T{tau:g}"
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
@@ -199,13 +208,10 @@ def merged(part: str) -> dict | None:
     return {**newest, "command": "`; `".join(commands), "rows": list(rows.values())}
 
 
-def _temperature(row: dict) -> str:
-    """A row's sampling temperature: stored, else from its ``@T`` label, else 1 (rows from before the option)."""
-    if "temperature" in row:
-        tau = row["temperature"]
-        return tau if isinstance(tau, str) else f"{tau:g}"
-    tagged = [part[1:] for part in row["condition"].split("@") if part.startswith("T")]
-    return tagged[0] if tagged else "1"
+
+
+def _shown(tau: float | str) -> str:
+    return tau if isinstance(tau, str) else f"{tau:g}"
 
 
 def val_choices() -> list[str]:
@@ -232,7 +238,7 @@ def val_choices() -> list[str]:
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {_temperature(first)} | {rec['steps'] or 'default'} | "
+                f"{rec.get('agent_frame', 'observed')} | {_shown(_temperature(first))} | {rec['steps'] or 'default'} | "
                 f"{windows} | "
                 + " | ".join(cells)
                 + f" | {avg} |"

@@ -111,8 +111,8 @@ def eval_command(
             return
     info = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
     if method == "gftd":
-        info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame)
-        info.update(temperature=predictor.sampler.options.tau)
+        info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame,
+                    temperature=predictor.sampler.options.tau)  # fmt: skip
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)
