@@ -37,7 +37,7 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
-from gftd_core.predictor import DEFAULT_TEMPERATURE, DiffusionPredictor
+from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE, DiffusionPredictor
 from gftd_core.sampler import SamplerOptions
 from gftd_core.training import setup_distributed
 
@@ -94,7 +94,7 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
-    options = SamplerOptions(temperature=cond.temperature)
+    options = SamplerOptions(temperature=cond.temperature, jacobian_snr=args.jacobian_snr)
     predictor = DiffusionPredictor(model, terms, ops, args.steps, options, agent_frame=args.agent_frame)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
@@ -119,6 +119,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "processes": shard[1],
         "temperature": predictor.sampler.options.tau,
+        "jacobian_snr": predictor.sampler.options.jacobian_snr,
         "agent_frame": args.agent_frame,
         "metrics": ours.metrics,
         "cv": cv.metrics,
@@ -147,6 +148,10 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=None, help="a fixed random subset of windows per split")
     parser.add_argument("--min-agents", type=int, default=1, help="only windows with at least this many agents")
     parser.add_argument("--temperature", type=float, default=None, help="sampling temperature (default: predictor's)")
+    parser.add_argument(
+        "--jacobian-snr", type=float, default=None, help="SNR from which guidance skips the denoiser's Jacobian "
+        "(inf: never; default: predictor's)",
+    )  # fmt: skip
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
@@ -169,6 +174,7 @@ def main() -> None:
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
+        label += "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else f"@J{args.jacobian_snr:g}"
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

@@ -3,7 +3,8 @@
 Measures, in one run on this machine: time per window for K=20 with ``rec``
 guidance at N = 1, 6, 26, 60 agents; guided and unguided cost per step; the
 denoiser's achieved FLOP/s (counted by torch's FlopCounterMode on one guided
-step) against the fp32 matrix-multiply rate measured here; scaling in K and
+step) against the fp32 matrix-multiply rate measured here; the default against the exact
+guidance gradient at every step (Alg. 1); scaling in K and
 N; the plain dense per-edge denoiser ("before") at the same sizes; and, with
 ``--full``, wall time and peak memory of a five-scene K=20 test evaluation.
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import subprocess
@@ -37,6 +39,7 @@ from gftd_core.data.windows import Window  # noqa: E402
 from gftd_core.edge_kernels import COMPILE_ENV  # noqa: E402
 from gftd_core.plugins import load_registries  # noqa: E402
 from gftd_core.predictor import DEFAULT_STEPS, DiffusionPredictor  # noqa: E402
+from gftd_core.sampler import SamplerOptions  # noqa: E402
 
 
 def synthetic_window(n: int, seed: int = 0) -> Window:
@@ -132,15 +135,20 @@ def markdown(rec: dict) -> str:
         f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}, "
         f"{rec['steps']} steps, K=20, `rec` guidance.\n",
         f"fp32 matmul rate: {rec['matmul_gflops']:.1f} GFLOP/s\n",
-        "| N | guided s/window | unguided s/window | guided/unguided | guided, eager edge layer | "
-        "dense (before) s/window | GFLOP/s |",
-        "|---|---|---|---|---|---|---|",
+        f"Guided: the default, guidance through the denoiser's Jacobian below SNR {rec['jacobian_snr']:g} and with "
+        "ε held fixed from there; exact: through the Jacobian at every step (Alg. 1).\n",
+        "| N | guided s/window | unguided s/window | guided/unguided | exact s/window | exact/unguided | "
+        "guided, eager edge layer | dense (before) s/window | GFLOP/s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rec["per_n"]:
         dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
+        exact = f"{row['guided_exact_s']:.3f}" if "guided_exact_s" in row else "-"
+        ratio = f"{row['guided_exact_s'] / row['unguided_s']:.2f}" if "guided_exact_s" in row else "-"
         lines.append(
             f"| {row['n']} | {row['guided_s']:.3f} | {row['unguided_s']:.3f} | "
-            f"{row['guided_s'] / row['unguided_s']:.2f} | {row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} |"
+            f"{row['guided_s'] / row['unguided_s']:.2f} | {exact} | {ratio} | {row['guided_eager_s']:.3f} | {dense} | "
+            f"{row['gflops']:.1f} |"
         )
     lines += ["", "| K (N=6) | guided s/window |", "|---|---|"]
     lines += [f"| {k} | {s:.3f} |" for k, s in rec["per_k"].items()]
@@ -180,16 +188,19 @@ def main() -> None:
     steps = args.steps or min(DEFAULT_STEPS, model.schedule.steps)
     rec_term = [regs.guidance.create("rec")]
     guided = DiffusionPredictor(model, rec_term, steps=steps)
+    exact = DiffusionPredictor(model, rec_term, steps=steps, options=SamplerOptions(jacobian_snr=math.inf))
     unguided = DiffusionPredictor(model, None, steps=steps)
     record = {
         **_record.header(),
         "steps": steps,
+        "jacobian_snr": guided.sampler.options.jacobian_snr,
         "checkpoint": args.checkpoint,
         "matmul_gflops": matmul_rate() / 1e9,
     }
     record["per_n"] = []
     for n in (1, 6, 26, 60):
         row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
+        row["guided_exact_s"] = time_window(exact, n, 20)
         row["guided_eager_s"] = time_window(guided, n, 20, env={COMPILE_ENV: "0"})
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term, steps), n, 20, reps=1)

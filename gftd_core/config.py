@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from gftd_core.errors import GftdError
 from gftd_core.registry import format_validation_error
@@ -54,9 +54,20 @@ class TrainConfig(BaseModel):
     grad_clip: float | None = Field(1.0, gt=0)
     ema_decay: float = Field(0.999, ge=0, lt=1)
     val_every: int = Field(5, ge=1)
+    speed_scale: tuple[float, float] | None = None
+    """Augmentation: each training window's trajectories scaled about their mean position by a
+    factor drawn log-uniformly from ``[low, high]`` (speeds and distances alike); None: off."""
     seed: int = 0
     threads: int | None = Field(None, ge=1)
     denoiser: DenoiserConfig = Field(default_factory=DenoiserConfig)
+
+
+    @field_validator("speed_scale")
+    @classmethod
+    def _positive_range(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:
+        if value is not None and not 0 < value[0] <= value[1]:
+            raise ValueError("must be [low, high] with 0 < low <= high")
+        return value
 
 
 def _read(path: Path) -> dict[str, Any]:

@@ -43,6 +43,15 @@ metric cannot pick a different sample per agent, so in crowds the accuracy of ea
 more than the diversity of the set."""
 
 
+DEFAULT_JACOBIAN_SNR = 4.0
+"""SNR(t) from which guidance holds the denoiser's ε fixed (``SamplerOptions.jacobian_snr``) when the
+options leave it unset: the last 15 of the 49 guided steps of the default 50-step schedule then cost a
+forward pass each. Chosen on val (``benchmarks/results/val_jacobian_*.json``, 60 windows a split,
+temperature 0.75, the same random streams): average minJADE / minJFDE 0.4094 / 0.8316 with the exact
+gradient at every step, 0.4116 / 0.8347 (+0.5 %) from SNR 4, 0.4138 / 0.8446 (+1.1 %) from 1 and
+0.4148 / 0.8547 from 0.25."""
+
+
 def check_agent_frame(value: str) -> AgentFrame:
     """``value`` as an :data:`AgentFrame`, or a one-line :class:`ParameterError`."""
     if value not in get_args(AgentFrame):
@@ -78,6 +87,8 @@ class DiffusionPredictor:
         options = options or SamplerOptions()
         if options.temperature is None:
             options = replace(options, temperature=DEFAULT_TEMPERATURE)
+        if options.jacobian_snr is None:
+            options = replace(options, jacobian_snr=DEFAULT_JACOBIAN_SNR)
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, options, trained_steps=model.schedule.steps
         )

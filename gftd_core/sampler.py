@@ -52,6 +52,11 @@ class SamplerOptions:
     noise draw (z_T ~ N(0, τ²I), σ_t → τσ_t), trading sample diversity for the accuracy of
     each sample; None is τ = 1 (Alg. 1) here and the val-chosen
     :data:`~gftd_core.predictor.DEFAULT_TEMPERATURE` in a ``DiffusionPredictor``.
+    ``jacobian_snr``: at guided steps with SNR(t) at least this, the guidance gradient holds the
+    denoiser's ε fixed, ∇_{z_t}L ≈ ∇_{x̂0}L/√ᾱ_t (Alg. 1 line 6 with ∂x̂0/∂z_t ≈ I/√ᾱ_t, exact as the
+    noise vanishes), so the step costs one forward pass and no backward through the denoiser; None
+    (or ∞) differentiates through the denoiser at every step (Alg. 1) here, and a
+    ``DiffusionPredictor`` fills in the val-chosen :data:`~gftd_core.predictor.DEFAULT_JACOBIAN_SNR`.
     """
 
     step_size: StepSize = "constant"
@@ -62,10 +67,13 @@ class SamplerOptions:
     on_nonfinite: NonFinitePolicy = "raise"
     record_traces: bool = False
     temperature: float | None = None
+    jacobian_snr: float | None = None
 
     def __post_init__(self) -> None:
         if self.temperature is not None and not (self.temperature > 0 and math.isfinite(self.temperature)):
             raise ValueError(f"temperature must be a positive number, got {self.temperature}")
+        if self.jacobian_snr is not None and not self.jacobian_snr > 0:
+            raise ValueError(f"jacobian_snr must be a positive number or inf, got {self.jacobian_snr}")
 
     @property
     def tau(self) -> float:
@@ -175,12 +183,17 @@ class GuidedSampler:
         samples: int,
         generator: torch.Generator | None,
     ) -> StepContext:
-        """One denoiser call shared by the step and every term (Alg. 1 lines 4–5)."""
+        """One denoiser call shared by the step and every term (Alg. 1 lines 4–5).
+
+        The graph runs through the denoiser only where the guidance gradient needs its Jacobian
+        (guided steps below ``options.jacobian_snr``); x̂0 is differentiable in z_t at every guided step.
+        """
         need_grad = self._guided(i)
         z = z.detach().requires_grad_(need_grad)
         t = int(self.schedule.timesteps[i])
-        with torch.set_grad_enabled(need_grad):
+        with torch.set_grad_enabled(need_grad and not self._jacobian_free(i)):
             eps = self.denoiser(z, torch.full((z.shape[0],), t, dtype=torch.long), cond)
+        with torch.set_grad_enabled(need_grad):
             x0 = self.schedule.predict_x0(z, i, eps)
         progress = t / max(self.trained_steps - 1, 1)
         return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, windows, samples, generator)
@@ -189,6 +202,11 @@ class GuidedSampler:
         """Whether step ``i`` takes a guidance step (terms, not the last step, SNR high enough)."""
         last_ok = i > 0 or self.options.guide_last_step
         return bool(self.terms) and last_ok and float(self.schedule.snr[i]) >= self.options.min_snr
+
+    def _jacobian_free(self, i: int) -> bool:
+        """Whether step ``i``'s guidance gradient holds ε fixed (SNR(t) ≥ ``options.jacobian_snr``)."""
+        threshold = self.options.jacobian_snr
+        return threshold is not None and float(self.schedule.snr[i]) >= threshold
 
     def _ancestral_step(self, ctx: StepContext, generator: torch.Generator | None) -> Tensor:
         """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + σ_t ε' (Alg. 1 lines 3–4)."""

@@ -18,7 +18,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -81,6 +81,17 @@ class TrainState:
     epoch: int = 0
     best_val: float = math.inf
     history: list[dict[str, float]] = field(default_factory=list)
+
+
+def speed_scaled(windows: list[Window], scale: tuple[float, float], gen: torch.Generator) -> list[Window]:
+    """Each window scaled about its mean position by a log-uniform factor in ``scale`` (augmentation)."""
+    low, high = math.log(scale[0]), math.log(scale[1])
+    factors = torch.exp(low + (high - low) * torch.rand(len(windows), generator=gen, dtype=torch.float64))
+    out = []
+    for window, factor in zip(windows, factors.tolist(), strict=True):
+        centre = window.traj.reshape(-1, 2).mean(axis=0)
+        out.append(replace(window, traj=centre + factor * (window.traj - centre)))
+    return out
 
 
 def data_hash(windows: list[Window]) -> str:
@@ -181,7 +192,10 @@ class Trainer:
         total = 0.0
         for j, chunk in enumerate(chunks):
             progress = (epoch + j / max(len(chunks), 1)) / self.config.epochs
-            value = self._train_step(collate([self.train[i] for i in chunk]), gen, progress)
+            windows = [self.train[i] for i in chunk]
+            if self.config.speed_scale is not None:
+                windows = speed_scaled(windows, self.config.speed_scale, gen)
+            value = self._train_step(collate(windows), gen, progress)
             total += value
             if on_batch is not None:
                 on_batch(value)

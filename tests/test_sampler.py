@@ -126,3 +126,53 @@ def test_respaced_constant_step_keeps_total_push():
         context, problem, 50, torch.Generator().manual_seed(0)
     )
     assert fast.z0.mean().item() == pytest.approx(full.z0.mean().item(), rel=0.3)
+
+
+class GradRecorder(GaussianDenoiser):
+    """A Gaussian denoiser that records, per call, whether autograd was recording its forward pass."""
+
+    def __init__(self, *args) -> None:
+        super().__init__(*args)
+        self.calls: list[tuple[int, bool]] = []
+
+    def forward(self, z_t, t, cond):
+        self.calls.append((int(t[0]), torch.is_grad_enabled()))
+        return super().forward(z_t, t, cond)
+
+
+def test_guidance_skips_the_denoiser_graph_from_the_jacobian_snr_on():
+    schedule, _, context, problem = _setup()
+    denoiser = GradRecorder(torch.zeros(D), torch.eye(D), schedule)
+    options = SamplerOptions(jacobian_snr=1.0)
+    GuidedSampler(denoiser, schedule, Pull(3.0), options=options).sample(context, problem, 2)
+    through = {t for t, grad in denoiser.calls if grad}
+    guided = {t for t in range(1, 50) if float(schedule.snr[t]) >= options.min_snr}
+    assert through == {t for t in guided if float(schedule.snr[t]) < 1.0} and through
+
+
+def test_a_jacobian_free_step_is_the_x0_gradient_over_sqrt_alpha_bar():
+    """∇_{z_t}L with ε held fixed: x̂0 = (z_t - √(1-ᾱ)ε)/√ᾱ gives ∇_{x̂0}L/√ᾱ."""
+    schedule, denoiser, context, problem = _setup()
+    sampler = GuidedSampler(denoiser, schedule, Pull(3.0), options=SamplerOptions(jacobian_snr=1e-9))
+    z = torch.randn(W, N, D, generator=torch.Generator().manual_seed(0))
+    i = 30
+    ctx = sampler._context(i, z, None, problem.expand(1), W, 1, None)
+    delta, _, _ = sampler._guidance(ctx)
+    x0 = ctx.x0.detach()
+    grad_x0 = (x0 - 3.0) / (x0 - 3.0).flatten(1).norm(dim=1).view(-1, 1, 1)
+    expected = -float(schedule.stride[i]) * grad_x0 / schedule.alpha_bars[i].sqrt()
+    assert torch.allclose(delta, expected.float(), atol=1e-6)
+
+
+def test_an_infinite_jacobian_snr_is_algorithm_1_and_a_finite_one_still_guides():
+    exact, never = _sample(Pull(3.0), seed=4), _sample(Pull(3.0), seed=4, jacobian_snr=float("inf"))
+    assert torch.equal(exact.z0, never.z0)
+    approx, free = _sample(Pull(3.0), seed=4, jacobian_snr=1.0), _sample(seed=4)
+    assert not torch.equal(approx.z0, exact.z0)
+    assert (approx.z0 - 3.0).abs().mean() < 0.5 * (free.z0 - 3.0).abs().mean()
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("nan")])
+def test_the_jacobian_snr_must_be_positive(value):
+    with pytest.raises(ValueError, match="jacobian_snr"):
+        SamplerOptions(jacobian_snr=value)

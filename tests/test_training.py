@@ -9,14 +9,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
 
 from gftd_core.checkpoint import CheckpointError, load_model
 from gftd_core.config import ConfigError, load_config
+from gftd_core.data.windows import Window
 from gftd_core.plugins import load_registries
-from gftd_core.training import Trainer, min_snr_weight
+from gftd_core.training import Trainer, min_snr_weight, speed_scaled
 
 
 def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
@@ -67,6 +69,31 @@ def test_training_lowers_loss_and_writes_loadable_checkpoints(tiny_config, synth
         model, meta = load_model(out / name, load_registries())
         assert model.pca.k == 4 and meta["config"]["epochs"] == 6
     assert (out / "last" / "train.json").exists() and not (out / "best" / "train.json").exists()
+
+
+def test_speed_scaling_keeps_the_centre_and_scales_every_step_by_one_factor_in_range():
+    rng = np.random.default_rng(0)
+    windows = [
+        Window("s.txt", 70, np.arange(3), rng.normal(size=(3, 20, 2)).cumsum(1), np.arange(20) * 10) for _ in range(50)
+    ]
+    scaled = speed_scaled(windows, (0.5, 2.0), torch.Generator().manual_seed(0))
+    factors = []
+    for before, after in zip(windows, scaled, strict=True):
+        steps_before, steps_after = (np.linalg.norm(np.diff(w.traj, axis=1), axis=-1) for w in (before, after))
+        ratio = steps_after / steps_before
+        assert np.allclose(ratio, ratio.flat[0])
+        assert np.allclose(after.traj.reshape(-1, 2).mean(0), before.traj.reshape(-1, 2).mean(0))
+        factors.append(ratio.flat[0])
+    assert 0.5 <= min(factors) < 0.8 and 1.4 < max(factors) <= 2.0
+    again = speed_scaled(windows, (0.5, 2.0), torch.Generator().manual_seed(0))
+    assert all(np.array_equal(a.traj, b.traj) for a, b in zip(scaled, again, strict=True))
+
+
+def test_speed_scale_trains_and_bad_ranges_are_refused(tiny_config, synthetic_root, tmp_path):
+    state = _trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1", "speed_scale=[0.7,1.5]").fit()
+    assert np.isfinite(state.history[-1]["train_loss"])
+    with pytest.raises(ConfigError, match="speed_scale"):
+        load_config(tiny_config, ["speed_scale=[1.5,0.7]"])
 
 
 class _Interrupt(Exception):
