@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import resource
 import time
 from dataclasses import dataclass, replace
@@ -37,7 +38,7 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
-from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE, DiffusionPredictor
+from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE, NOISY_TEMPERATURE, DiffusionPredictor
 from gftd_core.sampler import SamplerOptions
 from gftd_core.training import setup_distributed
 
@@ -94,8 +95,10 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
-    options = SamplerOptions(temperature=cond.temperature, jacobian_snr=args.jacobian_snr)
-    predictor = DiffusionPredictor(model, terms, ops, args.steps, options, agent_frame=args.agent_frame)
+    options = SamplerOptions(temperature=cond.temperature, jacobian_snr=args.jacobian_snr, min_snr=args.min_snr)
+    predictor = DiffusionPredictor(
+        model, terms, ops, args.steps, options, agent_frame=args.agent_frame, noisy_temperature=args.noisy_temperature
+    )
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
     if cond.corruption:
@@ -119,11 +122,23 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "processes": shard[1],
         "temperature": predictor.sampler.options.tau,
+        "noisy_temperature": predictor.noisy_temperature,
         "jacobian_snr": predictor.sampler.options.jacobian_snr,
+        "min_snr": predictor.sampler.options.min_snr,
         "agent_frame": args.agent_frame,
         "metrics": ours.metrics,
         "cv": cv.metrics,
     }
+
+
+def _temperature_arg(text: str) -> float:
+    """``--temperature``: a positive number, or ``default`` (0 here: the predictor's default)."""
+    return 0.0 if text == "default" else float(text)
+
+
+def _jacobian_tag(snr: float) -> str:
+    """The label suffix of a non-default ``--jacobian-snr``: ``@exact`` for inf (Alg. 1), else ``@J<snr>``."""
+    return "@exact" if math.isinf(snr) else f"@J{snr:g}"
 
 
 def _corruption(spec: str, regs) -> tuple[str, dict]:
@@ -147,15 +162,24 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--limit", type=int, default=None, help="a fixed random subset of windows per split")
     parser.add_argument("--min-agents", type=int, default=1, help="only windows with at least this many agents")
-    parser.add_argument("--temperature", type=float, default=None, help="sampling temperature (default: predictor's)")
+    parser.add_argument(
+        "--temperature", type=_temperature_arg, default=None,
+        help="sampling temperature, or 'default' for the predictor's (default: the condition's)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--noisy-temperature", type=float, default=NOISY_TEMPERATURE,
+        help="temperature of noisy-looking windows under the predictor's default temperature (0: off)",
+    )  # fmt: skip
     parser.add_argument(
         "--jacobian-snr", type=float, default=None, help="SNR from which guidance skips the denoiser's Jacobian "
         "(inf: never; default: predictor's)",
     )  # fmt: skip
+    parser.add_argument("--min-snr", type=float, default=SamplerOptions.min_snr, help="no guidance below this SNR")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
     args = parser.parse_args()
+    args.noisy_temperature = args.noisy_temperature or None
     if args.threads:
         torch.set_num_threads(args.threads)
     distributed = setup_distributed()
@@ -170,11 +194,12 @@ def main() -> None:
     )  # fmt: skip
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
-        temperature = base.temperature if args.temperature is None else args.temperature
+        temperature = base.temperature if args.temperature is None else args.temperature or None
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
-        label += "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else f"@J{args.jacobian_snr:g}"
+        label += "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else _jacobian_tag(args.jacobian_snr)
+        label += "" if args.min_snr == SamplerOptions.min_snr else f"@S{args.min_snr:g}"
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

@@ -6,9 +6,10 @@ python benchmarks/report.py            # writes ../BENCHMARKS.md
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
-from gftd_core.predictor import DEFAULT_TEMPERATURE
+from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
@@ -106,6 +107,11 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   (not measured on val separately). The `noise*` rows without `@T1` ran at 0.75 and are shown for comparison.
 - Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
   constant-velocity baseline (`val_noise0.15_gauss`).
+- Guidance holds the denoiser's ε fixed from SNR 4 (J = 4, the default: ∇_{z_t}L ≈ ∇_{x̂0}L/√ᾱ_t, no
+  backward pass through the denoiser on the last 15 of 49 guided steps): average val minJADE / minJFDE
+  0.4116 / 0.8347 against 0.4094 / 0.8316 with the exact gradient at every step (+0.5 %), 0.4138 / 0.8446 from
+  SNR 1 and 0.4148 / 0.8547 from 0.25 (`val_jacobian_*`, 60 windows a split, the same random streams). Rows
+  labelled `@exact` (and J = inf on val) took the exact gradient at every step (Alg. 1; written before the option).
 - Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
 """
 
@@ -188,6 +194,20 @@ def _temperature(row: dict) -> float | str:
     return float(tagged[0]) if tagged else 1.0
 
 
+def _jacobian(row: dict) -> float:
+    """A row's ``jacobian_snr``: stored, else inf (rows from before the option took every gradient exactly)."""
+    value = row.get("jacobian_snr")
+    return math.inf if value is None else value
+
+
+def _jacobian_label(row: dict) -> str:
+    """``@exact`` or ``@J<snr>`` for a row sampled off the default ``jacobian_snr``, else ``""``."""
+    snr = _jacobian(row)
+    if snr == DEFAULT_JACOBIAN_SNR or "@exact" in row["condition"] or "@J" in row["condition"]:
+        return ""
+    return "@exact" if math.isinf(snr) else f"@J{snr:g}"
+
+
 def merged(part: str) -> dict | None:
     """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
@@ -202,6 +222,7 @@ def merged(part: str) -> dict | None:
             tau = _temperature(r)
             if tau != DEFAULT_TEMPERATURE and "@T" not in r["condition"]:
                 r["condition"] += f"@T{tau:g}"
+            r["condition"] += _jacobian_label(r)
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
@@ -210,8 +231,12 @@ def merged(part: str) -> dict | None:
 
 
 
-def _shown(tau: float | str) -> str:
-    return tau if isinstance(tau, str) else f"{tau:g}"
+def _shown(row: dict) -> str:
+    """A row's temperature as text, with the noisy-window rule where it was on."""
+    tau = _temperature(row)
+    text = tau if isinstance(tau, str) else f"{tau:g}"
+    noisy = row.get("noisy_temperature")
+    return text if noisy is None else f"{text} ({noisy:g} noisy)"
 
 
 def val_choices() -> list[str]:
@@ -219,10 +244,10 @@ def val_choices() -> list[str]:
     out = [
         "## Choices made on val",
         "",
-        "| sweep | guidance | corruption | agent frame | T | steps | windows/split | "
+        "| sweep | guidance | corruption | agent frame | T | J | steps | windows/split | "
         + " | ".join(s.upper() for s in SPLITS)
         + " | AVG |",
-        "|---" * 13 + "|",
+        "|---" * 14 + "|",
     ]
     for path in sorted(RESULTS.glob("val_*.json")):
         rec = json.loads(path.read_text())
@@ -238,7 +263,8 @@ def val_choices() -> list[str]:
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {_shown(_temperature(first))} | {rec['steps'] or 'default'} | "
+                f"{rec.get('agent_frame', 'observed')} | {_shown(first)} | {_jacobian(first):g} | "
+                f"{rec['steps'] or 'default'} | "
                 f"{windows} | "
                 + " | ".join(cells)
                 + f" | {avg} |"

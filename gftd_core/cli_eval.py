@@ -16,7 +16,7 @@ import typer
 
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.cli_data import DataRootOption, _print_metrics, parse_corruption
-from gftd_core.cli_sample import AgentFrameOption, StepsOption, TemperatureOption, sampler_options
+from gftd_core.cli_sample import AgentFrameOption, JacobianOption, StepsOption, TemperatureOption, sampler_options
 from gftd_core.data.ethucy import EthUcyDataset
 from gftd_core.data.root import SPLITS
 from gftd_core.errors import ParameterError, UnknownComponentError
@@ -34,6 +34,7 @@ def make_predictor(
     registries: object | None = None,
     agent_frame: str = "auto",
     temperature: float | None = None,
+    jacobian_snr: float | None = None,
 ) -> Predictor:
     """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance``)."""
     if method == "cv":
@@ -48,7 +49,7 @@ def make_predictor(
     regs = registries or cli_registries()
     model, _ = load_model(checkpoint, regs)
     terms, conditioners = build_guidance(guidance, regs)
-    options = sampler_options(temperature=temperature)
+    options = sampler_options(temperature=temperature, jacobian_snr=jacobian_snr)
     return DiffusionPredictor(model, terms, conditioners, steps, options, agent_frame=agent_frame)
 
 
@@ -66,6 +67,7 @@ def eval_command(
     steps: StepsOption = None,
     agent_frame: AgentFrameOption = "auto",
     temperature: TemperatureOption = None,
+    jacobian_snr: JacobianOption = None,
     part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
     samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
@@ -88,8 +90,9 @@ def eval_command(
     if threads:
         torch.set_num_threads(threads)
     predictor = make_predictor(
-        method, checkpoint or split, guidance, steps, agent_frame=agent_frame, temperature=temperature
-    )
+        method, checkpoint or split, guidance, steps,
+        agent_frame=agent_frame, temperature=temperature, jacobian_snr=jacobian_snr,
+    )  # fmt: skip
     corruption = [parse_corruption(spec) for spec in corrupt or []] or None
     windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)[:limit]
     keep = save_npz is not None or harness_dir is not None
@@ -112,7 +115,8 @@ def eval_command(
     info = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
     if method == "gftd":
         info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame,
-                    temperature=predictor.sampler.options.tau)  # fmt: skip
+                    temperature=predictor.sampler.options.tau,
+                    jacobian_snr=predictor.sampler.options.jacobian_snr)  # fmt: skip
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)

@@ -25,6 +25,13 @@ TemperatureOption = Annotated[
     float | None,
     typer.Option(help="Sampling temperature: 1 is Alg. 1, lower trades diversity for accuracy (default: 0.75)."),
 ]
+JacobianOption = Annotated[
+    float | None,
+    typer.Option(
+        help="SNR from which guidance holds the denoiser's output fixed (a forward pass per step); "
+        "inf: through the denoiser at every step, Alg. 1 (default: 4)."
+    ),
+]
 """Options of both ``gftd sample`` and ``gftd eval``."""
 
 
@@ -42,16 +49,23 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
 
 
 def sampler_options(
-    on_nonfinite: str = "raise", clip: float | None = None, temperature: float | None = None
+    on_nonfinite: str = "raise",
+    clip: float | None = None,
+    temperature: float | None = None,
+    jacobian_snr: float | None = None,
 ) -> SamplerOptions:
-    """``--on-nonfinite``, ``--clip`` and ``--temperature`` as :class:`SamplerOptions`."""
+    """``--on-nonfinite``, ``--clip``, ``--temperature`` and ``--jacobian-snr`` as :class:`SamplerOptions`."""
     if on_nonfinite not in ("raise", "skip"):
         raise ParameterError(f"--on-nonfinite '{on_nonfinite}': expected raise or skip")
     if clip is not None and not (math.isfinite(clip) and clip > 0):
         raise ParameterError(f"--clip {clip}: expected a positive number")
     if temperature is not None and not (math.isfinite(temperature) and temperature > 0):
         raise ParameterError(f"--temperature {temperature}: expected a positive number")
-    return SamplerOptions(clip=clip, on_nonfinite=on_nonfinite, temperature=temperature)  # type: ignore[arg-type]
+    if jacobian_snr is not None and not jacobian_snr > 0:
+        raise ParameterError(f"--jacobian-snr {jacobian_snr}: expected a positive number or inf")
+    return SamplerOptions(
+        clip=clip, on_nonfinite=on_nonfinite, temperature=temperature, jacobian_snr=jacobian_snr  # type: ignore[arg-type]
+    )
 
 
 def _with_noise_std(spec: str, noise_std: float | None) -> str:
@@ -87,6 +101,7 @@ def sample_command(
     ] = None,
     agent_frame: AgentFrameOption = "auto",
     temperature: TemperatureOption = None,
+    jacobian_snr: JacobianOption = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -106,7 +121,7 @@ def sample_command(
     from gftd_core.guidance_spec import build_guidance
     from gftd_core.scene import load_scene
 
-    options = sampler_options(on_nonfinite, clip, temperature)
+    options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr)
     regs = registries()
     terms, conditioners = build_guidance(_with_noise_std(guidance, noise_std), regs)
     path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))

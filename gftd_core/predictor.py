@@ -43,6 +43,12 @@ metric cannot pick a different sample per agent, so in crowds the accuracy of ea
 more than the diversity of the set."""
 
 
+NOISY_TEMPERATURE = 1.0
+"""Temperature of the windows whose estimated history noise exceeds
+:data:`~gftd_core.data.frames.NOISY_STD` when the options leave the temperature unset: noisy
+histories need the diversity (σ = 0.15 val, 40 windows a split: minJADE / minJFDE 0.557 / 0.984 at
+1 against 0.568 / 1.006 at 0.75, ``benchmarks/results/val_noise0.15_temperature*.json``)."""
+
 DEFAULT_JACOBIAN_SNR = 4.0
 """SNR(t) from which guidance holds the denoiser's ε fixed (``SamplerOptions.jacobian_snr``) when the
 options leave it unset: the last 15 of the 49 guided steps of the default 50-step schedule then cost a
@@ -66,7 +72,8 @@ class DiffusionPredictor:
     and latest heading, as in training), ``"fitted"`` (a line through each agent's observed
     frames, robust to sensor noise) or ``"auto"``: fitted for windows whose estimated history
     noise exceeds :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise
-    (:mod:`gftd_core.data.frames`).
+    (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``
+    when the options leave the temperature unset (None: all at the options' temperature).
     """
 
     def __init__(
@@ -77,6 +84,7 @@ class DiffusionPredictor:
         steps: int | None = None,
         options: SamplerOptions | None = None,
         agent_frame: AgentFrame = "auto",
+        noisy_temperature: float | None = NOISY_TEMPERATURE,
     ) -> None:
         self.model = model
         self.agent_frame = check_agent_frame(agent_frame)
@@ -85,6 +93,7 @@ class DiffusionPredictor:
         if steps != schedule.steps:
             schedule = schedule.respaced(steps)
         options = options or SamplerOptions()
+        self.noisy_temperature = noisy_temperature if options.temperature is None else None
         if options.temperature is None:
             options = replace(options, temperature=DEFAULT_TEMPERATURE)
         if options.jacobian_snr is None:
@@ -106,10 +115,24 @@ class DiffusionPredictor:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""
         batch = self.framed(batch)
         problem = self.model.problem(batch, goals, goal_mask)
-        out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress)
+        temperature = self.window_temperature(batch)
+        out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress, temperature)
         with torch.no_grad():
             world = self.model.decode(out.z0, problem.expand(samples))
         return out.per_window(world), out
+
+    def window_temperature(self, batch: Batch) -> Tensor | None:
+        """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else the options'.
+
+        None (the options' temperature for every window) when the rule is off or no window looks noisy.
+        """
+        if self.noisy_temperature is None:
+            return None
+        noisy = estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
+        if not bool(noisy.any()):
+            return None
+        tau = torch.full(noisy.shape, self.sampler.options.tau)
+        return torch.where(noisy, torch.full_like(tau, self.noisy_temperature), tau)
 
     def framed(self, batch: Batch) -> Batch:
         """``batch`` in the agent frames chosen by ``agent_frame`` (see the class docstring)."""

@@ -144,19 +144,25 @@ class GuidedSampler:
         samples: int,
         generator: torch.Generator | None = None,
         progress: Callable[[int], None] | None = None,
+        temperature: Tensor | None = None,
     ) -> SampleOutput:
-        """Draw ``samples`` joint samples for each window of ``context``."""
+        """Draw ``samples`` joint samples for each window of ``context``.
+
+        ``temperature`` ``(W,)``: a temperature per window in place of ``options.tau``
+        (the same noise draws, scaled row by row).
+        """
         windows = context.windows
         expanded = problem.expand(samples)
         with torch.no_grad():  # sampling never differentiates the window's own work
             cond = self.denoiser.prepare(context, samples)
         n, d = context.mask.shape[1], self.denoiser.latent_dim
-        z = torch.randn(windows * samples, n, d, generator=generator) * self.options.tau
+        tau = self._row_temperature(temperature, windows, samples)
+        z = torch.randn(windows * samples, n, d, generator=generator) * tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
             ctx = self._context(i, z, cond, expanded, windows, samples, generator)
-            z_prev = self._ancestral_step(ctx, generator)
+            z_prev = self._ancestral_step(ctx, generator, tau)
             if self._guided(i):
                 delta, losses, bad = self._guidance(ctx)
                 z_prev = z_prev + delta
@@ -208,15 +214,24 @@ class GuidedSampler:
         threshold = self.options.jacobian_snr
         return threshold is not None and float(self.schedule.snr[i]) >= threshold
 
-    def _ancestral_step(self, ctx: StepContext, generator: torch.Generator | None) -> Tensor:
-        """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + σ_t ε' (Alg. 1 lines 3–4)."""
+    def _row_temperature(self, temperature: Tensor | None, windows: int, samples: int) -> Tensor | float:
+        """``options.tau``, or ``(W,)`` per-window temperatures as a ``(W·K, 1, 1)`` row factor."""
+        if temperature is None:
+            return self.options.tau
+        valid = bool((temperature > 0).all() and torch.isfinite(temperature).all())
+        if temperature.shape != (windows,) or not valid:
+            raise SamplingError(f"temperature: expected {windows} positive finite values per window")
+        return temperature.float().repeat_interleave(samples).view(-1, 1, 1)
+
+    def _ancestral_step(self, ctx: StepContext, generator: torch.Generator | None, tau: Tensor | float) -> Tensor:
+        """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + τσ_t ε' (Alg. 1 lines 3–4, temperature τ)."""
         s, i = self.schedule, ctx.i
         z, eps = ctx.z_t.detach(), ctx.eps.detach()
         mean = (z - s.betas[i] / s.sqrt_one_minus_alpha_bars[i] * eps) / s.alphas[i].sqrt()
         if i == 0:
             return mean
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
-        return mean + self.options.tau * var.sqrt() * torch.randn(z.shape, generator=generator)
+        return mean + tau * var.sqrt() * torch.randn(z.shape, generator=generator)
 
     def _posterior_step(self, i: int) -> float:
         """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""

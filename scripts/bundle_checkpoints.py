@@ -1,6 +1,7 @@
 """Copy trained runs into the package (gftd_core/checkpoints/<split>/) with a model card each.
 
     python scripts/bundle_checkpoints.py [--runs runs] [--val benchmarks/results/paper_val.json]
+    python scripts/bundle_checkpoints.py --splits eth --run eth=runs/eth_speed1.5   # replace one model
 
 The card is generated from the run's own files (model.json, last/train.json,
 train.log) and from benchmark results, never written by hand.
@@ -92,11 +93,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", default=str(ROOT / "runs"))
     parser.add_argument("--val", action="append", default=[], help="paper.py result files with val rows")
+    parser.add_argument("--splits", default=",".join(SPLITS), help="which bundled models to replace")
+    parser.add_argument("--run", action="append", default=[], help="SPLIT=DIR: a run other than RUNS/SPLIT")
     args = parser.parse_args()
+    runs = {split: Path(args.runs) / split for split in SPLITS} | {
+        split: Path(folder) for split, folder in (item.split("=", 1) for item in args.run)
+    }
     speed_path = ROOT / "benchmarks" / "results" / "train_speed.json"
     speed = json.loads(speed_path.read_text()) if speed_path.exists() else None
-    for split in SPLITS:
-        run = Path(args.runs) / split
+    for split in args.splits.split(","):
+        run = runs[split]
         meta = json.loads((run / "best" / "model.json").read_text())
         train = json.loads((run / "last" / "train.json").read_text())
         out = DEST / split

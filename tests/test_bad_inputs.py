@@ -620,6 +620,13 @@ CASES = [
         r"--temperature 0\.0: expected a positive number",
     ),
     Case(
+        "jacobian-snr-zero",
+        "cli",
+        "--jacobian-snr 0",
+        lambda e: e.sample("--jacobian-snr", "0"),
+        r"--jacobian-snr 0\.0: expected a positive number or inf",
+    ),
+    Case(
         "max-memory-zero",
         "cli",
         "--max-memory-gib 0",

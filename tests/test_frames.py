@@ -16,7 +16,13 @@ from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import Window
 from gftd_core.errors import ParameterError
 from gftd_core.plugins import load_registries
-from gftd_core.predictor import DEFAULT_TEMPERATURE, DiffusionPredictor, check_agent_frame
+from gftd_core.predictor import (
+    DEFAULT_JACOBIAN_SNR,
+    DEFAULT_TEMPERATURE,
+    NOISY_TEMPERATURE,
+    DiffusionPredictor,
+    check_agent_frame,
+)
 from gftd_core.sampler import SamplerOptions
 
 
@@ -109,3 +115,20 @@ def test_the_predictor_fills_in_the_default_temperature_and_keeps_an_explicit_on
         DEFAULT_TEMPERATURE
     )
     assert DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=1.0)).sampler.options.tau == 1
+
+
+def test_the_predictor_fills_in_the_default_jacobian_snr_and_keeps_an_explicit_one(predictors) -> None:
+    model = predictors["auto"].model
+    assert predictors["auto"].sampler.options.jacobian_snr == DEFAULT_JACOBIAN_SNR is not None
+    exact = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(jacobian_snr=math.inf))
+    assert exact.sampler.options.jacobian_snr == math.inf
+
+
+def test_noisy_windows_sample_at_the_noisy_temperature_unless_one_is_given(predictors) -> None:
+    model = predictors["auto"].model
+    mixed = collate([walk_windows(0.0)[0], walk_windows(0.15)[1]])
+    assert predictors["auto"].window_temperature(collate(walk_windows(0.0))) is None
+    assert predictors["auto"].window_temperature(mixed).tolist() == [DEFAULT_TEMPERATURE, NOISY_TEMPERATURE]
+    given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=0.5))
+    assert given.window_temperature(mixed) is None
+    assert DiffusionPredictor(model, None, steps=2, noisy_temperature=None).window_temperature(mixed) is None

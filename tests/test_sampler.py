@@ -176,3 +176,18 @@ def test_an_infinite_jacobian_snr_is_algorithm_1_and_a_finite_one_still_guides()
 def test_the_jacobian_snr_must_be_positive(value):
     with pytest.raises(ValueError, match="jacobian_snr"):
         SamplerOptions(jacobian_snr=value)
+
+
+def test_a_temperature_per_window_scales_that_window_as_its_own_run_would():
+    schedule, denoiser, context, problem = _setup()
+    sampler = GuidedSampler(denoiser, schedule, Pull(3.0))
+
+    def run(**kw):
+        return sampler.sample(context, problem, 4, torch.Generator().manual_seed(2), **kw).z0
+
+    mixed, cold = run(temperature=torch.tensor([0.5, 1.0])), GuidedSampler(
+        denoiser, schedule, Pull(3.0), options=SamplerOptions(temperature=0.5)
+    ).sample(context, problem, 4, torch.Generator().manual_seed(2)).z0
+    assert torch.allclose(mixed[:4], cold[:4], atol=1e-6) and torch.allclose(mixed[4:], run()[4:], atol=1e-6)
+    with pytest.raises(SamplingError, match="temperature"):
+        run(temperature=torch.tensor([0.5, 0.0]))
