@@ -38,7 +38,13 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
-from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE, NOISY_TEMPERATURE, DiffusionPredictor
+from gftd_core.predictor import (
+    DEFAULT_JACOBIAN_SNR,
+    DEFAULT_MIN_SNR,
+    DEFAULT_TEMPERATURE,
+    NOISY_TEMPERATURE,
+    DiffusionPredictor,
+)
 from gftd_core.sampler import SamplerOptions
 from gftd_core.training import setup_distributed
 
@@ -174,7 +180,7 @@ def main() -> None:
         "--jacobian-snr", type=float, default=None, help="SNR from which guidance skips the denoiser's Jacobian "
         "(inf: never; default: predictor's)",
     )  # fmt: skip
-    parser.add_argument("--min-snr", type=float, default=SamplerOptions.min_snr, help="no guidance below this SNR")
+    parser.add_argument("--min-snr", type=float, default=None, help="no guidance below this SNR (default: predictor's)")
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
@@ -199,7 +205,7 @@ def main() -> None:
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         label += "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else _jacobian_tag(args.jacobian_snr)
-        label += "" if args.min_snr == SamplerOptions.min_snr else f"@S{args.min_snr:g}"
+        label += "" if args.min_snr in (None, DEFAULT_MIN_SNR) else f"@S{args.min_snr:g}"
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

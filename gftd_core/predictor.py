@@ -43,6 +43,12 @@ metric cannot pick a different sample per agent, so in crowds the accuracy of ea
 more than the diversity of the set."""
 
 
+DEFAULT_MIN_SNR = 0.01
+"""No guidance below this SNR(t) when the options leave ``min_snr`` unset: the three noisiest steps
+of the default 50 (SNR 0.009, 0.004, 0.001) go unguided. Chosen on val (60 windows a split, the
+same random streams): average minJADE / minJFDE 0.4128 / 0.8436 against 0.4122 / 0.8428 at the
+sampler's 1e-5 (``benchmarks/results/val_min_snr_0.01.json``, ``val_noisy_temperature.json``)."""
+
 NOISY_TEMPERATURE = 1.0
 """Temperature of the windows whose estimated history noise exceeds
 :data:`~gftd_core.data.frames.NOISY_STD` when the options leave the temperature unset: noisy
@@ -98,6 +104,8 @@ class DiffusionPredictor:
             options = replace(options, temperature=DEFAULT_TEMPERATURE)
         if options.jacobian_snr is None:
             options = replace(options, jacobian_snr=DEFAULT_JACOBIAN_SNR)
+        if options.min_snr is None:
+            options = replace(options, min_snr=DEFAULT_MIN_SNR)
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, options, trained_steps=model.schedule.steps
         )

@@ -28,6 +28,8 @@ from gftd_core.guidance import ConditionOperator, Problem, StepContext, Term, as
 from gftd_core.schedule import NoiseSchedule
 
 StepSize = Literal["constant", "annealed", "posterior"]
+MIN_SNR = 1e-5
+"""The sampler's own guidance floor: below the cosine schedule's clamped first step only."""
 NonFinitePolicy = Literal["raise", "skip"]
 
 
@@ -48,9 +50,11 @@ class SamplerOptions:
     ``min_snr``: no guidance at steps with SNR(t) = ᾱ/(1-ᾱ) below this: x̂0
     is pure noise there and its Jacobian is amplified by 1/√ᾱ (the clamped
     last step of the cosine schedule has SNR 2e-7 and would throw samples
-    hundreds of units away). ``temperature`` τ scales the initial noise and every ancestral
-    noise draw (z_T ~ N(0, τ²I), σ_t → τσ_t), trading sample diversity for the accuracy of
-    each sample; None is τ = 1 (Alg. 1) here and the val-chosen
+    hundreds of units away); None is :data:`MIN_SNR` here and the val-chosen
+    :data:`~gftd_core.predictor.DEFAULT_MIN_SNR` in a ``DiffusionPredictor``.
+    ``temperature`` τ scales the initial noise and every ancestral noise draw
+    (z_T ~ N(0, τ²I), σ_t → τσ_t), trading sample diversity for the accuracy of each sample;
+    None is τ = 1 (Alg. 1) here and the val-chosen
     :data:`~gftd_core.predictor.DEFAULT_TEMPERATURE` in a ``DiffusionPredictor``.
     ``jacobian_snr``: at guided steps with SNR(t) at least this, the guidance gradient holds the
     denoiser's ε fixed, ∇_{z_t}L ≈ ∇_{x̂0}L/√ᾱ_t (Alg. 1 line 6 with ∂x̂0/∂z_t ≈ I/√ᾱ_t, exact as the
@@ -63,7 +67,7 @@ class SamplerOptions:
     clip: float | None = None
     variance: Literal["beta", "posterior"] = "beta"
     guide_last_step: bool = False
-    min_snr: float = 1e-5
+    min_snr: float | None = None
     on_nonfinite: NonFinitePolicy = "raise"
     record_traces: bool = False
     temperature: float | None = None
@@ -74,6 +78,11 @@ class SamplerOptions:
             raise ValueError(f"temperature must be a positive number, got {self.temperature}")
         if self.jacobian_snr is not None and not self.jacobian_snr > 0:
             raise ValueError(f"jacobian_snr must be a positive number or inf, got {self.jacobian_snr}")
+
+    @property
+    def snr_floor(self) -> float:
+        """The guidance floor in use: ``min_snr``, or :data:`MIN_SNR` when None."""
+        return MIN_SNR if self.min_snr is None else self.min_snr
 
     @property
     def tau(self) -> float:
@@ -207,7 +216,7 @@ class GuidedSampler:
     def _guided(self, i: int) -> bool:
         """Whether step ``i`` takes a guidance step (terms, not the last step, SNR high enough)."""
         last_ok = i > 0 or self.options.guide_last_step
-        return bool(self.terms) and last_ok and float(self.schedule.snr[i]) >= self.options.min_snr
+        return bool(self.terms) and last_ok and float(self.schedule.snr[i]) >= self.options.snr_floor
 
     def _jacobian_free(self, i: int) -> bool:
         """Whether step ``i``'s guidance gradient holds ε fixed (SNR(t) ≥ ``options.jacobian_snr``)."""

@@ -60,7 +60,7 @@ def test_weighted_sums_compose_and_trace_each_leaf():
     total = Pull(3.0, name="a") + 0.5 * Pull(-3.0, name="b")
     assert isinstance(total, TermSum) and [t.weight for t in total.terms()] == [1.0, 0.5]
     out = _sample(total, record_traces=True)
-    guided_steps = int((NoiseSchedule.named("linear", 50).snr[1:] >= SamplerOptions().min_snr).sum())
+    guided_steps = int((NoiseSchedule.named("linear", 50).snr[1:] >= SamplerOptions().snr_floor).sum())
     assert set(out.traces) == {"a", "b"} and out.traces["a"].shape == (guided_steps, W * 5)
     assert set(out.final_losses) == {"a", "b"}
     assert out.z0.mean() > 0  # the heavier pull wins
@@ -146,7 +146,7 @@ def test_guidance_skips_the_denoiser_graph_from_the_jacobian_snr_on():
     options = SamplerOptions(jacobian_snr=1.0)
     GuidedSampler(denoiser, schedule, Pull(3.0), options=options).sample(context, problem, 2)
     through = {t for t, grad in denoiser.calls if grad}
-    guided = {t for t in range(1, 50) if float(schedule.snr[t]) >= options.min_snr}
+    guided = {t for t in range(1, 50) if float(schedule.snr[t]) >= options.snr_floor}
     assert through == {t for t in guided if float(schedule.snr[t]) < 1.0} and through
 
 
