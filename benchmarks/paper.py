@@ -45,7 +45,7 @@ from gftd_core.predictor import (
     NOISY_TEMPERATURE,
     DiffusionPredictor,
 )
-from gftd_core.sampler import SamplerOptions
+from gftd_core.sampler import MIN_SNR, SamplerOptions
 from gftd_core.training import setup_distributed
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
@@ -142,9 +142,12 @@ def _temperature_arg(text: str) -> float:
     return 0.0 if text == "default" else float(text)
 
 
-def _jacobian_tag(snr: float) -> str:
-    """The label suffix of a non-default ``--jacobian-snr``: ``@exact`` for inf (Alg. 1), else ``@J<snr>``."""
-    return "@exact" if math.isinf(snr) else f"@J{snr:g}"
+def _sampler_tag(args) -> str:
+    """The label suffix of non-default sampler knobs: ``@exact`` (``--exact``), else ``@J<snr>``, ``@S<snr>``."""
+    if args.exact:
+        return "@exact"
+    tag = "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else f"@J{args.jacobian_snr:g}"
+    return tag + ("" if args.min_snr in (None, DEFAULT_MIN_SNR) else f"@S{args.min_snr:g}")
 
 
 def _corruption(spec: str, regs) -> tuple[str, dict]:
@@ -184,8 +187,15 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
+    parser.add_argument(
+        "--exact", action="store_true",
+        help="the sampler of the rows before the speed options: guidance through the denoiser at every step "
+        "down to SNR 1e-5, one temperature for all windows",
+    )  # fmt: skip
     args = parser.parse_args()
-    args.noisy_temperature = args.noisy_temperature or None
+    args.noisy_temperature = None if args.exact else args.noisy_temperature or None
+    if args.exact:
+        args.jacobian_snr, args.min_snr = math.inf, MIN_SNR
     if args.threads:
         torch.set_num_threads(args.threads)
     distributed = setup_distributed()
@@ -204,8 +214,7 @@ def main() -> None:
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
-        label += "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else _jacobian_tag(args.jacobian_snr)
-        label += "" if args.min_snr in (None, DEFAULT_MIN_SNR) else f"@S{args.min_snr:g}"
+        label += _sampler_tag(args)
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

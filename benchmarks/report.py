@@ -9,7 +9,7 @@ import json
 import math
 from pathlib import Path
 
-from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE
+from gftd_core.predictor import DEFAULT_TEMPERATURE
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
@@ -110,8 +110,23 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
 - Guidance holds the denoiser's ε fixed from SNR 4 (J = 4, the default: ∇_{z_t}L ≈ ∇_{x̂0}L/√ᾱ_t, no
   backward pass through the denoiser on the last 15 of 49 guided steps): average val minJADE / minJFDE
   0.4116 / 0.8347 against 0.4094 / 0.8316 with the exact gradient at every step (+0.5 %), 0.4138 / 0.8446 from
-  SNR 1 and 0.4148 / 0.8547 from 0.25 (`val_jacobian_*`, 60 windows a split, the same random streams). Rows
-  labelled `@exact` (and J = inf on val) took the exact gradient at every step (Alg. 1; written before the option).
+  SNR 1 and 0.4148 / 0.8547 from 0.25 (`val_jacobian_*`, 60 windows a split, the same random streams).
+- No guidance below SNR 0.01 (the default; the three noisiest of 50 steps): val 0.4128 / 0.8436 against
+  0.4122 / 0.8428 at 1e-5 (`val_min_snr_0.01` against `val_noisy_temperature`). 40 steps lost 3.8 %
+  (`val_steps_40_j4`: 0.4278).
+- Windows whose history looks noisy (the `auto` frame's estimate above 0.075 m) sample at temperature 1
+  when none is given (the default): clean val 0.4122 / 0.8428 against 0.4116 / 0.8347 without the rule
+  (`val_noisy_temperature` against `val_jacobian_4`); σ = 0.15 val the same as temperature 1 for every
+  window (`val_noise0.15_noisy_temperature`, `val_noise0.15_temperature1_j4`).
+- Rows labelled `@exact` used the sampler from before these three options (the exact gradient at every step
+  down to SNR 1e-5, one temperature for every window); `paper.py --exact` reproduces it.
+- The ETH model (`gftd_core/checkpoints/eth`) was retrained with speed-scale augmentation (each training
+  window scaled by a log-uniform factor in [0.667, 1.5]; `speed_scale` in its model card) under a rule
+  fixed before any of its test numbers was seen: replace the bundled model if its ETH-val minJADE (200
+  windows) is at most 1 % above the bundled one's, the lower of the candidates winning. Val: 0.3416 /
+  0.6799 for [0.667, 1.5], 0.3425 / 0.6827 for [0.5, 2], 0.3417 / 0.6846 for the previous model
+  (`val_eth_model_*`). Every ETH cell below comes from the new model (`paper_test_eth_model2`, the rows'
+  own settings); `diag_test_eth_*.json` holds the candidates' ETH test rows (not used for any choice).
 - Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
 """
 
@@ -201,11 +216,9 @@ def _jacobian(row: dict) -> float:
 
 
 def _jacobian_label(row: dict) -> str:
-    """``@exact`` or ``@J<snr>`` for a row sampled off the default ``jacobian_snr``, else ``""``."""
-    snr = _jacobian(row)
-    if snr == DEFAULT_JACOBIAN_SNR or "@exact" in row["condition"] or "@J" in row["condition"]:
-        return ""
-    return "@exact" if math.isinf(snr) else f"@J{snr:g}"
+    """``@exact`` for a row from before the speed options (no ``jacobian_snr`` stored), else ``""``
+    (``paper.py`` labels the rows it samples off the defaults itself)."""
+    return "@exact" if "jacobian_snr" not in row and "@exact" not in row["condition"] else ""
 
 
 def merged(part: str) -> dict | None:
