@@ -64,6 +64,12 @@ gradient at every step, 0.4116 / 0.8347 (+0.5 %) from SNR 4, 0.4138 / 0.8446 (+1
 0.4148 / 0.8547 from 0.25."""
 
 
+def with_defaults(options: SamplerOptions) -> SamplerOptions:
+    """``options`` with the val-chosen defaults above filled in where they are unset (None)."""
+    defaults = {"temperature": DEFAULT_TEMPERATURE, "jacobian_snr": DEFAULT_JACOBIAN_SNR, "min_snr": DEFAULT_MIN_SNR}
+    return replace(options, **{k: v for k, v in defaults.items() if getattr(options, k) is None})
+
+
 def check_agent_frame(value: str) -> AgentFrame:
     """``value`` as an :data:`AgentFrame`, or a one-line :class:`ParameterError`."""
     if value not in get_args(AgentFrame):
@@ -100,14 +106,8 @@ class DiffusionPredictor:
             schedule = schedule.respaced(steps)
         options = options or SamplerOptions()
         self.noisy_temperature = noisy_temperature if options.temperature is None else None
-        if options.temperature is None:
-            options = replace(options, temperature=DEFAULT_TEMPERATURE)
-        if options.jacobian_snr is None:
-            options = replace(options, jacobian_snr=DEFAULT_JACOBIAN_SNR)
-        if options.min_snr is None:
-            options = replace(options, min_snr=DEFAULT_MIN_SNR)
         self.sampler = GuidedSampler(
-            model.denoiser, schedule, guidance, conditioners, options, trained_steps=model.schedule.steps
+            model.denoiser, schedule, guidance, conditioners, with_defaults(options), trained_steps=model.schedule.steps
         )
         self.last: SampleOutput | None = None
 
