@@ -12,7 +12,8 @@ import torch
 
 from gftd_core.api import Sampler, SampleResult
 from gftd_core.guidance import StepContext, Term, TermSum, as_terms
-from gftd_core.sampler import SamplerOptions
+from gftd_core.predictor import DEFAULT_MIN_SNR
+from gftd_core.sampler import MIN_SNR, SamplerOptions
 from gftd_core.scene import load_scene
 from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
@@ -49,7 +50,10 @@ def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_
     assert all(len(v) == SAMPLES for v in result.losses.values())
     goal_distance = np.linalg.norm(result.futures[:, 0, -1] - np.array(scene.goals[1]), axis=-1)
     assert result.losses["goal"] == pytest.approx(goal_distance.tolist(), rel=1e-4), "unweighted final loss"
-    assert {k: v.shape for k, v in result.traces.items()} == {k: (9, SAMPLES) for k in ("rec", "rep", "goal")}
+    snr = Sampler(str(tiny_checkpoint), guidance).predictor.sampler.schedule.snr[1:]
+    guided = int((snr >= DEFAULT_MIN_SNR).sum())  # steps 1..T-1 above the guidance floor
+    assert 0 < guided < len(snr) + 1
+    assert {k: v.shape for k, v in result.traces.items()} == {k: (guided, SAMPLES) for k in ("rec", "rep", "goal")}
     doc = json.loads(json.dumps(result.to_json()))
     assert doc["samples"] == SAMPLES and [a["id"] for a in doc["agents"]] == [1, 2, 3, 4]
     assert np.allclose(doc["agents"][2]["futures"], result.futures[:, 2], atol=1e-4)
@@ -77,9 +81,9 @@ def test_a_plain_callable_is_a_term(tiny_checkpoint):
     def final_displacement(result: SampleResult) -> float:
         return float(np.linalg.norm(result.futures[:, :, -1] - result.world[:, :, 7], axis=-1).mean())
 
-    free = _sample(tiny_checkpoint, Reconstruction())
-    held = _sample(tiny_checkpoint, [Reconstruction(), stand_still])
-    assert calls == [(SAMPLES, 4, 20, 2)] * 10, "9 guided steps, then the final loss"
+    free = _sample(tiny_checkpoint, Reconstruction(), min_snr=MIN_SNR)
+    held = _sample(tiny_checkpoint, [Reconstruction(), stand_still], min_snr=MIN_SNR)
+    assert calls == [(SAMPLES, 4, 20, 2)] * 10, "9 guided steps (the sampler's own floor), then the final loss"
     assert list(held.losses) == ["rec", "stand_still"]
     assert final_displacement(held) * 1.3 < final_displacement(free)
 
@@ -93,7 +97,8 @@ def test_a_term_subclass_with_a_window(tiny_checkpoint):
         def raw_loss(self, ctx: StepContext) -> torch.Tensor:
             return ctx.world[:, :, 8:].diff(dim=2).norm(dim=-1).sum((1, 2))
 
-    result = _sample(tiny_checkpoint, Reconstruction() + Still(weight=0.1, stop=0.5), record_traces=True)
+    guidance = Reconstruction() + Still(weight=0.1, stop=0.5)
+    result = _sample(tiny_checkpoint, guidance, record_traces=True, min_snr=MIN_SNR)
     assert result.traces["rec"].shape[0] == 9 and result.traces["still"].shape[0] == 5
 
 
