@@ -122,8 +122,10 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   down to SNR 1e-5, one temperature for every window); `paper.py --exact` reproduces it. Against it, the
   defaults cost on val +0.55 % with RePaint (0.3992 against 0.3970, 60 windows), +1.0 % at σ = 0.15 (0.5630
   against 0.5572) and +2.3 % with 75 % missing (0.4348 against 0.4250; 0.4254 with the exact Jacobian and
-  SNR floor 0.01, so the Jacobian approximation is the cause), 40 windows, `val_speed_options_*`. Tables III
-  and IV therefore report their `@exact` rows.
+  SNR floor 0.01, so the Jacobian approximation is the cause), 40 windows, `val_speed_options_*`; at 25 and
+  50 % missing the Jacobian approximation costs 0.7 and 0.6 % (0.410 against 0.407, 0.410 against 0.407,
+  `val_speed_options_missing*`). Across conditions the loss is concentrated on the UNIV val windows. Tables
+  III and IV therefore report their `@exact` rows.
 - The ETH model (`gftd_core/checkpoints/eth`) was retrained with speed-scale augmentation (each training
   window scaled by a log-uniform factor in [0.667, 1.5]; `speed_scale` in its model card) under a rule
   fixed before any of its test numbers was seen: replace the bundled model if its ETH-val minJADE (200
