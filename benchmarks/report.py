@@ -124,8 +124,10 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   against 0.5572) and +2.3 % with 75 % missing (0.4348 against 0.4250; 0.4254 with the exact Jacobian and
   SNR floor 0.01, so the Jacobian approximation is the cause), 40 windows, `val_speed_options_*`; at 25 and
   50 % missing the Jacobian approximation costs 0.7 and 0.6 % (0.410 against 0.407, 0.410 against 0.407,
-  `val_speed_options_missing*`). Across conditions the loss is concentrated on the UNIV val windows. Tables
-  III and IV therefore report their `@exact` rows.
+  `val_speed_options_missing*`). Across conditions the loss is concentrated on the UNIV val windows. Since
+  then windows that observed less than 40 % of their history frames take the exact gradient by default:
+  75 % missing val at the defaults is then 0.4254, as with the exact Jacobian (`val_missing_exact_rule`), and
+  50 % is unchanged (`val_missing_exact_rule_0.5`). Tables III and IV report their `@exact` rows.
 - The ETH model (`gftd_core/checkpoints/eth`) was retrained with speed-scale augmentation (each training
   window scaled by a log-uniform factor in [0.667, 1.5]; `speed_scale` in its model card) under a rule
   fixed before any of its test numbers was seen: replace the bundled model if its ETH-val minJADE (200

@@ -64,6 +64,14 @@ gradient at every step, 0.4116 / 0.8347 (+0.5 %) from SNR 4, 0.4138 / 0.8446 (+1
 0.4148 / 0.8547 from 0.25."""
 
 
+MIN_OBSERVED = 0.4
+"""Windows whose agents have observed less than this fraction of their history frames take the exact
+guidance gradient at every step, whatever ``jacobian_snr`` (``exact_observed`` in a predictor). Val
+(40 windows a split, `benchmarks/results/val_speed_options_missing*.json`): ε held fixed from SNR 4
+costs 0.7 % and 0.6 % minJADE with 25 % and 50 % of the frames missing, but 2.2 % with 75 % missing
+(0.4348 against 0.4254), where the history left is too thin to be fitted without the prior's Jacobian."""
+
+
 def with_defaults(options: SamplerOptions) -> SamplerOptions:
     """``options`` with the val-chosen defaults above filled in where they are unset (None)."""
     defaults = {"temperature": DEFAULT_TEMPERATURE, "jacobian_snr": DEFAULT_JACOBIAN_SNR, "min_snr": DEFAULT_MIN_SNR}
@@ -85,7 +93,9 @@ class DiffusionPredictor:
     frames, robust to sensor noise) or ``"auto"``: fitted for windows whose estimated history
     noise exceeds :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise
     (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``
-    when the options leave the temperature unset (None: all at the options' temperature).
+    when the options leave the temperature unset (None: all at the options' temperature), and
+    windows that observed less than ``exact_observed`` of their history frames take the exact
+    guidance gradient at every step (None: ``options.jacobian_snr`` for all).
     """
 
     def __init__(
@@ -97,6 +107,7 @@ class DiffusionPredictor:
         options: SamplerOptions | None = None,
         agent_frame: AgentFrame = "auto",
         noisy_temperature: float | None = NOISY_TEMPERATURE,
+        exact_observed: float | None = MIN_OBSERVED,
     ) -> None:
         self.model = model
         self.agent_frame = check_agent_frame(agent_frame)
@@ -106,6 +117,7 @@ class DiffusionPredictor:
             schedule = schedule.respaced(steps)
         options = options or SamplerOptions()
         self.noisy_temperature = noisy_temperature if options.temperature is None else None
+        self.exact_observed = exact_observed
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, with_defaults(options), trained_steps=model.schedule.steps
         )
@@ -123,11 +135,19 @@ class DiffusionPredictor:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""
         batch = self.framed(batch)
         problem = self.model.problem(batch, goals, goal_mask)
-        temperature = self.window_temperature(batch)
-        out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress, temperature)
+        rows = {"temperature": self.window_temperature(batch), "exact": self.exact_windows(batch)}
+        out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress, **rows)
         with torch.no_grad():
             world = self.model.decode(out.z0, problem.expand(samples))
         return out.per_window(world), out
+
+    def exact_windows(self, batch: Batch) -> Tensor | None:
+        """``(W,)`` bool: windows whose agents observed less than ``exact_observed`` of their history frames."""
+        if self.exact_observed is None:
+            return None
+        seen = (batch.history_mask & batch.agent_mask[:, :, None]).sum((1, 2))
+        frames = batch.agent_mask.sum(1) * batch.history_mask.shape[-1]
+        return seen < self.exact_observed * frames.clamp_min(1)
 
     def window_temperature(self, batch: Batch) -> Tensor | None:
         """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else the options'.

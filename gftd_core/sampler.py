@@ -154,11 +154,14 @@ class GuidedSampler:
         generator: torch.Generator | None = None,
         progress: Callable[[int], None] | None = None,
         temperature: Tensor | None = None,
+        exact: Tensor | None = None,
     ) -> SampleOutput:
         """Draw ``samples`` joint samples for each window of ``context``.
 
         ``temperature`` ``(W,)``: a temperature per window in place of ``options.tau``
-        (the same noise draws, scaled row by row).
+        (the same noise draws, scaled row by row). ``exact`` ``(W,)`` bool: windows whose guidance
+        takes the gradient through the denoiser at every step whatever ``options.jacobian_snr``
+        (their rows come out as in a run with ``jacobian_snr=inf``; the batch then pays for the graph).
         """
         windows = context.windows
         expanded = problem.expand(samples)
@@ -166,11 +169,12 @@ class GuidedSampler:
             cond = self.denoiser.prepare(context, samples)
         n, d = context.mask.shape[1], self.denoiser.latent_dim
         tau = self._row_temperature(temperature, windows, samples)
+        exact_rows = None if exact is None or not bool(exact.any()) else exact.repeat_interleave(samples)
         z = torch.randn(windows * samples, n, d, generator=generator) * tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
-            ctx = self._context(i, z, cond, expanded, windows, samples, generator)
+            ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
             z_prev = self._ancestral_step(ctx, generator, tau)
             if self._guided(i):
                 delta, losses, bad = self._guidance(ctx)
@@ -194,24 +198,27 @@ class GuidedSampler:
         z: Tensor,
         cond: Any,
         problem: Problem,
-        windows: int,
-        samples: int,
+        layout: tuple[int, int],
         generator: torch.Generator | None,
+        exact_rows: Tensor | None = None,
     ) -> StepContext:
         """One denoiser call shared by the step and every term (Alg. 1 lines 4–5).
 
         The graph runs through the denoiser only where the guidance gradient needs its Jacobian
-        (guided steps below ``options.jacobian_snr``); x̂0 is differentiable in z_t at every guided step.
+        (guided steps below ``options.jacobian_snr``, and every guided step of ``exact_rows``); x̂0
+        is differentiable in z_t at every guided step. ``layout`` is ``(windows, samples)``.
         """
-        need_grad = self._guided(i)
+        need_grad, free = self._guided(i), self._jacobian_free(i)
         z = z.detach().requires_grad_(need_grad)
         t = int(self.schedule.timesteps[i])
-        with torch.set_grad_enabled(need_grad and not self._jacobian_free(i)):
+        with torch.set_grad_enabled(need_grad and (not free or exact_rows is not None)):
             eps = self.denoiser(z, torch.full((z.shape[0],), t, dtype=torch.long), cond)
         with torch.set_grad_enabled(need_grad):
+            if need_grad and free and exact_rows is not None:  # ε held fixed on the other rows only
+                eps = torch.where(exact_rows.view(-1, 1, 1), eps, eps.detach())
             x0 = self.schedule.predict_x0(z, i, eps)
         progress = t / max(self.trained_steps - 1, 1)
-        return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, windows, samples, generator)
+        return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, *layout, generator)
 
     def _guided(self, i: int) -> bool:
         """Whether step ``i`` takes a guidance step (terms, not the last step, SNR high enough)."""

@@ -156,7 +156,7 @@ def test_a_jacobian_free_step_is_the_x0_gradient_over_sqrt_alpha_bar():
     sampler = GuidedSampler(denoiser, schedule, Pull(3.0), options=SamplerOptions(jacobian_snr=1e-9))
     z = torch.randn(W, N, D, generator=torch.Generator().manual_seed(0))
     i = 30
-    ctx = sampler._context(i, z, None, problem.expand(1), W, 1, None)
+    ctx = sampler._context(i, z, None, problem.expand(1), (W, 1), None)
     delta, _, _ = sampler._guidance(ctx)
     x0 = ctx.x0.detach()
     grad_x0 = (x0 - 3.0) / (x0 - 3.0).flatten(1).norm(dim=1).view(-1, 1, 1)
@@ -191,3 +191,18 @@ def test_a_temperature_per_window_scales_that_window_as_its_own_run_would():
     assert torch.allclose(mixed[:4], cold[:4], atol=1e-6) and torch.allclose(mixed[4:], run()[4:], atol=1e-6)
     with pytest.raises(SamplingError, match="temperature"):
         run(temperature=torch.tensor([0.5, 0.0]))
+
+
+def test_exact_windows_come_out_as_in_an_exact_run_and_the_others_as_in_an_approximate_one():
+    schedule, _, context, problem = _setup()
+    denoiser = GradRecorder(torch.zeros(D), 2.0 * torch.eye(D), schedule)  # a Jacobian unlike I/√ᾱ
+
+    def run(snr, **kw):
+        sampler = GuidedSampler(denoiser, schedule, Pull(3.0), options=SamplerOptions(jacobian_snr=snr))
+        return sampler.sample(context, problem, 3, torch.Generator().manual_seed(5), **kw).z0
+
+    exact, approx = run(float("inf")), run(1.0)
+    mixed = run(1.0, exact=torch.tensor([True, False]))
+    assert not torch.allclose(exact[:3], approx[:3], atol=1e-4)
+    assert torch.allclose(mixed[:3], exact[:3], atol=1e-6) and torch.allclose(mixed[3:], approx[3:], atol=1e-6)
+    assert torch.equal(run(1.0, exact=torch.tensor([False, False])), approx)
