@@ -68,6 +68,18 @@ PAPER = {  # field notes §2: minJADE / minJFDE, K = 20
         (0.430, 0.808),
     ],
 }
+HEADLINE = [  # (paper table, condition label, target minJADE / minJFDE from issue 7 or None)
+    ("I", "pred", (0.385, 0.741)),
+    ("I", "repaint", (0.380, 0.735)),
+    ("II", "goalpin@T1@exact", (0.150, 0.100)),
+    ("III", "noise0.05@T1@exact", None),
+    ("III", "noise0.15@T1@exact", (0.560, 1.000)),
+    ("IV", "missing0.25@exact", None),
+    ("IV", "missing0.5@exact", None),
+    ("IV", "missing0.75@exact", (0.420, 0.790)),
+]
+"""The row that stands for each paper table entry in the summary (the current configuration of it)."""
+
 TITLES = {
     "I": "Table I: trajectory prediction",
     "II": "Table II: controllable generation (goal = true final position)",
@@ -168,6 +180,38 @@ def _table(rows: list[dict], condition: str) -> list[str]:
     if paper:
         lines.append("| paper | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in paper) + " |")
     return lines
+
+
+def _average(rows: list[dict], condition: str) -> tuple[float, float] | None:
+    by_split = {r["split"]: r["metrics"] for r in rows if r["condition"] == condition}
+    if len(by_split) < len(SPLITS):
+        return None
+    return tuple(sum(by_split[s][k] for s in SPLITS) / len(SPLITS) for k in ("min_jade", "min_jfde"))
+
+
+def summary(rows: list[dict]) -> list[str]:
+    """One line per paper table entry: our headline row's average against the paper's and the target."""
+    out = [
+        "## Summary: test averages against the paper",
+        "",
+        "The headline row of each entry (tables below for every scene and variant); within 5 % means minJADE at most",
+        "1.05 x the paper's.",
+        "",
+        "| table | row | ours | paper | within 5 % | target | target met |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for table, condition, target in HEADLINE:
+        ours, paper = _average(rows, condition), PAPER[condition.split("@")[0]][-1]
+        if ours is None:
+            continue
+        near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
+        met = "-" if target is None else ("yes" if ours[0] <= target[0] and ours[1] <= target[1] else "no")
+        goal = "-" if target is None else f"≤ {target[0]:.3f} / {target[1]:.3f}"
+        out.append(
+            f"| {table} | `{condition}` | {ours[0]:.3f} / {ours[1]:.3f} | {paper[0]:.3f} / {paper[1]:.3f} | "
+            f"{near} | {goal} | {met} |"
+        )
+    return [*out, ""]
 
 
 def section(name: str, record: dict) -> list[str]:
@@ -305,6 +349,7 @@ def main() -> None:
     lines.append(PROTOCOL)
     record = merged("test")
     if record is not None:
+        lines += summary(record["rows"])
         lines += section("paper tables, test", record)
     lines += val_choices()
     for path in sorted(RESULTS.glob("*.md")):
