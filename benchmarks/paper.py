@@ -157,7 +157,8 @@ def _corruption(spec: str, regs) -> tuple[str, dict]:
     return name, params
 
 
-def main() -> None:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of this script (also used by ``seeds.py`` for its defaults)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", default="val", choices=["val", "test"])
     parser.add_argument(
@@ -192,10 +193,20 @@ def main() -> None:
         help="the sampler of the rows before the speed options: guidance through the denoiser at every step "
         "down to SNR 1e-5, one temperature for all windows",
     )  # fmt: skip
-    args = parser.parse_args()
+    return parser
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """Parsed arguments with ``--exact`` and ``--noisy-temperature 0`` resolved."""
+    args = build_parser().parse_args(argv)
     args.noisy_temperature = None if args.exact else args.noisy_temperature or None
     if args.exact:
         args.jacobian_snr, args.min_snr = math.inf, MIN_SNR
+    return args
+
+
+def main() -> None:
+    args = parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
     distributed = setup_distributed()

@@ -13,7 +13,7 @@ import argparse
 import _record
 import numpy as np
 import torch
-from paper import CONDITIONS, run_condition
+from paper import CONDITIONS, parse_args, run_condition
 
 from gftd_core.plugins import load_registries
 
@@ -29,9 +29,7 @@ def main() -> None:
     regs = load_registries()
     rows = []
     for seed in args.seeds:
-        run = argparse.Namespace(
-            checkpoint="{split}", steps=None, agent_frame="auto", part="test", limit=None, samples=20, seed=seed
-        )
+        run = parse_args(["--part", "test", "--seed", str(seed), "--name", "seeds"])
         row = run_condition(args.condition, CONDITIONS[args.condition], args.split, run, regs)
         rows.append({"seed": seed, **row})
         print(seed, row["metrics"]["min_jade"], row["metrics"]["min_jfde"], flush=True)
