@@ -159,17 +159,10 @@ def _table(rows: list[dict], condition: str) -> list[str]:
     by_split = {r["split"]: r for r in rows if r["condition"] == condition}
     if not by_split:
         return []
-    cells, cv_cells, means, cv_means = [], [], [], []
-    for split in SPLITS:
-        r = by_split.get(split)
-        cells.append(_pair(r["metrics"]) if r else "-")
-        cv_cells.append(_pair(r["cv"]) if r else "-")
-        if r:
-            means.append((r["metrics"]["min_jade"], r["metrics"]["min_jfde"]))
-            cv_means.append((r["cv"]["min_jade"], r["cv"]["min_jfde"]))
-    full = len(means) == len(SPLITS)
-    avg = f"{sum(a for a, _ in means) / 5:.3f} / {sum(b for _, b in means) / 5:.3f}" if full else "-"
-    cv_avg = f"{sum(a for a, _ in cv_means) / 5:.3f} / {sum(b for _, b in cv_means) / 5:.3f}" if full else "-"
+    cells = [_pair(by_split[s]["metrics"]) if s in by_split else "-" for s in SPLITS]
+    cv_cells = [_pair(by_split[s]["cv"]) if s in by_split else "-" for s in SPLITS]
+    avg = _shown_average({s: r["metrics"] for s, r in by_split.items()})
+    cv_avg = _shown_average({s: r["cv"] for s, r in by_split.items()})
     guidance = next(iter(by_split.values()))["guidance"]
     corruption = next(iter(by_split.values()))["corruption"] or "none"
     lines = [
@@ -182,11 +175,16 @@ def _table(rows: list[dict], condition: str) -> list[str]:
     return lines
 
 
-def _average(rows: list[dict], condition: str) -> tuple[float, float] | None:
-    by_split = {r["split"]: r["metrics"] for r in rows if r["condition"] == condition}
-    if len(by_split) < len(SPLITS):
+def _average(by_split: dict[str, dict]) -> tuple[float, float] | None:
+    """Plain mean over the five scenes of minJADE and minJFDE (field notes §1); None if a scene is missing."""
+    if any(s not in by_split for s in SPLITS):
         return None
     return tuple(sum(by_split[s][k] for s in SPLITS) / len(SPLITS) for k in ("min_jade", "min_jfde"))
+
+
+def _shown_average(by_split: dict[str, dict]) -> str:
+    average = _average(by_split)
+    return "-" if average is None else f"{average[0]:.3f} / {average[1]:.3f}"
 
 
 def summary(rows: list[dict]) -> list[str]:
@@ -201,7 +199,8 @@ def summary(rows: list[dict]) -> list[str]:
         "|---|---|---|---|---|---|---|",
     ]
     for table, condition, target in HEADLINE:
-        ours, paper = _average(rows, condition), PAPER[condition.split("@")[0]][-1]
+        ours = _average({r["split"]: r["metrics"] for r in rows if r["condition"] == condition})
+        paper = PAPER[condition.split("@")[0]][-1]
         if ours is None:
             continue
         near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
@@ -319,10 +318,7 @@ def val_choices() -> list[str]:
         for cond in sorted({r["condition"] for r in rec["rows"]}):
             by = {r["split"]: r for r in rec["rows"] if r["condition"] == cond}
             cells = [_pair(by[s]["metrics"]) if s in by else "-" for s in SPLITS]
-            avg = "-"
-            if len(by) == len(SPLITS):
-                avg = f"{sum(by[s]['metrics']['min_jade'] for s in SPLITS) / 5:.3f} / "
-                avg += f"{sum(by[s]['metrics']['min_jfde'] for s in SPLITS) / 5:.3f}"
+            avg = _shown_average({s: r["metrics"] for s, r in by.items()})
             first = next(iter(by.values()))
             crowd = rec.get("min_agents", 1)
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")

@@ -61,7 +61,6 @@ class TrainConfig(BaseModel):
     threads: int | None = Field(None, ge=1)
     denoiser: DenoiserConfig = Field(default_factory=DenoiserConfig)
 
-
     @field_validator("speed_scale")
     @classmethod
     def _positive_range(cls, value: tuple[float, float] | None) -> tuple[float, float] | None:

@@ -133,9 +133,10 @@ class DiffusionPredictor:
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""
-        batch = self.framed(batch)
+        noisy = self.noisy_windows(batch) if self.agent_frame == "auto" or self.noisy_temperature is not None else None
+        batch = self.framed(batch, noisy)
         problem = self.model.problem(batch, goals, goal_mask)
-        rows = {"temperature": self.window_temperature(batch), "exact": self.exact_windows(batch)}
+        rows = {"temperature": self.window_temperature(batch, noisy), "exact": self.exact_windows(batch)}
         out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress, **rows)
         with torch.no_grad():
             world = self.model.decode(out.z0, problem.expand(samples))
@@ -149,26 +150,34 @@ class DiffusionPredictor:
         frames = batch.agent_mask.sum(1) * batch.history_mask.shape[-1]
         return seen < self.exact_observed * frames.clamp_min(1)
 
-    def window_temperature(self, batch: Batch) -> Tensor | None:
+    @staticmethod
+    def noisy_windows(batch: Batch) -> Tensor:
+        """``(W,)`` bool: windows whose estimated history noise exceeds :data:`NOISY_STD` (both rules' test)."""
+        return estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
+
+    def window_temperature(self, batch: Batch, noisy: Tensor | None = None) -> Tensor | None:
         """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else the options'.
 
         None (the options' temperature for every window) when the rule is off or no window looks noisy.
+        ``noisy``: :meth:`noisy_windows` of ``batch`` when already computed.
         """
         if self.noisy_temperature is None:
             return None
-        noisy = estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
+        noisy = self.noisy_windows(batch) if noisy is None else noisy
         if not bool(noisy.any()):
             return None
-        tau = torch.full(noisy.shape, self.sampler.options.tau)
-        return torch.where(noisy, torch.full_like(tau, self.noisy_temperature), tau)
+        return torch.where(noisy, self.noisy_temperature, self.sampler.options.tau)
 
-    def framed(self, batch: Batch) -> Batch:
-        """``batch`` in the agent frames chosen by ``agent_frame`` (see the class docstring)."""
+    def framed(self, batch: Batch, noisy: Tensor | None = None) -> Batch:
+        """``batch`` in the agent frames chosen by ``agent_frame`` (see the class docstring).
+
+        ``noisy``: :meth:`noisy_windows` of ``batch`` when already computed.
+        """
         if self.agent_frame == "observed":
             return batch
         origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle)
         if self.agent_frame == "auto":
-            noisy = estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
+            noisy = self.noisy_windows(batch) if noisy is None else noisy
             origin = torch.where(noisy[:, None, None], origin, batch.origin)
             angle = torch.where(noisy[:, None], angle, batch.angle)
         return batch.reframed(origin, angle)
