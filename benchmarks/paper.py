@@ -39,6 +39,7 @@ from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import (
+    DEFAULT_FAST_JACOBIAN,
     DEFAULT_JACOBIAN_SNR,
     DEFAULT_MIN_SNR,
     DEFAULT_TEMPERATURE,
@@ -101,7 +102,12 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
-    options = SamplerOptions(temperature=cond.temperature, jacobian_snr=args.jacobian_snr, min_snr=args.min_snr)
+    options = SamplerOptions(
+        temperature=cond.temperature,
+        jacobian_snr=args.jacobian_snr,
+        min_snr=args.min_snr,
+        fast_jacobian=args.fast_jacobian,
+    )
     predictor = DiffusionPredictor(
         model, terms, ops, args.steps, options, agent_frame=args.agent_frame, noisy_temperature=args.noisy_temperature
     )
@@ -131,6 +137,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "noisy_temperature": predictor.noisy_temperature,
         "jacobian_snr": predictor.sampler.options.jacobian_snr,
         "min_snr": predictor.sampler.options.min_snr,
+        "fast_jacobian": predictor.sampler.options.fast_jacobian,
         "agent_frame": args.agent_frame,
         "metrics": ours.metrics,
         "cv": cv.metrics,
@@ -143,10 +150,11 @@ def _temperature_arg(text: str) -> float:
 
 
 def _sampler_tag(args) -> str:
-    """The label suffix of non-default sampler knobs: ``@exact`` (``--exact``), else ``@J<snr>``, ``@S<snr>``."""
+    """Label suffix of non-default sampler knobs: ``@exact`` (``--exact``), else ``@J<snr>``, ``@fullJ``, ``@S<snr>``"""
     if args.exact:
         return "@exact"
     tag = "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else f"@J{args.jacobian_snr:g}"
+    tag += "" if args.fast_jacobian in (None, DEFAULT_FAST_JACOBIAN) else ("@fastJ" if args.fast_jacobian else "@fullJ")
     return tag + ("" if args.min_snr in (None, DEFAULT_MIN_SNR) else f"@S{args.min_snr:g}")
 
 
@@ -185,13 +193,17 @@ def build_parser() -> argparse.ArgumentParser:
         "(inf: never; default: predictor's)",
     )  # fmt: skip
     parser.add_argument("--min-snr", type=float, default=None, help="no guidance below this SNR (default: predictor's)")
+    parser.add_argument(
+        "--fast-jacobian", type=lambda text: {"on": True, "off": False}[text], default=None, metavar="{on,off}",
+        help="guidance through the denoiser's cheaper node-path Jacobian (default: predictor's)",
+    )  # fmt: skip
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
     parser.add_argument("--name", required=True)
     parser.add_argument(
         "--exact", action="store_true",
-        help="the sampler of the rows before the speed options: guidance through the denoiser at every step "
-        "down to SNR 1e-5, one temperature for all windows",
+        help="the sampler of the rows before the speed options: guidance through the denoiser's exact Jacobian "
+        "at every step down to SNR 1e-5, one temperature for all windows",
     )  # fmt: skip
     return parser
 
@@ -201,7 +213,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = build_parser().parse_args(argv)
     args.noisy_temperature = None if args.exact else args.noisy_temperature or None
     if args.exact:
-        args.jacobian_snr, args.min_snr = math.inf, MIN_SNR
+        args.jacobian_snr, args.min_snr, args.fast_jacobian = math.inf, MIN_SNR, False
     return args
 
 

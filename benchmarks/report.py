@@ -267,9 +267,13 @@ def _jacobian(row: dict) -> float:
 
 
 def _jacobian_label(row: dict) -> str:
-    """``@exact`` for a row from before the speed options (no ``jacobian_snr`` stored), else ``""``
-    (``paper.py`` labels the rows it samples off the defaults itself)."""
-    return "@exact" if "jacobian_snr" not in row and "@exact" not in row["condition"] else ""
+    """``@exact`` for a row from before the speed options (no ``jacobian_snr`` stored), ``@fullJ`` for one
+    from before the fast Jacobian (no ``fast_jacobian`` stored: the exact one), else ``""`` (``paper.py``
+    labels the rows it samples off the defaults itself)."""
+    tags = row["condition"].split("@")
+    if "jacobian_snr" not in row:
+        return "" if "exact" in tags else "@exact"
+    return "" if "fast_jacobian" in row or {"exact", "fullJ"} & set(tags) else "@fullJ"
 
 
 def merged(part: str) -> dict | None:
@@ -304,7 +308,10 @@ def _shown(row: dict) -> str:
 
 
 def val_choices() -> list[str]:
-    """Every ``val_*.json`` sweep: the evidence behind each default (chosen on val, never on test)."""
+    """Every ``val_*.json`` sweep: the evidence behind each default (chosen on val, never on test).
+
+    Column J: the SNR from which guidance holds ε fixed, ``fast`` where it took the node-path Jacobian.
+    """
     out = [
         "## Choices made on val",
         "",
@@ -324,7 +331,8 @@ def val_choices() -> list[str]:
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {_shown(first)} | {_jacobian(first):g} | "
+                f"{rec.get('agent_frame', 'observed')} | {_shown(first)} | {_jacobian(first):g}"
+                f"{' fast' if first.get('fast_jacobian') else ''} | "
                 f"{rec['steps'] or 'default'} | "
                 f"{windows} | "
                 + " | ".join(cells)

@@ -3,10 +3,11 @@
 Measures, in one run on this machine: time per window for K=20 with ``rec``
 guidance at N = 1, 6, 26, 60 agents; guided and unguided cost per step; the
 denoiser's achieved FLOP/s (counted by torch's FlopCounterMode on one guided
-step) against the fp32 matrix-multiply rate measured here; the default against the exact
-guidance gradient at every step (Alg. 1); scaling in K and
-N; the plain dense per-edge denoiser ("before") at the same sizes; and, with
-``--full``, wall time and peak memory of a five-scene K=20 test evaluation.
+step) against the fp32 matrix-multiply rate measured here; the default against the full
+Jacobian (the previous default) and the exact guidance gradient at every step (Alg. 1); scaling
+in K and N; with ``--dense``, the plain dense per-edge denoiser under Alg. 1 on the model's
+full schedule ("before"); and, with ``--full``, wall time and peak memory of a five-scene K=20
+test evaluation.
 
     python benchmarks/speed.py [--checkpoint eth] [--steps 50] [--full] [--processes 2] [--threads 1]
 """
@@ -88,11 +89,13 @@ def guided_step_flops(predictor: DiffusionPredictor, n: int, k: int) -> float:
     return 2.0 * float(counter.get_total_flops())
 
 
-def dense_predictor(model, terms, steps: int) -> DiffusionPredictor:
-    """The same weights evaluated by the plain per-edge dense reference ("before")."""
+def dense_predictor(model, terms) -> DiffusionPredictor:
+    """The same weights evaluated by the plain per-edge dense reference under Alg. 1, all trained steps ("before")."""
     from test_gat import dense_reference
 
-    class Dense(torch.nn.Module):
+    from gftd_core.denoiser import Denoiser
+
+    class Dense(Denoiser):
         latent_dim = model.denoiser.latent_dim
 
         def prepare(self, context, samples):
@@ -104,7 +107,7 @@ def dense_predictor(model, terms, steps: int) -> DiffusionPredictor:
             )
 
     dense = type(model)(Dense(), model.pca, model.schedule)
-    return DiffusionPredictor(dense, terms, steps=steps)
+    return DiffusionPredictor(dense, terms, steps=model.schedule.steps, options=ALGORITHM_1)
 
 
 def full_evaluation(steps: int, processes: int, name: str) -> dict:
@@ -129,26 +132,39 @@ def full_evaluation(steps: int, processes: int, name: str) -> dict:
     return out
 
 
+ALGORITHM_1 = SamplerOptions(jacobian_snr=math.inf, fast_jacobian=False)
+"""The exact guidance gradient through the denoiser at every guided step."""
+
+
+def _jacobian_words(rec: dict) -> str:
+    """How the default guidance differentiates through the denoiser, in words."""
+    which = "node-path (fast) Jacobian" if rec.get("fast_jacobian") else "exact Jacobian"
+    snr = rec["jacobian_snr"]
+    return which if math.isinf(snr) else f"{which} below SNR {snr:g}, with ε held fixed from there"
+
+
 def markdown(rec: dict) -> str:
     lines = [
         f"# Sampling speed\n\n`{rec['command']}` at {rec['commit']} on {rec['date']}; "
         f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}, "
         f"{rec['steps']} steps, K=20, `rec` guidance.\n",
         f"fp32 matmul rate: {rec['matmul_gflops']:.1f} GFLOP/s\n",
-        f"Guided: the default, guidance through the denoiser's Jacobian below SNR {rec['jacobian_snr']:g} and with "
-        "ε held fixed from there; exact: through the Jacobian at every step (Alg. 1).\n",
-        "| N | guided s/window | unguided s/window | guided/unguided | exact s/window | exact/unguided | "
-        "guided, eager edge layer | dense (before) s/window | GFLOP/s |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"Guided: the default: guidance through the denoiser's {_jacobian_words(rec)}. Full Jacobian: the same "
+        "through the exact Jacobian (the previous default). Exact: the exact Jacobian at every step (Alg. 1). "
+        f"Dense (before): the plain per-edge denoiser under Alg. 1 with all {rec.get('dense_steps', '-')} trained "
+        "steps.\n",
+        "| N | guided s/window | unguided s/window | guided/unguided | full Jacobian s/window | exact s/window | "
+        "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rec["per_n"]:
+        cells = [f"{row[k]:.3f}" if row.get(k) is not None else "-" for k in ("full_jacobian_s", "guided_exact_s")]
         dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
-        exact = f"{row['guided_exact_s']:.3f}" if "guided_exact_s" in row else "-"
         ratio = f"{row['guided_exact_s'] / row['unguided_s']:.2f}" if "guided_exact_s" in row else "-"
         lines.append(
             f"| {row['n']} | {row['guided_s']:.3f} | {row['unguided_s']:.3f} | "
-            f"{row['guided_s'] / row['unguided_s']:.2f} | {exact} | {ratio} | {row['guided_eager_s']:.3f} | {dense} | "
-            f"{row['gflops']:.1f} |"
+            f"{row['guided_s'] / row['unguided_s']:.2f} | {cells[0]} | {cells[1]} | {ratio} | "
+            f"{row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} |"
         )
     lines += ["", "| K (N=6) | guided s/window |", "|---|---|"]
     lines += [f"| {k} | {s:.3f} |" for k, s in rec["per_k"].items()]
@@ -188,12 +204,15 @@ def main() -> None:
     steps = args.steps or min(DEFAULT_STEPS, model.schedule.steps)
     rec_term = [regs.guidance.create("rec")]
     guided = DiffusionPredictor(model, rec_term, steps=steps)
-    exact = DiffusionPredictor(model, rec_term, steps=steps, options=SamplerOptions(jacobian_snr=math.inf))
+    exact = DiffusionPredictor(model, rec_term, steps=steps, options=ALGORITHM_1)
+    full_jacobian = DiffusionPredictor(model, rec_term, steps=steps, options=SamplerOptions(fast_jacobian=False))
     unguided = DiffusionPredictor(model, None, steps=steps)
     record = {
         **_record.header(),
         "steps": steps,
         "jacobian_snr": guided.sampler.options.jacobian_snr,
+        "fast_jacobian": guided.sampler.options.fast_jacobian,
+        "dense_steps": model.schedule.steps if args.dense else None,
         "checkpoint": args.checkpoint,
         "matmul_gflops": matmul_rate() / 1e9,
     }
@@ -201,9 +220,10 @@ def main() -> None:
     for n in (1, 6, 26, 60):
         row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
         row["guided_exact_s"] = time_window(exact, n, 20)
+        row["full_jacobian_s"] = time_window(full_jacobian, n, 20)
         row["guided_eager_s"] = time_window(guided, n, 20, env={COMPILE_ENV: "0"})
         if args.dense and n <= 26:
-            row["dense_s"] = time_window(dense_predictor(model, rec_term, steps), n, 20, reps=1)
+            row["dense_s"] = time_window(dense_predictor(model, rec_term), n, 20, reps=1)
         record["per_n"].append(row)
         print(row, flush=True)
     record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}

@@ -16,7 +16,14 @@ import typer
 
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.cli_data import DataRootOption, _print_metrics, parse_corruption
-from gftd_core.cli_sample import AgentFrameOption, JacobianOption, StepsOption, TemperatureOption, sampler_options
+from gftd_core.cli_sample import (
+    AgentFrameOption,
+    FastJacobianOption,
+    JacobianOption,
+    StepsOption,
+    TemperatureOption,
+    sampler_options,
+)
 from gftd_core.data.ethucy import EthUcyDataset
 from gftd_core.data.root import SPLITS
 from gftd_core.errors import ParameterError, UnknownComponentError
@@ -35,6 +42,7 @@ def make_predictor(
     agent_frame: str = "auto",
     temperature: float | None = None,
     jacobian_snr: float | None = None,
+    fast_jacobian: bool | None = None,
 ) -> Predictor:
     """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance``)."""
     if method == "cv":
@@ -49,7 +57,7 @@ def make_predictor(
     regs = registries or cli_registries()
     model, _ = load_model(checkpoint, regs)
     terms, conditioners = build_guidance(guidance, regs)
-    options = sampler_options(temperature=temperature, jacobian_snr=jacobian_snr)
+    options = sampler_options(temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian)
     return DiffusionPredictor(model, terms, conditioners, steps, options, agent_frame=agent_frame)
 
 
@@ -68,6 +76,7 @@ def eval_command(
     agent_frame: AgentFrameOption = "auto",
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
+    fast_jacobian: FastJacobianOption = None,
     part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
     samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
@@ -91,7 +100,7 @@ def eval_command(
         torch.set_num_threads(threads)
     predictor = make_predictor(
         method, checkpoint or split, guidance, steps,
-        agent_frame=agent_frame, temperature=temperature, jacobian_snr=jacobian_snr,
+        agent_frame=agent_frame, temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian,
     )  # fmt: skip
     corruption = [parse_corruption(spec) for spec in corrupt or []] or None
     windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)[:limit]
@@ -116,7 +125,8 @@ def eval_command(
     if method == "gftd":
         info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame,
                     temperature=predictor.sampler.options.tau,
-                    jacobian_snr=predictor.sampler.options.jacobian_snr)  # fmt: skip
+                    jacobian_snr=predictor.sampler.options.jacobian_snr,
+                    fast_jacobian=predictor.sampler.options.fast_jacobian)  # fmt: skip
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)

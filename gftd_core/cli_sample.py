@@ -29,7 +29,14 @@ JacobianOption = Annotated[
     float | None,
     typer.Option(
         help="SNR from which guidance holds the denoiser's output fixed (a forward pass per step); "
-        "inf: through the denoiser at every step, Alg. 1 (default: 4)."
+        "inf: through the denoiser at every step, as in Alg. 1 (the default)."
+    ),
+]
+FastJacobianOption = Annotated[
+    bool | None,
+    typer.Option(
+        "--fast-jacobian/--exact-jacobian",
+        help="Guidance through the denoiser's cheaper node-path Jacobian, or its exact one (default: fast).",
     ),
 ]
 """Options of both ``gftd sample`` and ``gftd eval``."""
@@ -53,8 +60,9 @@ def sampler_options(
     clip: float | None = None,
     temperature: float | None = None,
     jacobian_snr: float | None = None,
+    fast_jacobian: bool | None = None,
 ) -> SamplerOptions:
-    """``--on-nonfinite``, ``--clip``, ``--temperature`` and ``--jacobian-snr`` as :class:`SamplerOptions`."""
+    """``--on-nonfinite``, ``--clip``, ``--temperature``, ``--jacobian-snr`` and ``--fast-jacobian`` as options."""
     if on_nonfinite not in ("raise", "skip"):
         raise ParameterError(f"--on-nonfinite '{on_nonfinite}': expected raise or skip")
     if clip is not None and not (math.isfinite(clip) and clip > 0):
@@ -64,7 +72,11 @@ def sampler_options(
     if jacobian_snr is not None and not jacobian_snr > 0:
         raise ParameterError(f"--jacobian-snr {jacobian_snr}: expected a positive number or inf")
     return SamplerOptions(
-        clip=clip, on_nonfinite=on_nonfinite, temperature=temperature, jacobian_snr=jacobian_snr  # type: ignore[arg-type]
+        clip=clip,
+        on_nonfinite=on_nonfinite,  # type: ignore[arg-type]
+        temperature=temperature,
+        jacobian_snr=jacobian_snr,
+        fast_jacobian=fast_jacobian,
     )
 
 
@@ -102,6 +114,7 @@ def sample_command(
     agent_frame: AgentFrameOption = "auto",
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
+    fast_jacobian: FastJacobianOption = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -121,7 +134,7 @@ def sample_command(
     from gftd_core.guidance_spec import build_guidance
     from gftd_core.scene import load_scene
 
-    options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr)
+    options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
     regs = registries()
     terms, conditioners = build_guidance(_with_noise_std(guidance, noise_std), regs)
     path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))

@@ -47,3 +47,11 @@ class Denoiser(nn.Module, ABC):
     @abstractmethod
     def forward(self, z_t: Tensor, t: Tensor, cond: Any) -> Tensor:
         """Predict the noise ε in ``z_t`` at timesteps ``t``; same shape as ``z_t``."""
+
+    def forward_fast_jacobian(self, z_t: Tensor, t: Tensor, cond: Any) -> Tensor:
+        """:meth:`forward`'s values through a graph whose Jacobian ∂ε/∂z_t may be a cheaper approximation.
+
+        The guided sampler calls it where guidance differentiates through the denoiser (Alg. 1 line 6)
+        and ``SamplerOptions.fast_jacobian`` is on. Default: :meth:`forward` itself (the exact Jacobian).
+        """
+        return self(z_t, t, cond)

@@ -41,6 +41,10 @@ every gradient against a dense per-edge evaluation):
   (:class:`EdgeHidden`); gradients that reach only parameters run only when asked for
   (training), not for guidance. These custom autograd functions are first-order only.
 
+Guidance may ask for less: :meth:`GATDenoiser.forward_fast_jacobian` gives the same ε through a
+graph that holds the edge path constant (the one approximation here, of the Jacobian only), so a
+guided step's backward runs through the node work alone.
+
 FLOPs per forward step (a multiply-add counts 2; defaults in brackets):
 
 * per edge ``(b, i, j)``: ``2·H·L·(2h + 1)`` in matmuls [2 304] plus about a dozen elementwise
@@ -365,8 +369,12 @@ class GATLayer(nn.Module):
         edge_logits: Tensor,
         pad_pairs: Tensor,
         messages: tuple[Tensor, Tensor],
+        edge_jacobian: bool = True,
     ) -> Tensor:
-        """Nodes ``x`` ``(B, N, H)``, φ, this layer's edge logits ``(B, h, N, N)`` and folded messages."""
+        """Nodes ``x`` ``(B, N, H)``, φ, this layer's edge logits ``(B, h, N, N)`` and folded messages.
+
+        ``edge_jacobian=False``: the attention weights reach the edge read-out as constants of the graph.
+        """
         b, n, hid = x.shape
         wx = self.proj(x).view(b, n, self.heads, -1)
         s_dst = (wx * self.att_dst).sum(-1).transpose(1, 2)
@@ -375,7 +383,8 @@ class GATLayer(nn.Module):
         alpha = masked_softmax(logits, pad_pairs)
         from_nodes = (alpha @ wx.transpose(1, 2)).transpose(1, 2)
         mat, bias = messages
-        from_edges = torch.einsum("bnhk,hdk->bnhd", edges.reduce(alpha.transpose(1, 2)), mat)
+        weights = (alpha if edge_jacobian else alpha.detach()).transpose(1, 2)
+        from_edges = torch.einsum("bnhk,hdk->bnhd", edges.reduce(weights), mat)
         x = self.norm(x + (from_nodes + from_edges).reshape(b, n, hid) + bias)
         return self.ff(x)
 
@@ -437,17 +446,34 @@ class GATDenoiser(Denoiser):
 
     def forward(self, z_t: Tensor, t: Tensor, cond: GATCondition) -> Tensor:
         """Predict ε for ``z_t`` ``(B, N, D)`` at timesteps ``t`` ``(B,)``; ``B = W × samples``."""
+        return self._epsilon(z_t, t, cond, edge_jacobian=True)
+
+    def forward_fast_jacobian(self, z_t: Tensor, t: Tensor, cond: GATCondition) -> Tensor:
+        """:meth:`forward`'s values; the graph to ``z_t`` runs through the node path only.
+
+        The edge hidden layer φ^{ij} = Mish(A^{ij} + W_n n^i) and the attention weights of its
+        read-outs Σ_j α^{ij} φ^{ij} are constants of the graph, so the backward never touches a
+        per-edge tensor: no stored slope, no ``(B, N, N, H)`` pass. Kept: every node path (node
+        MLP, the node messages Σ_j α^{ij} W x^j with α's dependence on the nodes, the norms, FF
+        blocks and head), so agents still see each other's gradients. Val: as accurate as the
+        exact Jacobian (``gftd_core.predictor.DEFAULT_FAST_JACOBIAN``).
+        """
+        return self._epsilon(z_t, t, cond, edge_jacobian=False)
+
+    def _epsilon(self, z_t: Tensor, t: Tensor, cond: GATCondition, edge_jacobian: bool) -> Tensor:
+        """ε of §IV; ``edge_jacobian=False`` holds the edge path constant in the graph (same values)."""
         self._check_inputs(z_t, t, cond)
         b, n, _ = z_t.shape
         z = torch.where(cond.real, z_t.reshape(cond.windows, cond.samples, n, -1), 0.0).view_as(z_t)
         tau = self.time_mlp(sinusoidal_embedding(t, self.params.time_embed_dim).to(z))
         x = self.node_mlp(torch.cat([z, tau[:, None].expand(-1, n, -1)], dim=-1))
         node_part = F.linear(x, self.edge_in.weight[:, self.params.edge_dim :])
-        edges = EdgeHidden.build(cond.edge_pre, node_part)
+        edges = EdgeHidden.build(cond.edge_pre, node_part if edge_jacobian else node_part.detach())
         edge_logits = (edges.project(cond.logit_vec) + cond.logit_bias).permute(0, 3, 1, 2)
         h = self.params.heads
         for i, (layer, messages) in enumerate(zip(self.layers, cond.messages, strict=True)):
-            x = layer(x, edges, edge_logits[:, i * h : (i + 1) * h], cond.pad_pairs, messages)
+            logits = edge_logits[:, i * h : (i + 1) * h]
+            x = layer(x, edges, logits, cond.pad_pairs, messages, edge_jacobian=edge_jacobian)
         return z + self.head(x)
 
     def _check_inputs(self, z_t: Tensor, t: Tensor, cond: GATCondition) -> None:

@@ -7,6 +7,7 @@ each batch's observed history and returns the future part φ_fut(x0) in metres.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any, Literal, get_args
@@ -55,26 +56,42 @@ NOISY_TEMPERATURE = 1.0
 histories need the diversity (σ = 0.15 val, 40 windows a split: minJADE / minJFDE 0.557 / 0.984 at
 1 against 0.568 / 1.006 at 0.75, ``benchmarks/results/val_noise0.15_temperature*.json``)."""
 
-DEFAULT_JACOBIAN_SNR = 4.0
+DEFAULT_JACOBIAN_SNR = math.inf
 """SNR(t) from which guidance holds the denoiser's ε fixed (``SamplerOptions.jacobian_snr``) when the
-options leave it unset: the last 15 of the 49 guided steps of the default 50-step schedule then cost a
-forward pass each. Chosen on val (``benchmarks/results/val_jacobian_*.json``, 60 windows a split,
-temperature 0.75, the same random streams): average minJADE / minJFDE 0.4094 / 0.8316 with the exact
-gradient at every step, 0.4116 / 0.8347 (+0.5 %) from SNR 4, 0.4138 / 0.8446 (+1.1 %) from 1 and
-0.4148 / 0.8547 from 0.25."""
+options leave it unset: never, with the fast Jacobian below. Chosen on val (200 windows a split, the
+same random streams; ``benchmarks/results/val200_*.json``): average minJADE / minJFDE 0.3830 / 0.7712
+with the fast Jacobian at every step against 0.3867 / 0.7789 with ε held fixed from SNR 4 (which
+saved 7 % of the time); the 100-step exact sampler scores 0.3807 / 0.7710 there. With the exact
+Jacobian, holding ε fixed from SNR 4 cost 0.5 % (``val_jacobian_*``, 60 windows a split)."""
+
+
+DEFAULT_FAST_JACOBIAN = True
+"""Guidance differentiates through the denoiser's cheaper graph
+(:meth:`~gftd_core.denoiser.Denoiser.forward_fast_jacobian`; for the GAT, the node path only) when the
+options leave ``fast_jacobian`` unset. Chosen on val, the same random streams, against the exact
+Jacobian at every step: average minJADE 0.4099 against 0.4122 (60 windows a split,
+``val_fast_jacobian_inf`` / ``val_full_jacobian_inf``), RePaint 0.3985 against 0.3968, σ = 0.15
+0.5603 against 0.5576 (40 windows); with 75 % of the history missing 0.4284 against 0.4254, so
+windows with thin histories keep the exact Jacobian (:data:`MIN_OBSERVED`)."""
 
 
 MIN_OBSERVED = 0.4
 """Windows whose agents have observed less than this fraction of their history frames take the exact
-guidance gradient at every step, whatever ``jacobian_snr`` (``exact_observed`` in a predictor). Val
-(40 windows a split, `benchmarks/results/val_speed_options_missing*.json`): ε held fixed from SNR 4
-costs 0.7 % and 0.6 % minJADE with 25 % and 50 % of the frames missing, but 2.2 % with 75 % missing
-(0.4348 against 0.4254), where the history left is too thin to be fitted without the prior's Jacobian."""
+guidance gradient at every step: the exact Jacobian, whatever ``jacobian_snr`` and ``fast_jacobian``
+(``exact_observed`` in a predictor). Val, 75 % of the frames missing (40 windows a split): the fast
+Jacobian costs 0.7 % there (0.4284 against 0.4254, ``val_*_jacobian_inf_corrupt``), and ε held fixed
+from SNR 4 cost 2.2 % (0.4348, ``val_speed_options_missing0.75``), against 0.7 % and 0.6 % with 25 %
+and 50 % missing: a history this thin is not fitted well without the prior's whole Jacobian."""
 
 
 def with_defaults(options: SamplerOptions) -> SamplerOptions:
     """``options`` with the val-chosen defaults above filled in where they are unset (None)."""
-    defaults = {"temperature": DEFAULT_TEMPERATURE, "jacobian_snr": DEFAULT_JACOBIAN_SNR, "min_snr": DEFAULT_MIN_SNR}
+    defaults = {
+        "temperature": DEFAULT_TEMPERATURE,
+        "jacobian_snr": DEFAULT_JACOBIAN_SNR,
+        "min_snr": DEFAULT_MIN_SNR,
+        "fast_jacobian": DEFAULT_FAST_JACOBIAN,
+    }
     return replace(options, **{k: v for k, v in defaults.items() if getattr(options, k) is None})
 
 
@@ -95,7 +112,7 @@ class DiffusionPredictor:
     (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``
     when the options leave the temperature unset (None: all at the options' temperature), and
     windows that observed less than ``exact_observed`` of their history frames take the exact
-    guidance gradient at every step (None: ``options.jacobian_snr`` for all).
+    guidance gradient at every step (None: the options' ``jacobian_snr`` and ``fast_jacobian`` for all).
     """
 
     def __init__(

@@ -61,6 +61,10 @@ class SamplerOptions:
     noise vanishes), so the step costs one forward pass and no backward through the denoiser; None
     (or ∞) differentiates through the denoiser at every step (Alg. 1) here, and a
     ``DiffusionPredictor`` fills in the val-chosen :data:`~gftd_core.predictor.DEFAULT_JACOBIAN_SNR`.
+    ``fast_jacobian``: where guidance differentiates through the denoiser, use the graph of
+    :meth:`~gftd_core.denoiser.Denoiser.forward_fast_jacobian` (the same ε; a cheaper approximate
+    ∂ε/∂z_t where the denoiser offers one); None is off (Alg. 1) here and the val-chosen
+    :data:`~gftd_core.predictor.DEFAULT_FAST_JACOBIAN` in a ``DiffusionPredictor``.
     """
 
     step_size: StepSize = "constant"
@@ -72,6 +76,7 @@ class SamplerOptions:
     record_traces: bool = False
     temperature: float | None = None
     jacobian_snr: float | None = None
+    fast_jacobian: bool | None = None
 
     def __post_init__(self) -> None:
         if self.temperature is not None and not (self.temperature > 0 and math.isfinite(self.temperature)):
@@ -160,8 +165,9 @@ class GuidedSampler:
 
         ``temperature`` ``(W,)``: a temperature per window in place of ``options.tau``
         (the same noise draws, scaled row by row). ``exact`` ``(W,)`` bool: windows whose guidance
-        takes the gradient through the denoiser at every step whatever ``options.jacobian_snr``
-        (their rows come out as in a run with ``jacobian_snr=inf``; the batch then pays for the graph).
+        takes the exact Jacobian of the denoiser at every step whatever ``options.jacobian_snr`` and
+        ``options.fast_jacobian`` (their rows come out as in a run with ``jacobian_snr=inf`` and the
+        fast Jacobian off; the batch then pays for the graph).
         """
         windows = context.windows
         expanded = problem.expand(samples)
@@ -202,23 +208,40 @@ class GuidedSampler:
         generator: torch.Generator | None,
         exact_rows: Tensor | None = None,
     ) -> StepContext:
-        """One denoiser call shared by the step and every term (Alg. 1 lines 4–5).
+        """One denoiser call (two where exact and fast rows mix) shared by the step and every term (Alg. 1 lines 4–5).
 
         The graph runs through the denoiser only where the guidance gradient needs its Jacobian
-        (guided steps below ``options.jacobian_snr``, and every guided step of ``exact_rows``); x̂0
-        is differentiable in z_t at every guided step. ``layout`` is ``(windows, samples)``.
+        (guided steps below ``options.jacobian_snr``, and every guided step of ``exact_rows``), the
+        cheaper graph of ``forward_fast_jacobian`` with ``options.fast_jacobian``; x̂0 is differentiable
+        in z_t at every guided step. ``layout`` is ``(windows, samples)``.
         """
         need_grad, free = self._guided(i), self._jacobian_free(i)
         z = z.detach().requires_grad_(need_grad)
         t = int(self.schedule.timesteps[i])
-        with torch.set_grad_enabled(need_grad and (not free or exact_rows is not None)):
-            eps = self.denoiser(z, torch.full((z.shape[0],), t, dtype=torch.long), cond)
+        steps = torch.full((z.shape[0],), t, dtype=torch.long)
+        graph = need_grad and (not free or exact_rows is not None)
+        with torch.set_grad_enabled(graph):
+            eps = self._epsilon(z, steps, cond, free, exact_rows) if graph else self.denoiser(z, steps, cond)
         with torch.set_grad_enabled(need_grad):
-            if need_grad and free and exact_rows is not None:  # ε held fixed on the other rows only
-                eps = torch.where(exact_rows.view(-1, 1, 1), eps, eps.detach())
             x0 = self.schedule.predict_x0(z, i, eps)
         progress = t / max(self.trained_steps - 1, 1)
         return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, *layout, generator)
+
+    def _epsilon(self, z: Tensor, t: Tensor, cond: Any, free: bool, exact_rows: Tensor | None) -> Tensor:
+        """ε with the graph a guided step differentiates (Alg. 1 line 6).
+
+        ``exact_rows`` take the exact Jacobian; the other rows hold ε fixed when the step is
+        Jacobian-free, else take the fast Jacobian (``options.fast_jacobian``) or the exact one.
+        A batch that mixes exact and fast rows runs the denoiser twice (the values are equal).
+        """
+        fast = bool(self.options.fast_jacobian)
+        if exact_rows is None:
+            return self.denoiser.forward_fast_jacobian(z, t, cond) if fast else self.denoiser(z, t, cond)
+        eps = self.denoiser(z, t, cond)
+        if bool(exact_rows.all()) or not (free or fast):
+            return eps
+        other = eps.detach() if free else self.denoiser.forward_fast_jacobian(z, t, cond)
+        return torch.where(exact_rows.view(-1, 1, 1), eps, other)
 
     def _guided(self, i: int) -> bool:
         """Whether step ``i`` takes a guidance step (terms, not the last step, SNR high enough)."""

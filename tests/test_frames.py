@@ -17,6 +17,7 @@ from gftd_core.data.windows import Window
 from gftd_core.errors import ParameterError
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import (
+    DEFAULT_FAST_JACOBIAN,
     DEFAULT_JACOBIAN_SNR,
     DEFAULT_TEMPERATURE,
     MIN_OBSERVED,
@@ -118,11 +119,13 @@ def test_the_predictor_fills_in_the_default_temperature_and_keeps_an_explicit_on
     assert DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=1.0)).sampler.options.tau == 1
 
 
-def test_the_predictor_fills_in_the_default_jacobian_snr_and_keeps_an_explicit_one(predictors) -> None:
+def test_the_predictor_fills_in_the_default_jacobian_options_and_keeps_explicit_ones(predictors) -> None:
     model = predictors["auto"].model
-    assert predictors["auto"].sampler.options.jacobian_snr == DEFAULT_JACOBIAN_SNR is not None
-    exact = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(jacobian_snr=math.inf))
-    assert exact.sampler.options.jacobian_snr == math.inf
+    options = predictors["auto"].sampler.options
+    assert options.jacobian_snr == DEFAULT_JACOBIAN_SNR is not None
+    assert options.fast_jacobian is DEFAULT_FAST_JACOBIAN is not None
+    given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(jacobian_snr=4.0, fast_jacobian=False))
+    assert given.sampler.options.jacobian_snr == 4.0 and given.sampler.options.fast_jacobian is False
 
 
 def test_noisy_windows_sample_at_the_noisy_temperature_unless_one_is_given(predictors) -> None:

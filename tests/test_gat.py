@@ -236,3 +236,25 @@ def test_overfits_two_fixed_samples() -> None:
         value.backward()
         opt.step()
     assert loss().item() < start / 10
+
+
+def test_fast_jacobian_gives_the_same_values_and_drops_only_the_edge_path() -> None:
+    """``forward_fast_jacobian``: equal ε; its gradient is exact once the edge path carries no z_t."""
+    model, ctx = tiny(), scene(2, 4)
+    z, t = inputs(6, 4)
+    cond = model.prepare(ctx, 3)
+
+    def grad(forward) -> tuple[Tensor, Tensor]:
+        zz = z.clone().requires_grad_(True)
+        out = forward(zz, t, cond)
+        return out, torch.autograd.grad(out.square().sum(), zz)[0]
+
+    (exact_out, exact), (fast_out, fast) = grad(model), grad(model.forward_fast_jacobian)
+    assert torch.equal(exact_out, fast_out)
+    assert not torch.allclose(exact, fast, atol=1e-6) and fast[:, 1:].abs().sum() > 0  # agents still coupled
+    with torch.no_grad():  # edges no longer reach the nodes: both Jacobians are the node path's
+        for layer in model.layers:
+            layer.att_edge.zero_()
+            layer.edge_msg.weight.zero_()
+    cond = model.prepare(ctx, 3)
+    assert torch.allclose(grad(model)[1], grad(model.forward_fast_jacobian)[1], atol=1e-12)

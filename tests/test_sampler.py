@@ -140,6 +140,25 @@ class GradRecorder(GaussianDenoiser):
         return super().forward(z_t, t, cond)
 
 
+class FastRecorder(GradRecorder):
+    """A :class:`GradRecorder` whose fast-Jacobian forward records its calls apart."""
+
+    def forward_fast_jacobian(self, z_t, t, cond):
+        self.fast.append(int(t[0]))
+        return self(z_t, t, cond)
+
+
+def test_fast_jacobian_takes_the_denoisers_cheaper_graph_wherever_a_graph_is_needed():
+    schedule, _, context, problem = _setup()
+    for fast in (None, True):
+        denoiser = FastRecorder(torch.zeros(D), torch.eye(D), schedule)
+        denoiser.fast = []
+        options = SamplerOptions(jacobian_snr=1.0, fast_jacobian=fast)
+        GuidedSampler(denoiser, schedule, Pull(3.0), options=options).sample(context, problem, 2)
+        through = [t for t, grad in denoiser.calls if grad]
+        assert denoiser.fast == (through if fast else []) and through
+
+
 def test_guidance_skips_the_denoiser_graph_from_the_jacobian_snr_on():
     schedule, _, context, problem = _setup()
     denoiser = GradRecorder(torch.zeros(D), torch.eye(D), schedule)
@@ -206,3 +225,28 @@ def test_exact_windows_come_out_as_in_an_exact_run_and_the_others_as_in_an_appro
     assert not torch.allclose(exact[:3], approx[:3], atol=1e-4)
     assert torch.allclose(mixed[:3], exact[:3], atol=1e-6) and torch.allclose(mixed[3:], approx[3:], atol=1e-6)
     assert torch.equal(run(1.0, exact=torch.tensor([False, False])), approx)
+
+
+class HalfJacobian(GaussianDenoiser):
+    """A Gaussian denoiser whose fast Jacobian is half its exact one (the same values)."""
+
+    def forward_fast_jacobian(self, z_t, t, cond):
+        eps = self(z_t, t, cond)
+        return eps.detach() + 0.5 * (eps - eps.detach())
+
+
+def test_exact_windows_take_the_exact_jacobian_beside_fast_ones():
+    schedule, _, context, problem = _setup()
+    denoiser = HalfJacobian(torch.zeros(D), 2.0 * torch.eye(D), schedule)
+
+    def run(fast, snr=float("inf"), **kw):
+        options = SamplerOptions(jacobian_snr=snr, fast_jacobian=fast)
+        sampler = GuidedSampler(denoiser, schedule, Pull(3.0), options=options)
+        return sampler.sample(context, problem, 3, torch.Generator().manual_seed(5), **kw).z0
+
+    exact, fast = run(False), run(True)
+    assert not torch.allclose(exact[3:], fast[3:], atol=1e-4)
+    for snr, other in ((float("inf"), fast), (1.0, run(True, 1.0))):
+        mixed = run(True, snr, exact=torch.tensor([True, False]))
+        assert torch.allclose(mixed[:3], exact[:3], atol=1e-6) and torch.allclose(mixed[3:], other[3:], atol=1e-6)
+    assert torch.equal(run(True, exact=torch.tensor([True, True])), exact)
