@@ -9,7 +9,7 @@ import json
 import math
 from pathlib import Path
 
-from gftd_core.predictor import DEFAULT_TEMPERATURE
+from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
@@ -68,17 +68,18 @@ PAPER = {  # field notes §2: minJADE / minJFDE, K = 20
         (0.430, 0.808),
     ],
 }
-HEADLINE = [  # (paper table, condition label, target minJADE / minJFDE from issue 7 or None)
-    ("I", "pred", (0.385, 0.741)),
-    ("I", "repaint", (0.380, 0.735)),
-    ("II", "goalpin@T1@exact", (0.150, 0.100)),
-    ("III", "noise0.05@T1@exact", None),
-    ("III", "noise0.15@T1@exact", (0.560, 1.000)),
-    ("IV", "missing0.25@exact", None),
-    ("IV", "missing0.5@exact", None),
-    ("IV", "missing0.75@exact", (0.420, 0.790)),
+HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
+    ("I", ["pred"], (0.385, 0.741)),
+    ("I", ["repaint"], (0.380, 0.735)),
+    ("II", ["goalpin@T1", "goalpin@T1@exact"], (0.150, 0.100)),
+    ("III", ["noise0.05@T1", "noise0.05@T1@exact"], None),
+    ("III", ["noise0.15@T1", "noise0.15@T1@exact"], (0.560, 1.000)),
+    ("IV", ["missing0.25", "missing0.25@exact"], None),
+    ("IV", ["missing0.5", "missing0.5@exact"], None),
+    ("IV", ["missing0.75", "missing0.75@exact"], (0.420, 0.790)),
 ]
-"""The row that stands for each paper table entry in the summary (the current configuration of it)."""
+"""The row that stands for each paper table entry in the summary: the first label with all five scenes
+(the current defaults first, then the exact sampler's row)."""
 
 TITLES = {
     "I": "Table I: trajectory prediction",
@@ -119,10 +120,18 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   (not measured on val separately). The `noise*` rows without `@T1` ran at 0.75 and are shown for comparison.
 - Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
   constant-velocity baseline (`val_noise0.15_gauss`).
-- Guidance holds the denoiser's ε fixed from SNR 4 (J = 4, the default: ∇_{z_t}L ≈ ∇_{x̂0}L/√ᾱ_t, no
-  backward pass through the denoiser on the last 15 of 49 guided steps): average val minJADE / minJFDE
-  0.4116 / 0.8347 against 0.4094 / 0.8316 with the exact gradient at every step (+0.5 %), 0.4138 / 0.8446 from
-  SNR 1 and 0.4148 / 0.8547 from 0.25 (`val_jacobian_*`, 60 windows a split, the same random streams).
+- Guidance differentiates through the denoiser at every step (J = inf, the default) by its fast,
+  node-path Jacobian (the default: the GAT's per-edge hidden layer and its attention read-out held
+  constant in the backward; the values are unchanged). Val, 200 windows a split, the same random streams
+  (`val200_*`): minJADE / minJFDE 0.3830 / 0.7712, against 0.3838 / 0.7755 for the previous default (the
+  exact Jacobian, ε held fixed from SNR 4), 0.3867 / 0.7789 for the fast Jacobian with ε fixed from SNR 4,
+  and 0.3807 / 0.7710 for the exact sampler on all 100 trained steps (+0.6 %). Against the exact Jacobian
+  at every step (60 or 40 windows): clean 0.4099 against 0.4122, RePaint 0.3985 against 0.3968, σ = 0.15
+  0.5603 against 0.5576, 75 % missing 0.4284 against 0.4254 (`val_fast_jacobian_*`, `val_full_jacobian_*`).
+  Rows labelled `@fullJ` took the exact Jacobian (`@J4@fullJ`: the previous default).
+- Before that, with the exact Jacobian, ε held fixed from SNR 4 gave 0.4116 / 0.8347 against 0.4094 /
+  0.8316 at every step (+0.5 %), 0.4138 / 0.8446 from SNR 1 and 0.4148 / 0.8547 from 0.25
+  (`val_jacobian_*`, 60 windows a split).
 - No guidance below SNR 0.01 (the default; the three noisiest of 50 steps): val 0.4128 / 0.8436 against
   0.4122 / 0.8428 at 1e-5 (`val_min_snr_0.01` against `val_noisy_temperature`). 40 steps lost 3.8 %
   (`val_steps_40_j4`: 0.4278).
@@ -137,9 +146,9 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   SNR floor 0.01, so the Jacobian approximation is the cause), 40 windows, `val_speed_options_*`; at 25 and
   50 % missing the Jacobian approximation costs 0.7 and 0.6 % (0.410 against 0.407, 0.410 against 0.407,
   `val_speed_options_missing*`). Across conditions the loss is concentrated on the UNIV val windows. Since
-  then windows that observed less than 40 % of their history frames take the exact gradient by default:
-  75 % missing val at the defaults is then 0.4254, as with the exact Jacobian (`val_missing_exact_rule`), and
-  50 % is unchanged (`val_missing_exact_rule_0.5`). Tables III and IV report their `@exact` rows.
+  then windows that observed less than 40 % of their history frames take the exact gradient by default
+  (now: the exact Jacobian at every step, whatever the other options): 75 % missing val is then 0.4254, as
+  with the exact Jacobian (`val_missing_exact_rule`), and 50 % is unchanged (`val_missing_exact_rule_0.5`).
 - The ETH model (`gftd_core/checkpoints/eth`) was retrained with speed-scale augmentation (each training
   window scaled by a log-uniform factor in [0.667, 1.5]; `speed_scale` in its model card) under a rule
   fixed before any of its test numbers was seen: replace the bundled model if its ETH-val minJADE (200
@@ -198,11 +207,13 @@ def summary(rows: list[dict]) -> list[str]:
         "| table | row | ours | paper | within 5 % | target | target met |",
         "|---|---|---|---|---|---|---|",
     ]
-    for table, condition, target in HEADLINE:
-        ours = _average({r["split"]: r["metrics"] for r in rows if r["condition"] == condition})
-        paper = PAPER[condition.split("@")[0]][-1]
-        if ours is None:
+    for table, labels, target in HEADLINE:
+        found = [(c, _average({r["split"]: r["metrics"] for r in rows if r["condition"] == c})) for c in labels]
+        found = [(c, avg) for c, avg in found if avg is not None]
+        if not found:
             continue
+        condition, ours = found[0]
+        paper = PAPER[condition.split("@")[0]][-1]
         near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
         met = "-" if target is None else ("yes" if ours[0] <= target[0] and ours[1] <= target[1] else "no")
         goal = "-" if target is None else f"≤ {target[0]:.3f} / {target[1]:.3f}"
@@ -267,13 +278,16 @@ def _jacobian(row: dict) -> float:
 
 
 def _jacobian_label(row: dict) -> str:
-    """``@exact`` for a row from before the speed options (no ``jacobian_snr`` stored), ``@fullJ`` for one
-    from before the fast Jacobian (no ``fast_jacobian`` stored: the exact one), else ``""`` (``paper.py``
-    labels the rows it samples off the defaults itself)."""
+    """``@exact`` for a row from before the speed options (no ``jacobian_snr`` stored), ``@fullJ`` (after
+    ``@J<snr>`` where it held ε fixed) for one from before the fast Jacobian (no ``fast_jacobian`` stored:
+    the exact one), else ``""`` (``paper.py`` labels the rows it samples off the defaults itself)."""
     tags = row["condition"].split("@")
     if "jacobian_snr" not in row:
         return "" if "exact" in tags else "@exact"
-    return "" if "fast_jacobian" in row or {"exact", "fullJ"} & set(tags) else "@fullJ"
+    if "fast_jacobian" in row or {"exact", "fullJ"} & set(tags):
+        return ""
+    snr = row["jacobian_snr"]  # the default then was 4
+    return ("" if snr == DEFAULT_JACOBIAN_SNR or any(t.startswith("J") for t in tags) else f"@J{snr:g}") + "@fullJ"
 
 
 def merged(part: str) -> dict | None:

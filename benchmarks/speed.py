@@ -38,6 +38,7 @@ from gftd_core.checkpoint import load_model  # noqa: E402
 from gftd_core.data.batching import collate  # noqa: E402
 from gftd_core.data.windows import Window  # noqa: E402
 from gftd_core.edge_kernels import COMPILE_ENV  # noqa: E402
+from gftd_core.evaluation import EVAL_MAX_AGENTS  # noqa: E402
 from gftd_core.plugins import load_registries  # noqa: E402
 from gftd_core.predictor import DEFAULT_STEPS, DiffusionPredictor  # noqa: E402
 from gftd_core.sampler import SamplerOptions  # noqa: E402
@@ -62,15 +63,21 @@ def matmul_rate(size: int = 1024, reps: int = 20) -> float:
     return 2 * size**3 * reps / (time.perf_counter() - start)
 
 
-def time_window(predictor: DiffusionPredictor, n: int, k: int, reps: int = 2, env: dict | None = None) -> float:
-    """Best of ``reps`` wall times of one ``n``-agent window, ``k`` samples (``env``: set meanwhile)."""
-    batch = collate([synthetic_window(n)])
+def time_window(
+    predictor: DiffusionPredictor, n: int, k: int, reps: int = 2, env: dict | None = None, windows: int = 1
+) -> float:
+    """Best of ``reps`` wall times per window of a batch of ``windows`` ``n``-agent windows, ``k`` samples.
+
+    One untimed run first (first-call allocations); ``env``: environment variables set meanwhile.
+    """
+    batch = collate([synthetic_window(n, seed) for seed in range(windows)])
     best = float("inf")
     with mock.patch.dict(os.environ, env or {}):
+        predictor.predict(batch, k, torch.Generator().manual_seed(reps))
         for r in range(reps):
             start = time.perf_counter()
             predictor.predict(batch, k, torch.Generator().manual_seed(r))
-            best = min(best, time.perf_counter() - start)
+            best = min(best, (time.perf_counter() - start) / windows)
     return best
 
 
@@ -135,6 +142,9 @@ def full_evaluation(steps: int, processes: int, name: str) -> dict:
 ALGORITHM_1 = SamplerOptions(jacobian_snr=math.inf, fast_jacobian=False)
 """The exact guidance gradient through the denoiser at every guided step."""
 
+PREVIOUS_DEFAULT = SamplerOptions(jacobian_snr=4.0, fast_jacobian=False)
+"""The default before the fast Jacobian: the exact Jacobian, ε held fixed from SNR 4."""
+
 
 def _jacobian_words(rec: dict) -> str:
     """How the default guidance differentiates through the denoiser, in words."""
@@ -149,16 +159,16 @@ def markdown(rec: dict) -> str:
         f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}, "
         f"{rec['steps']} steps, K=20, `rec` guidance.\n",
         f"fp32 matmul rate: {rec['matmul_gflops']:.1f} GFLOP/s\n",
-        f"Guided: the default: guidance through the denoiser's {_jacobian_words(rec)}. Full Jacobian: the same "
-        "through the exact Jacobian (the previous default). Exact: the exact Jacobian at every step (Alg. 1). "
+        f"Guided: the default: guidance through the denoiser's {_jacobian_words(rec)}. Previous default: the "
+        "exact Jacobian, with ε held fixed from SNR 4. Exact: the exact Jacobian at every step (Alg. 1). "
         f"Dense (before): the plain per-edge denoiser under Alg. 1 with all {rec.get('dense_steps', '-')} trained "
         "steps.\n",
-        "| N | guided s/window | unguided s/window | guided/unguided | full Jacobian s/window | exact s/window | "
+        "| N | guided s/window | unguided s/window | guided/unguided | previous default s/window | exact s/window | "
         "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rec["per_n"]:
-        cells = [f"{row[k]:.3f}" if row.get(k) is not None else "-" for k in ("full_jacobian_s", "guided_exact_s")]
+        cells = [f"{row[k]:.3f}" if row.get(k) is not None else "-" for k in ("previous_default_s", "guided_exact_s")]
         dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
         ratio = f"{row['guided_exact_s'] / row['unguided_s']:.2f}" if "guided_exact_s" in row else "-"
         lines.append(
@@ -166,6 +176,20 @@ def markdown(rec: dict) -> str:
             f"{row['guided_s'] / row['unguided_s']:.2f} | {cells[0]} | {cells[1]} | {ratio} | "
             f"{row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} |"
         )
+    batched = [row for row in rec["per_n"] if "batched_guided_s" in row]
+    if batched:
+        lines += [
+            "",
+            f"In evaluation batches (as `evaluate` forms them: up to {EVAL_MAX_AGENTS} padded agents):",
+            "",
+            "| N | windows a batch | guided s/window | unguided s/window | guided/unguided |",
+            "|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['n']} | {r['batch_windows']} | {r['batched_guided_s']:.4f} | {r['batched_unguided_s']:.4f} | "
+            f"{r['batched_guided_s'] / r['batched_unguided_s']:.2f} |"
+            for r in batched
+        ]
     lines += ["", "| K (N=6) | guided s/window |", "|---|---|"]
     lines += [f"| {k} | {s:.3f} |" for k, s in rec["per_k"].items()]
     if "full" in rec:
@@ -205,7 +229,7 @@ def main() -> None:
     rec_term = [regs.guidance.create("rec")]
     guided = DiffusionPredictor(model, rec_term, steps=steps)
     exact = DiffusionPredictor(model, rec_term, steps=steps, options=ALGORITHM_1)
-    full_jacobian = DiffusionPredictor(model, rec_term, steps=steps, options=SamplerOptions(fast_jacobian=False))
+    before = DiffusionPredictor(model, rec_term, steps=steps, options=PREVIOUS_DEFAULT)
     unguided = DiffusionPredictor(model, None, steps=steps)
     record = {
         **_record.header(),
@@ -220,7 +244,10 @@ def main() -> None:
     for n in (1, 6, 26, 60):
         row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
         row["guided_exact_s"] = time_window(exact, n, 20)
-        row["full_jacobian_s"] = time_window(full_jacobian, n, 20)
+        row["previous_default_s"] = time_window(before, n, 20)
+        row["batch_windows"] = max(1, EVAL_MAX_AGENTS // n)  # as evaluate() batches them
+        row["batched_guided_s"] = time_window(guided, n, 20, windows=row["batch_windows"])
+        row["batched_unguided_s"] = time_window(unguided, n, 20, windows=row["batch_windows"])
         row["guided_eager_s"] = time_window(guided, n, 20, env={COMPILE_ENV: "0"})
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term), n, 20, reps=1)
