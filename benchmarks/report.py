@@ -69,8 +69,8 @@ PAPER = {  # field notes §2: minJADE / minJFDE, K = 20
     ],
 }
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
-    ("I", ["pred"], (0.385, 0.741)),
-    ("I", ["repaint"], (0.380, 0.735)),
+    ("I", ["pred", "pred@exact"], (0.385, 0.741)),
+    ("I", ["repaint", "repaint@exact"], (0.380, 0.735)),
     ("II", ["goalpin@T1", "goalpin@T1@exact"], (0.150, 0.100)),
     ("III", ["noise0.05@T1", "noise0.05@T1@exact"], None),
     ("III", ["noise0.15@T1", "noise0.15@T1@exact"], (0.560, 1.000)),
@@ -78,8 +78,16 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
     ("IV", ["missing0.5", "missing0.5@exact"], None),
     ("IV", ["missing0.75", "missing0.75@exact"], (0.420, 0.790)),
 ]
-"""The row that stands for each paper table entry in the summary: the first label with all five scenes
-(the current defaults first, then the exact sampler's row)."""
+"""The rows that stand for each paper table entry in the summary, those with all five scenes: the current
+defaults, and the exact sampler's row where one was run."""
+
+LABELS = (
+    "Row labels: the condition alone is the current defaults; `@T1` temperature 1 (the noisy-history "
+    "conditions' own default, chosen on val); `@observed` the observed "
+    "agent frame; `@exact` the exact sampler (Alg. 1: the exact Jacobian at every step down to SNR 1e-5, one "
+    "temperature); `@J4@fullJ` the previous default (the exact Jacobian, ε held fixed from SNR 4). Each block "
+    "lists the current row first, then constant velocity on the same input and the paper."
+)
 
 TITLES = {
     "I": "Table I: trajectory prediction",
@@ -94,7 +102,8 @@ PROTOCOL = """## Protocol
 Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-out scene, selected by val
 ε-loss). Every choice was made on `val` (table "Choices made on val" below); `test` only reports:
 
-- `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2.
+- `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2; again at the current defaults
+  (0.4118 / 0.4099 / 0.4218, `val_fast_rec_*` and `val_fast_jacobian_inf`, 60 windows a split).
 - `repaint`: ridge δ = 0.5 m chosen on ETH-val windows (δ 0.02 → 0.5 lowered minJADE 0.35 → 0.18; the exact
   pseudo-inverse gave 40 m), with `rec` weight 0.05 (the configuration measured on val).
 - 50 sampling steps (respaced from the trained 100; the default): average val minJADE 0.414 at 50 steps
@@ -146,9 +155,12 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   SNR floor 0.01, so the Jacobian approximation is the cause), 40 windows, `val_speed_options_*`; at 25 and
   50 % missing the Jacobian approximation costs 0.7 and 0.6 % (0.410 against 0.407, 0.410 against 0.407,
   `val_speed_options_missing*`). Across conditions the loss is concentrated on the UNIV val windows. Since
-  then windows that observed less than 40 % of their history frames take the exact gradient by default
-  (now: the exact Jacobian at every step, whatever the other options): 75 % missing val is then 0.4254, as
-  with the exact Jacobian (`val_missing_exact_rule`), and 50 % is unchanged (`val_missing_exact_rule_0.5`).
+  then windows with missing history frames take the exact gradient by default: first below 40 % observed
+  (`val_missing_exact_rule*`: 75 % missing back to 0.4254), now with any frame missing and the exact Jacobian
+  at every step, whatever the other options, because the fast Jacobian lost 1.2 / 0.3 / 0.7 % at 25 / 50 /
+  75 % missing (0.4117 / 0.4086 / 0.4284 against 0.4070 / 0.4073 / 0.4254, `val_fast_jacobian_missing`,
+  `val_speed_options_missing_jinf`, `val_*_jacobian_inf_corrupt`). Rows of Table IV labelled by their
+  condition alone ran with that rule (`val_missing_exact_rule_all` checks it on val).
 - The ETH model (`gftd_core/checkpoints/eth`) was retrained with speed-scale augmentation (each training
   window scaled by a log-uniform factor in [0.667, 1.5]; `speed_scale` in its model card) under a rule
   fixed before any of its test numbers was seen: replace the bundled model if its ETH-val minJADE (200
@@ -164,21 +176,29 @@ def _pair(m: dict) -> str:
     return f"{m['min_jade']:.3f} / {m['min_jfde']:.3f}"
 
 
-def _table(rows: list[dict], condition: str) -> list[str]:
-    by_split = {r["split"]: r for r in rows if r["condition"] == condition}
-    if not by_split:
-        return []
-    cells = [_pair(by_split[s]["metrics"]) if s in by_split else "-" for s in SPLITS]
-    cv_cells = [_pair(by_split[s]["cv"]) if s in by_split else "-" for s in SPLITS]
-    avg = _shown_average({s: r["metrics"] for s, r in by_split.items()})
-    cv_avg = _shown_average({s: r["cv"] for s, r in by_split.items()})
-    guidance = next(iter(by_split.values()))["guidance"]
-    corruption = next(iter(by_split.values()))["corruption"] or "none"
-    lines = [
-        f"| gftd `{guidance}` ({condition}, corruption: {corruption}) | " + " | ".join(cells) + f" | {avg} |",
-        "| constant velocity, same input | " + " | ".join(cv_cells) + f" | {cv_avg} |",
-    ]
-    paper = PAPER.get(condition.split("@")[0])  # "pred@observed": pred with another agent frame
+def _by_split(rows: list[dict], condition: str) -> dict[str, dict]:
+    return {r["split"]: r for r in rows if r["condition"] == condition}
+
+
+def _line(label: str, by_split: dict[str, dict], key: str) -> str:
+    """One table line: ``label``, each scene's ``key`` metrics, the five-scene average."""
+    cells = [_pair(by_split[s][key]) if s in by_split else "-" for s in SPLITS]
+    average = _shown_average({s: r[key] for s, r in by_split.items()})
+    return f"| {label} | " + " | ".join(cells) + f" | {average} |"
+
+
+def _block(rows: list[dict], base: str, conditions: list[str]) -> list[str]:
+    """The variants of one paper entry (``base``: the default first), then one constant-velocity line
+    (the same input for every variant) and the paper's line."""
+    ordered = sorted(conditions, key=lambda c: (c != base, c))
+    lines = []
+    for cond in ordered:
+        first = next(iter(_by_split(rows, cond).values()))
+        lines.append(_line(f"gftd `{first['guidance']}` ({cond})", _by_split(rows, cond), "metrics"))
+    widest = max(ordered, key=lambda c: len(_by_split(rows, c)))
+    corruption = next(iter(_by_split(rows, widest).values()))["corruption"] or "none"
+    lines.append(_line(f"constant velocity (corruption: {corruption})", _by_split(rows, widest), "cv"))
+    paper = PAPER.get(base)
     if paper:
         lines.append("| paper | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in paper) + " |")
     return lines
@@ -201,26 +221,23 @@ def summary(rows: list[dict]) -> list[str]:
     out = [
         "## Summary: test averages against the paper",
         "",
-        "The headline row of each entry (tables below for every scene and variant); within 5 % means minJADE at most",
-        "1.05 x the paper's.",
+        "The headline rows of each entry, at the current defaults and (`@exact`) with the exact sampler of Alg. 1",
+        "(tables below for every scene and variant); within 5 % means minJADE at most 1.05 x the paper's.",
         "",
         "| table | row | ours | paper | within 5 % | target | target met |",
         "|---|---|---|---|---|---|---|",
     ]
     for table, labels, target in HEADLINE:
         found = [(c, _average({r["split"]: r["metrics"] for r in rows if r["condition"] == c})) for c in labels]
-        found = [(c, avg) for c, avg in found if avg is not None]
-        if not found:
-            continue
-        condition, ours = found[0]
-        paper = PAPER[condition.split("@")[0]][-1]
-        near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
-        met = "-" if target is None else ("yes" if ours[0] <= target[0] and ours[1] <= target[1] else "no")
-        goal = "-" if target is None else f"≤ {target[0]:.3f} / {target[1]:.3f}"
-        out.append(
-            f"| {table} | `{condition}` | {ours[0]:.3f} / {ours[1]:.3f} | {paper[0]:.3f} / {paper[1]:.3f} | "
-            f"{near} | {goal} | {met} |"
-        )
+        for condition, ours in [(c, avg) for c, avg in found if avg is not None]:
+            paper = PAPER[condition.split("@")[0]][-1]
+            near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
+            met = "-" if target is None else ("yes" if ours[0] <= target[0] and ours[1] <= target[1] else "no")
+            goal = "-" if target is None else f"≤ {target[0]:.3f} / {target[1]:.3f}"
+            out.append(
+                f"| {table} | `{condition}` | {ours[0]:.3f} / {ours[1]:.3f} | {paper[0]:.3f} / {paper[1]:.3f} | "
+                f"{near} | {goal} | {met} |"
+            )
     return [*out, ""]
 
 
@@ -235,6 +252,8 @@ def section(name: str, record: dict) -> list[str]:
         f"steps = {record['steps'] or 'model default'}, "
         f"window subset = {record['limit'] or 'all'}.",
         "",
+        LABELS,
+        "",
     ]
     for table, title in TITLES.items():
         conditions = sorted({r["condition"] for r in rows if r["table"] == table})
@@ -246,8 +265,8 @@ def section(name: str, record: dict) -> list[str]:
             "| method | " + " | ".join(s.upper() for s in SPLITS) + " | AVG |",
             "|---" * 7 + "|",
         ]
-        for cond in conditions:
-            out += _table(rows, cond)
+        for base in sorted({c.split("@")[0] for c in conditions}):
+            out += _block(rows, base, [c for c in conditions if c.split("@")[0] == base])
         out.append("")
     out += [
         "### Evaluation cost",

@@ -56,8 +56,9 @@ FLOPs per forward step (a multiply-add counts 2; defaults in brackets):
 * per row: the time MLP ``4·T²`` [16 384].
 
 The backward pass to ``z_t`` costs about the same matmul FLOPs again and no per-edge
-elementwise pass. In FLOPs the node work dominates up to about N = 130 agents; in time the
-memory-bound per-edge passes weigh more (``benchmarks/denoiser_speed.py``).
+elementwise pass; the fast Jacobian's backward costs the node matmuls only. In FLOPs the node work
+dominates up to about N = 130 agents; in time the memory-bound per-edge passes weigh more
+(``benchmarks/denoiser_speed.py``).
 """
 
 from __future__ import annotations

@@ -71,18 +71,19 @@ DEFAULT_FAST_JACOBIAN = True
 options leave ``fast_jacobian`` unset. Chosen on val, the same random streams, against the exact
 Jacobian at every step: average minJADE 0.4099 against 0.4122 (60 windows a split,
 ``val_fast_jacobian_inf`` / ``val_full_jacobian_inf``), RePaint 0.3985 against 0.3968, σ = 0.15
-0.5603 against 0.5576 (40 windows); with 75 % of the history missing 0.4284 against 0.4254, so
-windows with thin histories keep the exact Jacobian (:data:`MIN_OBSERVED`)."""
+0.5603 against 0.5576 (40 windows); with history frames missing it lost 0.3–1.2 %, so windows with a
+missing frame keep the exact Jacobian (:data:`MIN_OBSERVED`)."""
 
 
-MIN_OBSERVED = 0.4
-"""Windows whose agents have observed less than this fraction of their history frames take the exact
-guidance gradient at every step: the exact Jacobian, whatever ``jacobian_snr`` and ``fast_jacobian``
-(``exact_observed`` in a predictor). Val, 75 % of the frames missing (40 windows a split): the fast
-Jacobian costs 0.7 % there (0.4284 against 0.4254, ``val_*_jacobian_inf_corrupt``), and ε held fixed
-from SNR 4 cost 2.2 % (0.4348, ``val_speed_options_missing0.75``), against 0.7 % and 0.6 % with 25 %
-and 50 % missing: a history this thin is not fitted well without the prior's whole Jacobian."""
-
+MIN_OBSERVED = 1.0
+"""Windows whose agents observed less than this fraction of their history frames (1: any frame missing)
+take the exact guidance gradient at every step: the exact Jacobian, whatever ``jacobian_snr`` and
+``fast_jacobian`` (``exact_observed`` in a predictor). Chosen on val (40 windows a split, the same random
+streams): minJADE with the exact Jacobian against the fast one 0.4070 / 0.4117 at 25 % of the frames
+missing, 0.4073 / 0.4086 at 50 % and 0.4254 / 0.4284 at 75 % (``val_speed_options_missing_jinf``,
+``val_fast_jacobian_missing``, ``val_*_jacobian_inf_corrupt``); ε held fixed from SNR 4 cost 2.2 % at
+75 % (0.4348, ``val_speed_options_missing0.75``). Complete histories (every clean ETH/UCY window) are
+unaffected."""
 
 def with_defaults(options: SamplerOptions) -> SamplerOptions:
     """``options`` with the val-chosen defaults above filled in where they are unset (None)."""
@@ -110,9 +111,10 @@ class DiffusionPredictor:
     frames, robust to sensor noise) or ``"auto"``: fitted for windows whose estimated history
     noise exceeds :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise
     (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``
-    when the options leave the temperature unset (None: all at the options' temperature), and
-    windows that observed less than ``exact_observed`` of their history frames take the exact
-    guidance gradient at every step (None: the options' ``jacobian_snr`` and ``fast_jacobian`` for all).
+    when the options leave the temperature unset (None: all at the options' temperature). Windows
+    that observed less than ``exact_observed`` of their history frames take the exact guidance
+    gradient at every step; the others follow the options' ``jacobian_snr`` and ``fast_jacobian``
+    (None: all of them).
     """
 
     def __init__(

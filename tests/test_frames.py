@@ -138,11 +138,14 @@ def test_noisy_windows_sample_at_the_noisy_temperature_unless_one_is_given(predi
     assert DiffusionPredictor(model, None, steps=2, noisy_temperature=None).window_temperature(mixed) is None
 
 
-def test_windows_with_most_of_the_history_missing_take_the_exact_gradient(predictors) -> None:
+def test_windows_with_missing_history_frames_take_the_exact_gradient(predictors) -> None:
+    model = predictors["auto"].model
     batch = collate(walk_windows(0.0))
-    batch.history_mask[0, :, :5] = False  # window 0: 3 of 8 frames seen (37.5 %), window 1: all
-    assert predictors["auto"].exact_windows(batch).tolist() == [True, False]
-    batch.history_mask[0, :, 4] = True  # 4 of 8 (50 %): above MIN_OBSERVED
-    assert predictors["auto"].exact_windows(batch).tolist() == [False, False] and MIN_OBSERVED == 0.4
-    none = DiffusionPredictor(predictors["auto"].model, None, steps=2, exact_observed=None)
-    assert none.exact_windows(batch) is None
+    assert predictors["auto"].exact_windows(batch).tolist() == [False, False]
+    batch.history_mask[0, :, 2] = False  # window 0: one frame missing
+    assert predictors["auto"].exact_windows(batch).tolist() == [True, False] and MIN_OBSERVED == 1.0
+    half = DiffusionPredictor(model, None, steps=2, exact_observed=0.5)
+    assert half.exact_windows(batch).tolist() == [False, False]
+    batch.history_mask[0, :, :5] = False  # 3 of 8 frames seen (37.5 %)
+    assert half.exact_windows(batch).tolist() == [True, False]
+    assert DiffusionPredictor(model, None, steps=2, exact_observed=None).exact_windows(batch) is None
