@@ -3,7 +3,7 @@
 ``φ = Mish(A + c)`` and ``Mish'(A + c)`` over ``(W, S, N, N, H)`` is the largest elementwise job
 of a sampling step: about a dozen passes over ``B·N²·H`` values, one per torch operation.
 :func:`torch.compile` fuses them into one vectorised loop: on the 2-core development machine a
-guided window of 26 agents, K = 20, 50 steps takes 0.96 s instead of 1.23 s
+guided window of 26 agents, K = 20, 50 steps takes 0.92 s instead of 1.04 s
 (``benchmarks/results/speed.md``, columns "guided" and "guided, eager edge layer"). Compiling
 costs seconds once per process (inductor's on-disk cache makes later processes quicker), so only
 tensors of at least :data:`FUSE_MIN_ELEMENTS` take the fused kernel. ``GFTD_COMPILE=0`` turns it off; a failed
