@@ -71,7 +71,7 @@ PAPER = {  # field notes §2: minJADE / minJFDE, K = 20
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
     ("I", ["pred", "pred@exact"], (0.385, 0.741)),
     ("I", ["repaint", "repaint@exact"], (0.380, 0.735)),
-    ("II", ["goalpin@T1", "goalpin@T1@exact"], (0.150, 0.100)),
+    ("II", ["goalpin", "goalpin@T1@exact"], (0.150, 0.100)),
     ("III", ["noise0.05@T1", "noise0.05@T1@exact"], None),
     ("III", ["noise0.15@T1", "noise0.15@T1@exact"], (0.560, 1.000)),
     ("IV", ["missing0.25", "missing0.25@exact"], None),
