@@ -9,7 +9,7 @@ import json
 import math
 from pathlib import Path
 
-from gftd_core.predictor import DEFAULT_JACOBIAN_SNR, DEFAULT_TEMPERATURE
+from gftd_core.predictor import DEFAULT_TEMPERATURE
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
@@ -190,14 +190,13 @@ def _line(label: str, by_split: dict[str, dict], key: str) -> str:
 def _block(rows: list[dict], base: str, conditions: list[str]) -> list[str]:
     """The variants of one paper entry (``base``: the default first), then one constant-velocity line
     (the same input for every variant) and the paper's line."""
-    ordered = sorted(conditions, key=lambda c: (c != base, c))
+    variants = {c: _by_split(rows, c) for c in sorted(conditions, key=lambda c: (c != base, c))}
     lines = []
-    for cond in ordered:
-        first = next(iter(_by_split(rows, cond).values()))
-        lines.append(_line(f"gftd `{first['guidance']}` ({cond})", _by_split(rows, cond), "metrics"))
-    widest = max(ordered, key=lambda c: len(_by_split(rows, c)))
-    corruption = next(iter(_by_split(rows, widest).values()))["corruption"] or "none"
-    lines.append(_line(f"constant velocity (corruption: {corruption})", _by_split(rows, widest), "cv"))
+    for cond, by in variants.items():
+        lines.append(_line(f"gftd `{next(iter(by.values()))['guidance']}` ({cond})", by, "metrics"))
+    widest = max(variants.values(), key=len)
+    corruption = next(iter(widest.values()))["corruption"] or "none"
+    lines.append(_line(f"constant velocity (corruption: {corruption})", widest, "cv"))
     paper = PAPER.get(base)
     if paper:
         lines.append("| paper | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in paper) + " |")
@@ -228,7 +227,7 @@ def summary(rows: list[dict]) -> list[str]:
         "|---|---|---|---|---|---|---|",
     ]
     for table, labels, target in HEADLINE:
-        found = [(c, _average({r["split"]: r["metrics"] for r in rows if r["condition"] == c})) for c in labels]
+        found = [(c, _average({s: r["metrics"] for s, r in _by_split(rows, c).items()})) for c in labels]
         for condition, ours in [(c, avg) for c, avg in found if avg is not None]:
             paper = PAPER[condition.split("@")[0]][-1]
             near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
@@ -305,8 +304,8 @@ def _jacobian_label(row: dict) -> str:
         return "" if "exact" in tags else "@exact"
     if "fast_jacobian" in row or {"exact", "fullJ"} & set(tags):
         return ""
-    snr = row["jacobian_snr"]  # the default then was 4
-    return ("" if snr == DEFAULT_JACOBIAN_SNR or any(t.startswith("J") for t in tags) else f"@J{snr:g}") + "@fullJ"
+    untagged = not any(t.startswith("J") for t in tags)  # paper.py tagged every J but the default then, 4
+    return (f"@J{row['jacobian_snr']:g}" if untagged else "") + "@fullJ"
 
 
 def merged(part: str) -> dict | None:
@@ -356,7 +355,7 @@ def val_choices() -> list[str]:
     for path in sorted(RESULTS.glob("val_*.json")):
         rec = json.loads(path.read_text())
         for cond in sorted({r["condition"] for r in rec["rows"]}):
-            by = {r["split"]: r for r in rec["rows"] if r["condition"] == cond}
+            by = _by_split(rec["rows"], cond)
             cells = [_pair(by[s]["metrics"]) if s in by else "-" for s in SPLITS]
             avg = _shown_average({s: r["metrics"] for s, r in by.items()})
             first = next(iter(by.values()))

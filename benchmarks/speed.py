@@ -85,7 +85,8 @@ def guided_step_flops(predictor: DiffusionPredictor, n: int, k: int) -> float:
     """FLOPs of one guided step: 2 x the forward's matmul FLOPs (counted by torch).
 
     The backward to z_t costs about the forward's matmul FLOPs again (gftd_core/gat.py
-    docstring); torch's counter cannot follow the custom backward, so it counts the forward.
+    docstring; the fast Jacobian's a little less, no edge read-outs); torch's counter cannot follow
+    the custom backward, so it counts the forward.
     """
     model = predictor.model
     batch = collate([synthetic_window(n)])

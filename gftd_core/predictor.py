@@ -85,6 +85,7 @@ missing, 0.4073 / 0.4086 at 50 % and 0.4254 / 0.4284 at 75 % (``val_speed_option
 75 % (0.4348, ``val_speed_options_missing0.75``). Complete histories (every clean ETH/UCY window) are
 unaffected."""
 
+
 def with_defaults(options: SamplerOptions) -> SamplerOptions:
     """``options`` with the val-chosen defaults above filled in where they are unset (None)."""
     defaults = {
