@@ -44,6 +44,7 @@ from gftd_core.predictor import (
     DEFAULT_MIN_SNR,
     DEFAULT_TEMPERATURE,
     NOISY_TEMPERATURE,
+    SOLO_TEMPERATURE,
     DiffusionPredictor,
 )
 from gftd_core.sampler import MIN_SNR, SamplerOptions
@@ -109,8 +110,9 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         fast_jacobian=args.fast_jacobian,
     )
     predictor = DiffusionPredictor(
-        model, terms, ops, args.steps, options, agent_frame=args.agent_frame, noisy_temperature=args.noisy_temperature
-    )
+        model, terms, ops, args.steps, options, agent_frame=args.agent_frame,
+        noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature,
+    )  # fmt: skip
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
     if cond.corruption:
@@ -135,6 +137,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "processes": shard[1],
         "temperature": predictor.sampler.options.tau,
         "noisy_temperature": predictor.noisy_temperature,
+        "solo_temperature": predictor.solo_temperature,
         "jacobian_snr": predictor.sampler.options.jacobian_snr,
         "min_snr": predictor.sampler.options.min_snr,
         "fast_jacobian": predictor.sampler.options.fast_jacobian,
@@ -156,6 +159,11 @@ def _sampler_tag(args) -> str:
     tag = "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else f"@J{args.jacobian_snr:g}"
     tag += "" if args.fast_jacobian in (None, DEFAULT_FAST_JACOBIAN) else ("@fastJ" if args.fast_jacobian else "@fullJ")
     return tag + ("" if args.min_snr in (None, DEFAULT_MIN_SNR) else f"@S{args.min_snr:g}")
+
+
+def _solo_tag(args) -> str:
+    """``@solo-off`` (single-agent windows at the default temperature) or ``@solo<T>``."""
+    return "@solo-off" if args.solo_temperature is None else f"@solo{args.solo_temperature:g}"
 
 
 def _corruption(spec: str, regs) -> tuple[str, dict]:
@@ -189,6 +197,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="temperature of noisy-looking windows under the predictor's default temperature (0: off)",
     )  # fmt: skip
     parser.add_argument(
+        "--solo-temperature", type=float, default=SOLO_TEMPERATURE,
+        help="temperature of single-agent windows under the predictor's default temperature (0: off)",
+    )  # fmt: skip
+    parser.add_argument(
         "--jacobian-snr", type=float, default=None, help="SNR from which guidance skips the denoiser's Jacobian "
         "(inf: never; default: predictor's)",
     )  # fmt: skip
@@ -209,9 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    """Parsed arguments with ``--exact`` and ``--noisy-temperature 0`` resolved."""
+    """Parsed arguments with ``--exact``, ``--noisy-temperature 0`` and ``--solo-temperature 0`` resolved."""
     args = build_parser().parse_args(argv)
     args.noisy_temperature = None if args.exact else args.noisy_temperature or None
+    args.solo_temperature = None if args.exact else args.solo_temperature or None
     if args.exact:
         args.jacobian_snr, args.min_snr, args.fast_jacobian = math.inf, MIN_SNR, False
     return args
@@ -238,6 +251,7 @@ def main() -> None:
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         label += _sampler_tag(args)
+        label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

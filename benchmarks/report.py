@@ -308,6 +308,14 @@ def _jacobian_label(row: dict) -> str:
     return (f"@J{row['jacobian_snr']:g}" if untagged else "") + "@fullJ"
 
 
+def _solo_label(row: dict) -> str:
+    """``@solo-off`` for a row at the default temperature from before the single-agent rule (none stored)."""
+    tags = row["condition"].split("@")
+    if "solo_temperature" in row or "exact" in tags or any(t.startswith("T") for t in tags):
+        return ""
+    return "@solo-off"
+
+
 def merged(part: str) -> dict | None:
     """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
@@ -323,6 +331,7 @@ def merged(part: str) -> dict | None:
             if tau != DEFAULT_TEMPERATURE and "@T" not in r["condition"]:
                 r["condition"] += f"@T{tau:g}"
             r["condition"] += _jacobian_label(r)
+            r["condition"] += _solo_label(r)
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
@@ -331,12 +340,16 @@ def merged(part: str) -> dict | None:
 
 
 
+RULES = (("noisy_temperature", "noisy"), ("solo_temperature", "single agents"))
+"""The per-window temperature rules a row may record, and how the report names them."""
+
+
 def _shown(row: dict) -> str:
     """A row's temperature as text, with the noisy-window rule where it was on."""
     tau = _temperature(row)
     text = tau if isinstance(tau, str) else f"{tau:g}"
-    noisy = row.get("noisy_temperature")
-    return text if noisy is None else f"{text} ({noisy:g} noisy)"
+    rules = [f"{row[key]:g} {name}" for key, name in RULES if row.get(key) is not None]
+    return text if not rules else f"{text} ({', '.join(rules)})"
 
 
 def val_choices() -> list[str]:
@@ -373,6 +386,31 @@ def val_choices() -> list[str]:
     return [*out, ""]
 
 
+def holdout_choices() -> list[str]:
+    """Every ``holdout_<tag>*.json`` run: settings scored on a recording held out of training
+    (``benchmarks/holdout.py``; the tag names the split and the held-out recordings)."""
+    out = [
+        "## Choices made on held-out scenes",
+        "",
+        "Each tag's model is the split's bundled configuration retrained without the named recordings, "
+        "scored on them (their `train` and `val` files); the split's own `test` part is never read.",
+        "",
+        "| run | held out | condition | guidance | agent frame | T | windows | minJADE / minJFDE | constant velocity |",
+        "|---" * 9 + "|",
+    ]
+    for path in sorted(RESULTS.glob("holdout_*.json")):
+        rec = json.loads(path.read_text())
+        if "per_bucket" in rec:  # temperature.py: its own page below
+            continue
+        tag = path.stem.split("_")[1]
+        for r in rec["rows"]:
+            out.append(
+                f"| {path.stem} | {tag} | {r['condition']} | `{r['guidance']}` | {r['agent_frame']} | {_shown(r)} | "
+                f"{rec['limit'] or 'all'} | {_pair(r['metrics'])} | {_pair(r['cv'])} |"
+            )
+    return [*out, ""]
+
+
 def main() -> None:
     lines = [
         "# gftd benchmarks",
@@ -388,6 +426,7 @@ def main() -> None:
         lines += summary(record["rows"])
         lines += section("paper tables, test", record)
     lines += val_choices()
+    lines += holdout_choices()
     for path in sorted(RESULTS.glob("*.md")):
         lines += [f"## {path.stem}", "", *path.read_text().splitlines()[1:], ""]
     OUT.write_text("\n".join(lines) + "\n")

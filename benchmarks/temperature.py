@@ -1,12 +1,15 @@
-"""Val minJADE against sampling temperature, per agent-count bucket: results/temperature_by_n.{json,md}.
+"""MinJADE against sampling temperature, per agent-count bucket: results/<name>.{json,md}.
 
 Best-of-K joint metrics reward diversity when a window has few agents (one of K samples can
 be right for all of them) and per-sample accuracy in crowds (no single sample is right for
 30 agents at once). This script measures that trade-off on ``val`` windows, stratified by
 agent count, for each temperature (``SamplerOptions.temperature``), so the predictor's
-crowd temperature is chosen on val.
+crowd temperature is chosen on val. With ``--part test --checkpoint`` and a pseudo data root
+it scores a scene held out of training (``benchmarks/holdout.py``).
 
     python benchmarks/temperature.py [--splits eth,zara1] [--per-bucket 24] [--temperatures 1,0.75,0.5]
+    GFTD_DATA_ROOT=runs/holdout/eth-hotel/data python benchmarks/temperature.py --splits eth --part test \
+        --checkpoint runs/holdout/eth-hotel/model/best --name holdout_eth-hotel_temperature
 """
 
 from __future__ import annotations
@@ -46,13 +49,14 @@ def stratified(windows: list, per_bucket: int, seed: int = 0) -> tuple[list, np.
 
 
 def run_split(split: str, args, regs) -> list[dict]:
-    model, _ = load_model(split, regs)
+    model, _ = load_model(args.checkpoint.format(split=split), regs)
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
-    windows, labels = stratified(source.windows("val"), args.per_bucket)
+    windows, labels = stratified(source.windows(args.part), args.per_bucket)
     rows = []
     for temperature in (float(t) for t in args.temperatures.split(",")):
         options = SamplerOptions(temperature=temperature)
-        predictor = DiffusionPredictor(model, [regs.guidance.create("rec")], options=options)
+        guidance = [regs.guidance.create("rec")]
+        predictor = DiffusionPredictor(model, guidance, options=options, agent_frame=args.agent_frame)
         result = evaluate(predictor, windows, samples=20, seed=args.seed)
         for b, (lo, hi) in enumerate(BUCKETS):
             mask = labels == b
@@ -67,9 +71,11 @@ def run_split(split: str, args, regs) -> list[dict]:
 
 def markdown(rec: dict) -> str:
     temps = sorted({r["temperature"] for r in rec["rows"]}, reverse=True)
+    part = rec.get("part", "val")
     lines = [
-        f"# Val minJADE / minJFDE against temperature, by agent count\n\n`{rec['command']}` at {rec['commit']} "
-        f"on {rec['date']}; K=20, `rec`, default steps; up to {rec['per_bucket']} val windows per bucket and split.\n",
+        f"# {part.capitalize()} minJADE / minJFDE against temperature, by agent count\n\n`{rec['command']}` at "
+        f"{rec['commit']} on {rec['date']}; K=20, `rec`, default steps, agent frame `{rec.get('agent_frame', 'auto')}`;"
+        f" up to {rec['per_bucket']} {part} windows per bucket and split.\n",
         "| split | agents | windows | " + " | ".join(f"T={t:g}" for t in temps) + " |",
         "|---|---|---|" + "---|" * len(temps),
     ]
@@ -91,13 +97,18 @@ def main() -> None:
     parser.add_argument("--temperatures", default="1,0.75,0.5")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--part", default="val", choices=["val", "test"])
+    parser.add_argument("--checkpoint", default="{split}", help="checkpoint name/path pattern")
+    parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"])
+    parser.add_argument("--name", default="temperature_by_n")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
-    record = {**_record.header(), "per_bucket": args.per_bucket, "rows": []}
+    record = {**_record.header(), "per_bucket": args.per_bucket, "part": args.part, "agent_frame": args.agent_frame,
+              "checkpoint": args.checkpoint, "rows": []}  # fmt: skip
     for split in args.splits.split(","):
         record["rows"] += run_split(split, args, regs)
-        _record.write("temperature_by_n", record, markdown(record))
+        _record.write(args.name, record, markdown(record))
 
 
 if __name__ == "__main__":

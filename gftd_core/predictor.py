@@ -56,6 +56,15 @@ NOISY_TEMPERATURE = 1.0
 histories need the diversity (σ = 0.15 val, 40 windows a split: minJADE / minJFDE 0.557 / 0.984 at
 1 against 0.568 / 1.006 at 0.75, ``benchmarks/results/val_noise0.15_temperature*.json``)."""
 
+SOLO_TEMPERATURE = 1.0
+"""Temperature of single-agent windows when the options leave the temperature unset. Chosen on
+scenes held out of training (``benchmarks/holdout.py``: the ETH split's model retrained without one
+of its recordings, scored on that recording), because a split's val part is a later slice of its
+training recordings and cannot show how a setting transfers to a new scene, which every test scene
+is. There, single-agent windows scored better at 1 than at 0.75 (HOTEL held out 0.135 against 0.152,
+ZARA 0.209 against 0.258 minJADE, 40 windows; ``holdout_*_temperature``) while windows of two agents
+or more kept 0.75; on val the two are even for single agents (``temperature_by_n.md``)."""
+
 DEFAULT_JACOBIAN_SNR = math.inf
 """SNR(t) from which guidance holds the denoiser's ε fixed (``SamplerOptions.jacobian_snr``) when the
 options leave it unset: never, with the fast Jacobian below. Chosen on val (200 windows a split, the
@@ -111,8 +120,9 @@ class DiffusionPredictor:
     and latest heading, as in training), ``"fitted"`` (a line through each agent's observed
     frames, robust to sensor noise) or ``"auto"``: fitted for windows whose estimated history
     noise exceeds :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise
-    (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``
-    when the options leave the temperature unset (None: all at the options' temperature). Windows
+    (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``, and
+    windows of a single agent at ``solo_temperature``, when the options leave the temperature unset
+    (None: that rule off). Windows
     that observed less than ``exact_observed`` of their history frames take the exact guidance
     gradient at every step; the others follow the options' ``jacobian_snr`` and ``fast_jacobian``
     (None: all of them).
@@ -127,6 +137,7 @@ class DiffusionPredictor:
         options: SamplerOptions | None = None,
         agent_frame: AgentFrame = "auto",
         noisy_temperature: float | None = NOISY_TEMPERATURE,
+        solo_temperature: float | None = SOLO_TEMPERATURE,
         exact_observed: float | None = MIN_OBSERVED,
     ) -> None:
         self.model = model
@@ -137,6 +148,7 @@ class DiffusionPredictor:
             schedule = schedule.respaced(steps)
         options = options or SamplerOptions()
         self.noisy_temperature = noisy_temperature if options.temperature is None else None
+        self.solo_temperature = solo_temperature if options.temperature is None else None
         self.exact_observed = exact_observed
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, with_defaults(options), trained_steps=model.schedule.steps
@@ -176,17 +188,19 @@ class DiffusionPredictor:
         return estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
 
     def window_temperature(self, batch: Batch, noisy: Tensor | None = None) -> Tensor | None:
-        """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else the options'.
+        """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else
+        ``solo_temperature`` for a single agent, else the options'.
 
-        None (the options' temperature for every window) when the rule is off or no window looks noisy.
-        ``noisy``: :meth:`noisy_windows` of ``batch`` when already computed.
+        None (the options' temperature for every window) when both rules are off or leave every window
+        alone. ``noisy``: :meth:`noisy_windows` of ``batch`` when already computed.
         """
-        if self.noisy_temperature is None:
-            return None
-        noisy = self.noisy_windows(batch) if noisy is None else noisy
-        if not bool(noisy.any()):
-            return None
-        return torch.where(noisy, self.noisy_temperature, self.sampler.options.tau)
+        tau = torch.full(batch.agent_mask.shape[:1], self.sampler.options.tau)
+        if self.solo_temperature is not None:
+            tau = torch.where(batch.agent_mask.sum(1) == 1, self.solo_temperature, tau)
+        if self.noisy_temperature is not None:
+            noisy = self.noisy_windows(batch) if noisy is None else noisy
+            tau = torch.where(noisy, self.noisy_temperature, tau)
+        return None if bool((tau == self.sampler.options.tau).all()) else tau
 
     def framed(self, batch: Batch, noisy: Tensor | None = None) -> Batch:
         """``batch`` in the agent frames chosen by ``agent_frame`` (see the class docstring).

@@ -22,6 +22,7 @@ from gftd_core.predictor import (
     DEFAULT_TEMPERATURE,
     MIN_OBSERVED,
     NOISY_TEMPERATURE,
+    SOLO_TEMPERATURE,
     DiffusionPredictor,
     check_agent_frame,
 )
@@ -136,6 +137,17 @@ def test_noisy_windows_sample_at_the_noisy_temperature_unless_one_is_given(predi
     given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=0.5))
     assert given.window_temperature(mixed) is None
     assert DiffusionPredictor(model, None, steps=2, noisy_temperature=None).window_temperature(mixed) is None
+
+
+def test_single_agent_windows_sample_at_the_solo_temperature_unless_one_is_given(predictors) -> None:
+    model = predictors["auto"].model
+    group, walk = walk_windows(0.0)
+    solo = Window(walk.scene, walk.frame, walk.agent_ids[:1], walk.traj[:1], walk.frames)
+    mixed = collate([group, solo])
+    assert predictors["auto"].window_temperature(mixed).tolist() == [DEFAULT_TEMPERATURE, SOLO_TEMPERATURE]
+    assert DiffusionPredictor(model, None, steps=2, solo_temperature=None).window_temperature(mixed) is None
+    given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=0.5))
+    assert given.window_temperature(mixed) is None
 
 
 def test_windows_with_missing_history_frames_take_the_exact_gradient(predictors) -> None:
