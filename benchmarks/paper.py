@@ -210,7 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="guidance through the denoiser's cheaper node-path Jacobian (default: predictor's)",
     )  # fmt: skip
     parser.add_argument("--threads", type=int, default=None)
-    parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"], help="agent frames")
+    frames = ["auto", "observed", "fitted", "curve"]
+    parser.add_argument("--agent-frame", default="auto", choices=frames, help="agent frames")
     parser.add_argument("--name", required=True)
     parser.add_argument(
         "--exact", action="store_true",

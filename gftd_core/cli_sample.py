@@ -19,7 +19,8 @@ StepsOption = Annotated[
     int | None, typer.Option(min=1, help="Sampling steps (default: 50, or all the model's if fewer).")
 ]
 AgentFrameOption = Annotated[
-    str, typer.Option(help="Agent frames: auto (line fit on noisy histories), observed or fitted.")
+    str,
+    typer.Option(help="Agent frames: auto (line fit on noisy histories), observed, fitted (line), curve (quadratic)."),
 ]
 TemperatureOption = Annotated[
     float | None,

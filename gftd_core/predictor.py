@@ -23,7 +23,10 @@ from gftd_core.guidance import ConditionOperator, StepContext, Term
 from gftd_core.model import TrajectoryModel
 from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
 
-AgentFrame = Literal["auto", "observed", "fitted"]
+AgentFrame = Literal["auto", "observed", "fitted", "curve"]
+
+FIT_DEGREE = {"fitted": 1, "curve": 2, "auto": 1}
+"""Degree of the polynomial each fitting agent frame draws through the observed frames."""
 
 DEFAULT_STEPS = 50
 """Sampling steps when none are given (respaced from the trained schedule; a model trained with
@@ -117,15 +120,15 @@ class DiffusionPredictor:
     """Guided sampling of K joint futures per window with a :class:`TrajectoryModel`.
 
     ``agent_frame`` sets the agent frames the model samples in: ``"observed"`` (the current position
-    and latest heading, as in training), ``"fitted"`` (a line through each agent's observed
-    frames, robust to sensor noise) or ``"auto"``: fitted for windows whose estimated history
-    noise exceeds :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise
-    (:mod:`gftd_core.data.frames`). Such noisy windows also sample at ``noisy_temperature``, and
-    windows of a single agent at ``solo_temperature``, when the options leave the temperature unset
-    (None: that rule off). Windows
-    that observed less than ``exact_observed`` of their history frames take the exact guidance
-    gradient at every step; the others follow the options' ``jacobian_snr`` and ``fast_jacobian``
-    (None: all of them).
+    and latest heading, as in training), ``"fitted"`` (a line through each agent's observed frames,
+    robust to sensor noise), ``"curve"`` (a quadratic instead, for turning agents) or ``"auto"``:
+    fitted for windows whose estimated history noise exceeds
+    :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise (:mod:`gftd_core.data.frames`).
+    Such noisy windows also sample at ``noisy_temperature``, and windows of a single agent at
+    ``solo_temperature``, when the options leave the temperature unset (None: that rule off).
+    Windows that observed less than ``exact_observed`` of their history frames take the exact
+    guidance gradient at every step; the others follow the options' ``jacobian_snr`` and
+    ``fast_jacobian`` (None: all of them).
     """
 
     def __init__(
@@ -209,7 +212,8 @@ class DiffusionPredictor:
         """
         if self.agent_frame == "observed":
             return batch
-        origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle)
+        degree = FIT_DEGREE[self.agent_frame]
+        origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle, degree)
         if self.agent_frame == "auto":
             noisy = self.noisy_windows(batch) if noisy is None else noisy
             origin = torch.where(noisy[:, None, None], origin, batch.origin)

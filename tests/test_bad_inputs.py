@@ -540,7 +540,7 @@ CASES = [
         "cli",
         "an unknown --agent-frame",
         lambda e: e.sample("--agent-frame", "smooth"),
-        r"agent frame 'smooth': expected one of auto, observed, fitted",
+        r"agent frame 'smooth': expected one of auto, observed, fitted, curve",
     ),
     Case(
         "guidance-unknown-parameter",

@@ -49,6 +49,17 @@ def test_a_straight_walk_gives_its_own_frame() -> None:
     torch.testing.assert_close(angle, heading_from_history(history, mask), atol=1e-5, rtol=0)
 
 
+def test_a_curve_frame_follows_a_turning_walk_where_a_line_lags() -> None:
+    s = torch.arange(8, dtype=torch.float32) - 7
+    turning = torch.stack([0.5 * s, 0.05 * s**2], -1)[None]  # heading at the current frame: along x
+    mask = torch.ones(1, 8, dtype=torch.bool)
+    origin, angle = fitted_frame(turning, mask, turning[:, -1], torch.zeros(1), degree=2)
+    torch.testing.assert_close(origin, turning[:, -1], atol=1e-5, rtol=0)
+    assert abs(float(angle)) < 1e-5
+    line_origin, line_angle = fitted_frame(turning, mask, turning[:, -1], torch.zeros(1))
+    assert (line_origin - turning[:, -1]).norm() > 0.1 and abs(float(line_angle)) > 0.1
+
+
 def test_the_fit_is_robust_to_noise_where_the_latest_step_is_not() -> None:
     clean = walkers(400, seed=1)
     noisy = clean + 0.15 * torch.randn(clean.shape, generator=torch.Generator().manual_seed(2))
@@ -107,7 +118,7 @@ def test_auto_frames_only_the_noisy_windows(predictors) -> None:
 
 
 def test_an_unknown_agent_frame_is_a_one_line_error() -> None:
-    with pytest.raises(ParameterError, match="agent frame 'smooth': expected one of auto, observed, fitted"):
+    with pytest.raises(ParameterError, match="agent frame 'smooth': expected one of auto, observed, fitted, curve"):
         check_agent_frame("smooth")
 
 

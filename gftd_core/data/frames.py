@@ -68,18 +68,20 @@ def estimate_noise_std(
     return torch.where(dof.sum(-1) > 0, sigma, torch.full_like(sigma, floor)).to(history.dtype)
 
 
-def fitted_frame(history: Tensor, mask: Tensor, origin: Tensor, angle: Tensor) -> tuple[Tensor, Tensor]:
-    """Origin and heading of each agent from a line through its observed frames.
+def fitted_frame(
+    history: Tensor, mask: Tensor, origin: Tensor, angle: Tensor, degree: int = 1
+) -> tuple[Tensor, Tensor]:
+    """Origin and heading of each agent from a polynomial (1: a line) through its observed frames.
 
     ``history`` ``(..., H, 2)`` with ``mask`` ``(..., H)``; ``origin`` ``(..., 2)`` and ``angle``
-    ``(...)`` are the observed frame, kept for agents with fewer than 3 observed frames (a line
-    through 2 points is no smoother) and, for the heading, below :data:`MIN_SPEED`. The fitted
-    origin is the line's value at the current frame, the heading its direction.
+    ``(...)`` are the observed frame, kept for agents with fewer than ``degree + 2`` observed frames
+    (a line through 2 points is no smoother) and, for the heading, below :data:`MIN_SPEED`. The fitted
+    origin is the polynomial's value at the current frame, the heading its direction of motion there.
     """
     mask = mask.bool()
-    coef, _ = _poly_fit(history, mask, degree=1)
+    coef, _ = _poly_fit(history, mask, degree=degree)
     fit_origin, velocity = coef[..., 0, :].to(origin.dtype), coef[..., 1, :].to(origin.dtype)
-    enough = mask.sum(-1) >= 3
+    enough = mask.sum(-1) >= degree + 2
     moving = enough & (torch.linalg.vector_norm(velocity, dim=-1) > MIN_SPEED)
     new_origin = torch.where(enough.unsqueeze(-1), fit_origin, origin)
     new_angle = torch.where(moving, torch.atan2(velocity[..., 1], velocity[..., 0]), angle)
