@@ -118,6 +118,19 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   7 agents (`val_temperature*`, 60 windows a split). By agent count (`temperature_by_n.md`) it is even
   with 1 in small groups and better from 7 agents on. Rows labelled `@T1` ran at 1 (written before the
   option existed).
+- Single-agent windows sample at temperature 1 (the default; `@solo-off` labels rows from before the rule),
+  chosen on scenes held out of training, not on val: a split's val part is a later slice of the recordings
+  it trains on, so it cannot show how a setting transfers to a new scene, which is what every test scene is.
+  `benchmarks/holdout.py` retrained the ETH split's model (its bundled configuration, 100 epochs) without
+  HOTEL (`eth-hotel`) or without ZARA 01-03 (`eth-zara`) and scored the held-out recordings (table "Choices
+  made on held-out scenes"; the ETH test part is never read). Single-agent windows, 100 per scene
+  (`holdout_*_temperature_fine`): minJADE 0.149 / 0.135 / 0.137 / 0.145 on HOTEL and 0.263 / 0.251 /
+  0.231 / 0.255 on ZARA at 0.75 / 0.9 / 1 / 1.1; windows of 2 agents or more kept 0.75 (2-3 agents:
+  0.161 against 0.179 at 1 on HOTEL, 0.366 against 0.381 on ZARA, `holdout_*_temperature`). With the
+  rule, 200 held-out windows: pred 0.182 → 0.181 (HOTEL) and 0.379 → 0.369 (ZARA), RePaint 0.192 → 0.182
+  and 0.348 → 0.345, goalpin 0.062 → 0.061 and 0.091 → 0.090, 75 % missing 0.180 → 0.179 and 0.387 →
+  0.384 (`holdout_*_solo`). On val (200 windows a split, the same random streams) it is neutral: 0.3839 /
+  0.7726 against 0.3830 / 0.7712 (`val200_solo` against `val200_fast_jacobian_inf`).
 - 75 % missing history (Table IV) uses `rec:per_agent=true` (each agent's own history norm instead of one
   joint norm): val 0.430 / 0.854 against 0.449 / 0.873 for `rec` (`val_missing0.75_*`), and on crowded
   val windows (15+ agents) 0.599 against 0.696 (`val_crowd_*`). For prediction it lost on val (0.429 against

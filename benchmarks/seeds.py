@@ -1,9 +1,9 @@
 """Seed spread of the Table I row on one scene: the same evaluation with seeds 0, 1 and 2.
 
-Writes ``benchmarks/results/seeds.json`` and ``seeds.md`` (mean, spread and each seed's
+Writes ``benchmarks/results/<name>.json`` and ``<name>.md`` (default ``seeds``) (mean, spread and each seed's
 minJADE / minJFDE), so that a table difference can be read against sampling noise.
 
-    python benchmarks/seeds.py [--split hotel] [--seeds 0 1 2]
+    python benchmarks/seeds.py [--split hotel] [--seeds 0 1 2] [--name seeds]
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ def main() -> None:
     parser.add_argument("--condition", default="pred")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--name", default="seeds", help="results/<name>.{json,md}")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
@@ -47,7 +48,7 @@ def main() -> None:
         f"| mean ± std | {jade.mean():.4f} ± {jade.std(ddof=1):.4f} | {jfde.mean():.4f} ± {jfde.std(ddof=1):.4f} |",
         f"| max - min | {np.ptp(jade):.4f} | {np.ptp(jfde):.4f} |",
     ]
-    _record.write("seeds", record, "\n".join(lines) + "\n")
+    _record.write(args.name, record, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
