@@ -111,7 +111,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     )
     predictor = DiffusionPredictor(
         model, terms, ops, args.steps, options, agent_frame=args.agent_frame,
-        noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature,
+        noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature, curve_std=args.curve_std,
     )  # fmt: skip
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
@@ -138,6 +138,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "temperature": predictor.sampler.options.tau,
         "noisy_temperature": predictor.noisy_temperature,
         "solo_temperature": predictor.solo_temperature,
+        "curve_std": predictor.curve_std,
         "jacobian_snr": predictor.sampler.options.jacobian_snr,
         "min_snr": predictor.sampler.options.min_snr,
         "fast_jacobian": predictor.sampler.options.fast_jacobian,
@@ -212,6 +213,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=int, default=None)
     frames = ["auto", "observed", "fitted", "curve"]
     parser.add_argument("--agent-frame", default="auto", choices=frames, help="agent frames")
+    parser.add_argument(
+        "--curve-std", type=float, default=None,
+        help="under --agent-frame auto, the curve frame for windows whose estimated noise exceeds this (default: off)",
+    )  # fmt: skip
     parser.add_argument("--name", required=True)
     parser.add_argument(
         "--exact", action="store_true",
@@ -250,6 +255,7 @@ def main() -> None:
         temperature = base.temperature if args.temperature is None else args.temperature or None
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
+        label += "" if args.curve_std is None else f"@curve{args.curve_std:g}"
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         label += _sampler_tag(args)
         label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)

@@ -126,6 +126,8 @@ class DiffusionPredictor:
     :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise (:mod:`gftd_core.data.frames`).
     Such noisy windows also sample at ``noisy_temperature``, and windows of a single agent at
     ``solo_temperature``, when the options leave the temperature unset (None: that rule off).
+    With ``curve_std`` set, ``"auto"`` gives the windows whose estimated noise lies between it and
+    ``NOISY_STD`` the curve frame (off by default: a candidate rule, measured in BENCHMARKS.md).
     Windows that observed less than ``exact_observed`` of their history frames take the exact
     guidance gradient at every step; the others follow the options' ``jacobian_snr`` and
     ``fast_jacobian`` (None: all of them).
@@ -142,6 +144,7 @@ class DiffusionPredictor:
         noisy_temperature: float | None = NOISY_TEMPERATURE,
         solo_temperature: float | None = SOLO_TEMPERATURE,
         exact_observed: float | None = MIN_OBSERVED,
+        curve_std: float | None = None,
     ) -> None:
         self.model = model
         self.agent_frame = check_agent_frame(agent_frame)
@@ -153,6 +156,7 @@ class DiffusionPredictor:
         self.noisy_temperature = noisy_temperature if options.temperature is None else None
         self.solo_temperature = solo_temperature if options.temperature is None else None
         self.exact_observed = exact_observed
+        self.curve_std = curve_std
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, with_defaults(options), trained_steps=model.schedule.steps
         )
@@ -216,9 +220,19 @@ class DiffusionPredictor:
         origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle, degree)
         if self.agent_frame == "auto":
             noisy = self.noisy_windows(batch) if noisy is None else noisy
-            origin = torch.where(noisy[:, None, None], origin, batch.origin)
-            angle = torch.where(noisy[:, None], angle, batch.angle)
+            quiet_origin, quiet_angle = self._quiet_frame(batch, noisy)
+            origin = torch.where(noisy[:, None, None], origin, quiet_origin)
+            angle = torch.where(noisy[:, None], angle, quiet_angle)
         return batch.reframed(origin, angle)
+
+    def _quiet_frame(self, batch: Batch, noisy: Tensor) -> tuple[Tensor, Tensor]:
+        """Under ``"auto"``, the frames of the windows not ``noisy``: observed, or the curve frame
+        where the estimated noise exceeds ``curve_std``."""
+        if self.curve_std is None:
+            return batch.origin, batch.angle
+        curvy = (estimate_noise_std(batch.history, batch.history_mask) > self.curve_std) & ~noisy
+        origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle, FIT_DEGREE["curve"])
+        return torch.where(curvy[:, None, None], origin, batch.origin), torch.where(curvy[:, None], angle, batch.angle)
 
     def predict(self, batch: Batch, samples: int, generator: torch.Generator | None = None) -> Tensor:
         """Futures ``(W, K, N, 12, 2)`` in metres (the evaluation protocol)."""

@@ -117,6 +117,19 @@ def test_auto_frames_only_the_noisy_windows(predictors) -> None:
     assert not torch.allclose(fitted.origin, noisy.origin)
 
 
+def test_curve_std_gives_the_curve_frame_between_it_and_the_noisy_threshold(tiny_checkpoint, predictors) -> None:
+    model, _ = load_model(tiny_checkpoint, load_registries())
+    batch = collate([walk_windows(0.05)[0], walk_windows(0.0)[1], walk_windows(0.15)[0]])
+    sigma = estimate_noise_std(batch.history, batch.history_mask)
+    assert sigma[0] > 0.03 >= sigma[1] and sigma[2] > NOISY_STD >= sigma[0]
+    banded = DiffusionPredictor(model, None, steps=2, curve_std=0.03).framed(batch)
+    curve = DiffusionPredictor(model, None, steps=2, agent_frame="curve").framed(batch)
+    torch.testing.assert_close(banded.origin[0], curve.origin[0])
+    assert torch.equal(banded.origin[1], batch.origin[1])
+    torch.testing.assert_close(banded.origin[2], predictors["fitted"].framed(batch).origin[2])
+    assert not torch.allclose(curve.origin[0], batch.origin[0])
+
+
 def test_an_unknown_agent_frame_is_a_one_line_error() -> None:
     with pytest.raises(ParameterError, match="agent frame 'smooth': expected one of auto, observed, fitted, curve"):
         check_agent_frame("smooth")
