@@ -113,6 +113,13 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   a window's estimated history noise exceeds 0.075 m, else the observed current position and heading
   (`val_frame_*`: the fit lost at σ = 0.05 and won at σ = 0.1 and 0.15). Rows written before this
   option existed (no `agent_frame` in their record) used the observed frame.
+- The `curve` agent frame (a quadratic through each agent's observed frames) is an option, not part of
+  `auto`. On val (`val_frame_curve_sweep`, 40 windows a split, the same random streams) it scored 0.481 at
+  σ = 0.05 against 0.498 observed, 0.515 line-fitted and 0.505 `auto`, and 0.606 at σ = 0.15 against 0.560
+  for the line (`auto`'s choice there); on clean histories it cost 7.7 % (0.440 against 0.409,
+  `val_frame_curve_clean`, 60 windows). Giving it, under `auto`, to the windows whose estimated noise lies
+  between 0.035 m and 0.075 m (`--curve-std 0.035`) gained 2.1 % at σ = 0.05 (0.495 against 0.505) and
+  lost 1.5 % on clean val (0.415 against 0.409; `val_curve_band*`), so it stays off.
 - Temperature 0.75 (every diffusion step's noise scaled by 0.75; the default): average val minJADE /
   minJFDE 0.409 / 0.832 against 0.427 / 0.861 at 1 and 0.435 / 0.91 at 0.5, and 0.416 / 0.841 for 1 below
   7 agents (`val_temperature*`, 60 windows a split). By agent count (`temperature_by_n.md`) it is even
@@ -126,7 +133,8 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   made on held-out scenes"; the ETH test part is never read). Single-agent windows, 100 per scene
   (`holdout_*_temperature_fine`): minJADE 0.149 / 0.135 / 0.137 / 0.145 on HOTEL and 0.263 / 0.251 /
   0.231 / 0.255 on ZARA at 0.75 / 0.9 / 1 / 1.1; windows of 2 agents or more kept 0.75 (2-3 agents:
-  0.161 against 0.179 at 1 on HOTEL, 0.366 against 0.381 on ZARA, `holdout_*_temperature`). With the
+  0.161 against 0.179 at 1 on HOTEL, 0.366 against 0.381 on ZARA, `holdout_*_temperature`; 0.6 and 0.5 did
+  not beat 0.75 from 2 agents on, `holdout_*_temperature_low`). With the
   rule, 200 held-out windows: pred 0.182 → 0.181 (HOTEL) and 0.379 → 0.369 (ZARA), RePaint 0.192 → 0.182
   and 0.348 → 0.345, goalpin 0.062 → 0.061 and 0.091 → 0.090, 75 % missing 0.180 → 0.179 and 0.387 →
   0.384 (`holdout_*_solo`). On val (200 windows a split, the same random streams) it is neutral: 0.3839 /

@@ -64,9 +64,11 @@ SOLO_TEMPERATURE = 1.0
 scenes held out of training (``benchmarks/holdout.py``: the ETH split's model retrained without one
 of its recordings, scored on that recording), because a split's val part is a later slice of its
 training recordings and cannot show how a setting transfers to a new scene, which every test scene
-is. There, single-agent windows scored better at 1 than at 0.75 (HOTEL held out 0.135 against 0.152,
-ZARA 0.209 against 0.258 minJADE, 40 windows; ``holdout_*_temperature``) while windows of two agents
-or more kept 0.75; on val the two are even for single agents (``temperature_by_n.md``)."""
+is. There, single-agent windows scored better at 1 than at 0.75 (HOTEL held out 0.137 against 0.149,
+ZARA 0.231 against 0.263 minJADE, 100 windows; 0.9: 0.135 / 0.251, 1.1: 0.145 / 0.255;
+``holdout_*_temperature_fine``) while windows of two agents or more kept 0.75 (against 1, 0.6 and
+0.5). On val the two are even for single agents (``temperature_by_n.md``) and the rule moves the
+average minJADE by +0.2 % (``val200_solo``)."""
 
 DEFAULT_JACOBIAN_SNR = math.inf
 """SNR(t) from which guidance holds the denoiser's ε fixed (``SamplerOptions.jacobian_snr``) when the
