@@ -23,6 +23,7 @@ import argparse
 import json
 import math
 import resource
+import sys
 import time
 from dataclasses import dataclass, replace
 
@@ -35,6 +36,7 @@ from gftd_core.baselines import ConstantVelocity
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch
 from gftd_core.data.windows import OBS_LEN
+from gftd_core.errors import GftdError
 from gftd_core.evaluation import evaluate
 from gftd_core.guidance_spec import build_guidance
 from gftd_core.plugins import load_registries
@@ -279,4 +281,8 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except GftdError as exc:  # bad input: one line and the CLI's exit code, no traceback
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_code)
