@@ -102,7 +102,8 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
     return [windows[i] for i in keep]
 
 
-def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
+def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredictor:
+    """The split's bundled (or ``--checkpoint``) model with the condition's guidance and the sampler options."""
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     terms, ops = build_guidance(cond.guidance, regs)
     options = SamplerOptions(
@@ -111,18 +112,27 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         min_snr=args.min_snr,
         fast_jacobian=args.fast_jacobian,
     )
-    predictor = DiffusionPredictor(
+    return DiffusionPredictor(
         model, terms, ops, args.steps, options, agent_frame=args.agent_frame,
         noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature, curve_std=args.curve_std,
     )  # fmt: skip
+
+
+def split_windows(split: str, args, regs) -> list:
+    """The windows of ``args.part`` with at least ``--min-agents`` agents, subset to ``--limit``."""
+    source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
+    windows = [w for w in source.windows(args.part) if w.n_agents >= args.min_agents]
+    return subset(windows, args.limit)
+
+
+def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
+    predictor = make_predictor(cond, split, args, regs)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
     corruption = None
     if cond.corruption:
         kind, params = _corruption(cond.corruption, regs)
         corruption = [regs.corruption.create(kind, **params)]
-    source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
-    windows = [w for w in source.windows(args.part) if w.n_agents >= args.min_agents]
-    windows = subset(windows, args.limit)
+    windows = split_windows(split, args, regs)
     shard = (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
     start = time.perf_counter()
     ours = evaluate(chosen, windows, samples=args.samples, seed=args.seed, corruption=corruption, shard=shard)

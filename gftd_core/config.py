@@ -57,6 +57,10 @@ class TrainConfig(BaseModel):
     speed_scale: tuple[float, float] | None = None
     """Augmentation: each training window's trajectories scaled about their mean position by a
     factor drawn log-uniformly from ``[low, high]`` (speeds and distances alike); None: off."""
+    speed_ramp: float | None = Field(None, gt=0, lt=1)
+    """Augmentation: each training window re-timed so that its speed changes at a constant rate,
+    the last frame's speed ``1 + r`` times the current frame's with ``r`` uniform in
+    ``[-speed_ramp, speed_ramp]`` (the current position stays put); None: off."""
     seed: int = 0
     threads: int | None = Field(None, ge=1)
     denoiser: DenoiserConfig = Field(default_factory=DenoiserConfig)

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import torch.distributed as dist
 from torch import Tensor, nn
@@ -40,7 +41,7 @@ from gftd_core.checkpoint import (
 from gftd_core.config import TrainConfig
 from gftd_core.data.batching import Batch, bucket_batches, collate
 from gftd_core.data.pca import TrajectoryPCA, local_trajectories
-from gftd_core.data.windows import Window
+from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
 from gftd_core.denoiser import Denoiser, SceneContext
 from gftd_core.model import TrajectoryModel
 from gftd_core.plugins import Registries
@@ -91,6 +92,26 @@ def speed_scaled(windows: list[Window], scale: tuple[float, float], gen: torch.G
     for window, factor in zip(windows, factors.tolist(), strict=True):
         centre = window.traj.reshape(-1, 2).mean(axis=0)
         out.append(replace(window, traj=centre + factor * (window.traj - centre)))
+    return out
+
+
+def speed_ramped(windows: list[Window], ramp: float, gen: torch.Generator) -> list[Window]:
+    """Each window re-timed by ``τ(t) = t + β (t - t₀)² / 2`` about the current frame ``t₀`` (augmentation).
+
+    The speed at frame ``t`` becomes ``1 + β (t - t₀)`` times the original, with ``β`` uniform in
+    ``±ramp / 12`` per window, so the last frame's speed changes by at most ``ramp``.
+    Positions at ``τ(t)`` are interpolated linearly between frames and, past either end,
+    extrapolated at the end step's velocity; the current position is unchanged.
+    """
+    t = np.arange(SEQ_LEN, dtype=np.float64) - (OBS_LEN - 1)
+    betas = (2 * torch.rand(len(windows), generator=gen, dtype=torch.float64) - 1) * ramp / PRED_LEN
+    out = []
+    for window, beta in zip(windows, betas.tolist(), strict=True):
+        tau = t + beta * t**2 / 2 + (OBS_LEN - 1)
+        low = np.clip(np.floor(tau).astype(int), 0, SEQ_LEN - 2)
+        frac = (tau - low)[None, :, None]
+        traj = window.traj
+        out.append(replace(window, traj=traj[:, low] + frac * (traj[:, low + 1] - traj[:, low])))
     return out
 
 
@@ -195,6 +216,8 @@ class Trainer:
             windows = [self.train[i] for i in chunk]
             if self.config.speed_scale is not None:
                 windows = speed_scaled(windows, self.config.speed_scale, gen)
+            if self.config.speed_ramp is not None:
+                windows = speed_ramped(windows, self.config.speed_ramp, gen)
             value = self._train_step(collate(windows), gen, progress)
             total += value
             if on_batch is not None:

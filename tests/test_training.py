@@ -18,7 +18,7 @@ from gftd_core.checkpoint import CheckpointError, load_model
 from gftd_core.config import ConfigError, load_config
 from gftd_core.data.windows import Window
 from gftd_core.plugins import load_registries
-from gftd_core.training import Trainer, min_snr_weight, speed_scaled
+from gftd_core.training import Trainer, min_snr_weight, speed_ramped, speed_scaled
 
 
 def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
@@ -94,6 +94,30 @@ def test_speed_scale_trains_and_bad_ranges_are_refused(tiny_config, synthetic_ro
     assert np.isfinite(state.history[-1]["train_loss"])
     with pytest.raises(ConfigError, match="speed_scale"):
         load_config(tiny_config, ["speed_scale=[1.5,0.7]"])
+
+
+def test_speed_ramp_keeps_the_current_position_and_changes_speed_linearly_within_the_bound():
+    velocity = np.array([[0.4, 0.1], [-0.2, 0.3]])
+    walk = np.arange(20)[None, :, None] * velocity[:, None] + np.array([[1.0, 2.0], [0.0, -1.0]])[:, None]
+    windows = [Window("s.txt", 70, np.arange(2), walk, np.arange(20) * 10) for _ in range(200)]
+    ramped = speed_ramped(windows, 0.3, torch.Generator().manual_seed(0))
+    changes = []
+    for after in ramped:
+        assert np.allclose(after.traj[:, 7], walk[:, 7])
+        speed = np.linalg.norm(np.diff(after.traj, axis=1), axis=-1) / np.linalg.norm(velocity, axis=-1)[:, None]
+        assert np.allclose(np.diff(speed, 2), 0, atol=1e-9)  # a constant rate of change
+        changes.append(speed[0, -1] / speed[0, 6] - 1)
+    changes = np.array(changes)
+    assert np.all(np.abs(changes) < 0.3 / (1 - 0.3 / 24)) and changes.min() < -0.2 and changes.max() > 0.2
+    again = speed_ramped(windows, 0.3, torch.Generator().manual_seed(0))
+    assert all(np.array_equal(a.traj, b.traj) for a, b in zip(ramped, again, strict=True))
+
+
+def test_speed_ramp_trains_and_bad_values_are_refused(tiny_config, synthetic_root, tmp_path):
+    state = _trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1", "speed_ramp=0.3").fit()
+    assert np.isfinite(state.history[-1]["train_loss"])
+    with pytest.raises(ConfigError, match="speed_ramp"):
+        load_config(tiny_config, ["speed_ramp=1.5"])
 
 
 class _Interrupt(Exception):
