@@ -35,6 +35,7 @@ import torch.distributed as dist
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch
+from gftd_core.data.frames import NOISY_STD
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.errors import GftdError
 from gftd_core.evaluation import evaluate
@@ -115,6 +116,7 @@ def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredicto
     return DiffusionPredictor(
         model, terms, ops, args.steps, options, agent_frame=args.agent_frame,
         noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature, curve_std=args.curve_std,
+        noisy_std=args.noisy_std,
     )  # fmt: skip
 
 
@@ -151,6 +153,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "noisy_temperature": predictor.noisy_temperature,
         "solo_temperature": predictor.solo_temperature,
         "curve_std": predictor.curve_std,
+        "noisy_std": predictor.noisy_std,
         "jacobian_snr": predictor.sampler.options.jacobian_snr,
         "min_snr": predictor.sampler.options.min_snr,
         "fast_jacobian": predictor.sampler.options.fast_jacobian,
@@ -229,6 +232,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--curve-std", type=float, default=None,
         help="under --agent-frame auto, the curve frame for windows whose estimated noise exceeds this (default: off)",
     )  # fmt: skip
+    parser.add_argument(
+        "--noisy-std", type=float, default=NOISY_STD,
+        help="estimated history noise (m) above which a window counts as noisy (line frame, noisy temperature)",
+    )  # fmt: skip
     parser.add_argument("--name", required=True)
     parser.add_argument(
         "--exact", action="store_true",
@@ -268,6 +275,7 @@ def main() -> None:
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += "" if args.curve_std is None else f"@curve{args.curve_std:g}"
+        label += "" if args.noisy_std == NOISY_STD else f"@noisy{args.noisy_std:g}"
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         label += _sampler_tag(args)
         label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)

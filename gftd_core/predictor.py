@@ -124,12 +124,12 @@ class DiffusionPredictor:
     ``agent_frame`` sets the agent frames the model samples in: ``"observed"`` (the current position
     and latest heading, as in training), ``"fitted"`` (a line through each agent's observed frames,
     robust to sensor noise), ``"curve"`` (a quadratic instead, for turning agents) or ``"auto"``:
-    fitted for windows whose estimated history noise exceeds
-    :data:`~gftd_core.data.frames.NOISY_STD`, observed otherwise (:mod:`gftd_core.data.frames`).
+    fitted for windows whose estimated history noise exceeds ``noisy_std`` (default
+    :data:`~gftd_core.data.frames.NOISY_STD`), observed otherwise (:mod:`gftd_core.data.frames`).
     Such noisy windows also sample at ``noisy_temperature``, and windows of a single agent at
     ``solo_temperature``, when the options leave the temperature unset (None: that rule off).
     With ``curve_std`` set, ``"auto"`` gives the windows whose estimated noise lies between it and
-    ``NOISY_STD`` the curve frame (off by default: a candidate rule, measured in BENCHMARKS.md).
+    ``noisy_std`` the curve frame (off by default: a candidate rule, measured in BENCHMARKS.md).
     Windows that observed less than ``exact_observed`` of their history frames take the exact
     guidance gradient at every step; the others follow the options' ``jacobian_snr`` and
     ``fast_jacobian`` (None: all of them).
@@ -147,6 +147,7 @@ class DiffusionPredictor:
         solo_temperature: float | None = SOLO_TEMPERATURE,
         exact_observed: float | None = MIN_OBSERVED,
         curve_std: float | None = None,
+        noisy_std: float = NOISY_STD,
     ) -> None:
         self.model = model
         self.agent_frame = check_agent_frame(agent_frame)
@@ -159,6 +160,7 @@ class DiffusionPredictor:
         self.solo_temperature = solo_temperature if options.temperature is None else None
         self.exact_observed = exact_observed
         self.curve_std = curve_std
+        self.noisy_std = noisy_std
         self.sampler = GuidedSampler(
             model.denoiser, schedule, guidance, conditioners, with_defaults(options), trained_steps=model.schedule.steps
         )
@@ -191,10 +193,9 @@ class DiffusionPredictor:
         frames = batch.agent_mask.sum(1) * batch.history_mask.shape[-1]
         return seen < self.exact_observed * frames.clamp_min(1)
 
-    @staticmethod
-    def noisy_windows(batch: Batch) -> Tensor:
-        """``(W,)`` bool: windows whose estimated history noise exceeds :data:`NOISY_STD` (both rules' test)."""
-        return estimate_noise_std(batch.history, batch.history_mask) > NOISY_STD
+    def noisy_windows(self, batch: Batch) -> Tensor:
+        """``(W,)`` bool: windows whose estimated history noise exceeds ``noisy_std`` (both rules' test)."""
+        return estimate_noise_std(batch.history, batch.history_mask) > self.noisy_std
 
     def window_temperature(self, batch: Batch, noisy: Tensor | None = None) -> Tensor | None:
         """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else

@@ -130,6 +130,17 @@ def test_curve_std_gives_the_curve_frame_between_it_and_the_noisy_threshold(tiny
     assert not torch.allclose(curve.origin[0], batch.origin[0])
 
 
+def test_noisy_std_moves_the_threshold_of_both_noisy_rules(tiny_checkpoint) -> None:
+    model, _ = load_model(tiny_checkpoint, load_registries())
+    batch = collate(walk_windows(0.15))
+    sigma = estimate_noise_std(batch.history, batch.history_mask)
+    high = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.max()) + 0.01)
+    low = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.min()) - 0.01)
+    assert not high.noisy_windows(batch).any() and low.noisy_windows(batch).all()
+    assert torch.equal(high.framed(batch).origin, batch.origin)
+    assert not torch.allclose(low.framed(batch).origin, batch.origin)
+
+
 def test_an_unknown_agent_frame_is_a_one_line_error() -> None:
     with pytest.raises(ParameterError, match="agent frame 'smooth': expected one of auto, observed, fitted, curve"):
         check_agent_frame("smooth")
