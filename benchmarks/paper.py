@@ -35,7 +35,7 @@ import torch.distributed as dist
 from gftd_core.baselines import ConstantVelocity
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch
-from gftd_core.data.frames import NOISY_STD
+from gftd_core.data.frames import CURVE_STD, NOISY_STD
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.errors import GftdError
 from gftd_core.evaluation import evaluate
@@ -182,6 +182,13 @@ def _solo_tag(args) -> str:
     return "@solo-off" if args.solo_temperature is None else f"@solo{args.solo_temperature:g}"
 
 
+def _frame_tag(args) -> str:
+    """``@curve<x>`` / ``@curve-off`` and ``@noisy<x>`` for the auto frame's thresholds off their defaults."""
+    curve = "@curve-off" if args.curve_std is None else f"@curve{args.curve_std:g}"
+    tag = "" if args.curve_std == CURVE_STD else curve
+    return tag + ("" if args.noisy_std == NOISY_STD else f"@noisy{args.noisy_std:g}")
+
+
 def _corruption(spec: str, regs) -> tuple[str, dict]:
     from gftd_core.guidance_spec import parse_spec
 
@@ -229,8 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
     frames = ["auto", "observed", "fitted", "curve"]
     parser.add_argument("--agent-frame", default="auto", choices=frames, help="agent frames")
     parser.add_argument(
-        "--curve-std", type=float, default=None,
-        help="under --agent-frame auto, the curve frame for windows whose estimated noise exceeds this (default: off)",
+        "--curve-std", type=float, default=CURVE_STD,
+        help="under --agent-frame auto, the curve frame for windows whose estimated noise exceeds this (0: off)",
     )  # fmt: skip
     parser.add_argument(
         "--noisy-std", type=float, default=NOISY_STD,
@@ -250,6 +257,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     args = build_parser().parse_args(argv)
     args.noisy_temperature = None if args.exact else args.noisy_temperature or None
     args.solo_temperature = None if args.exact else args.solo_temperature or None
+    args.curve_std = args.curve_std or None
     if args.exact:
         args.jacobian_snr, args.min_snr, args.fast_jacobian = math.inf, MIN_SNR, False
     return args
@@ -274,8 +282,7 @@ def main() -> None:
         temperature = base.temperature if args.temperature is None else args.temperature or None
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
-        label += "" if args.curve_std is None else f"@curve{args.curve_std:g}"
-        label += "" if args.noisy_std == NOISY_STD else f"@noisy{args.noisy_std:g}"
+        label += _frame_tag(args)
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         label += _sampler_tag(args)
         label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)

@@ -16,7 +16,7 @@ import torch
 from torch import Tensor
 
 from gftd_core.data.batching import Batch
-from gftd_core.data.frames import NOISY_STD, estimate_noise_std, fitted_frame
+from gftd_core.data.frames import CURVE_STD, NOISY_STD, estimate_noise_std, fitted_frame
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.errors import ParameterError
 from gftd_core.guidance import ConditionOperator, StepContext, Term
@@ -125,11 +125,11 @@ class DiffusionPredictor:
     and latest heading, as in training), ``"fitted"`` (a line through each agent's observed frames,
     robust to sensor noise), ``"curve"`` (a quadratic instead, for turning agents) or ``"auto"``:
     fitted for windows whose estimated history noise exceeds ``noisy_std`` (default
-    :data:`~gftd_core.data.frames.NOISY_STD`), observed otherwise (:mod:`gftd_core.data.frames`).
-    Such noisy windows also sample at ``noisy_temperature``, and windows of a single agent at
-    ``solo_temperature``, when the options leave the temperature unset (None: that rule off).
-    With ``curve_std`` set, ``"auto"`` gives the windows whose estimated noise lies between it and
-    ``noisy_std`` the curve frame (off by default: a candidate rule, measured in BENCHMARKS.md).
+    :data:`~gftd_core.data.frames.NOISY_STD`), curve for those above ``curve_std`` (default
+    :data:`~gftd_core.data.frames.CURVE_STD`; None: no curve band), observed otherwise
+    (:mod:`gftd_core.data.frames`; the thresholds were chosen on val). Noisy windows also sample at
+    ``noisy_temperature``, and windows of a single agent at ``solo_temperature``, when the options
+    leave the temperature unset (None: that rule off).
     Windows that observed less than ``exact_observed`` of their history frames take the exact
     guidance gradient at every step; the others follow the options' ``jacobian_snr`` and
     ``fast_jacobian`` (None: all of them).
@@ -146,7 +146,7 @@ class DiffusionPredictor:
         noisy_temperature: float | None = NOISY_TEMPERATURE,
         solo_temperature: float | None = SOLO_TEMPERATURE,
         exact_observed: float | None = MIN_OBSERVED,
-        curve_std: float | None = None,
+        curve_std: float | None = CURVE_STD,
         noisy_std: float = NOISY_STD,
     ) -> None:
         self.model = model

@@ -134,7 +134,7 @@ def test_noisy_std_moves_the_threshold_of_both_noisy_rules(tiny_checkpoint) -> N
     model, _ = load_model(tiny_checkpoint, load_registries())
     batch = collate(walk_windows(0.15))
     sigma = estimate_noise_std(batch.history, batch.history_mask)
-    high = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.max()) + 0.01)
+    high = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.max()) + 0.01, curve_std=None)
     low = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.min()) - 0.01)
     assert not high.noisy_windows(batch).any() and low.noisy_windows(batch).all()
     assert torch.equal(high.framed(batch).origin, batch.origin)

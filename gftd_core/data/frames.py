@@ -19,12 +19,17 @@ MOTION_STD = 0.02
 """Metres the raw estimate reports on noise-free ETH/UCY histories (median over the five
 train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walking."""
 
-NOISY_STD = 0.075
-"""Estimated noise (metres) above which ``agent_frame="auto"`` uses :func:`fitted_frame` for a window.
+NOISY_STD = 0.1
+"""Estimated noise (metres) above which ``agent_frame="auto"`` uses :func:`fitted_frame` (a line) for a window.
 
-Chosen on val (40 windows a split, ``rec``): the fitted frame lost at σ = 0.05 (average minJADE
-0.508 against 0.473 observed) and won at σ = 0.1 and 0.15 (``benchmarks/results/val_frame_*.json``);
-the threshold sits halfway. Clean ETH/UCY histories estimate a median of 0 m."""
+Chosen on val with :data:`CURVE_STD` (40 windows a split, ``rec``; ``benchmarks/results/val_noisy_rule_*.json``):
+the mean of the average minJADE on clean histories and at σ = 0.05, 0.1 and 0.15 was 0.5000 for 0.1 with the
+curve band, 0.5021 for 0.075 with it, 0.5071 for 0.075 without (the previous rule) and 0.5163 for 0.1 without.
+Clean histories estimate about 0.01 m (the floor), except the ETH recording's (median 0.055 m)."""
+
+CURVE_STD = 0.045
+"""Estimated noise (metres) from which, up to :data:`NOISY_STD`, ``agent_frame="auto"`` takes the curve frame
+(a quadratic through the observed frames); chosen with it on val (see there)."""
 
 MIN_SPEED = 0.05
 """Fitted metres per step below which the line gives no heading (the observed one is kept)."""
@@ -48,9 +53,7 @@ def _poly_fit(history: Tensor, mask: Tensor, degree: int) -> tuple[Tensor, Tenso
     return coef, rss
 
 
-def estimate_noise_std(
-    history: Tensor, mask: Tensor, floor: float = 0.01, motion_std: float = MOTION_STD
-) -> Tensor:
+def estimate_noise_std(history: Tensor, mask: Tensor, floor: float = 0.01, motion_std: float = MOTION_STD) -> Tensor:
     """Per-window σ̂ ``(W,)`` from the residual of per-agent quadratic fits to the history.
 
     σ̂² = Σ_i RSS_i / Σ_i 2 (n_i - 3) - motion_std² over agents with n_i ≥ 4
