@@ -68,15 +68,24 @@ PAPER = {  # field notes §2: minJADE / minJFDE, K = 20
         (0.430, 0.808),
     ],
 }
+OLD_FRAMES = "@curve-off@noisy0.075"
+"""The label suffix of rows under the auto frame's previous thresholds (:func:`_frame_rule_label`)."""
+
+
+def _headline(table: str, label: str, exact: str, target: tuple[float, float] | None) -> tuple:
+    """A summary entry: the defaults' row, the previous frame rule's, and the exact sampler's (either rule)."""
+    return table, [label, label + OLD_FRAMES, exact, exact + OLD_FRAMES], target
+
+
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
-    ("I", ["pred", "pred@exact"], (0.385, 0.741)),
-    ("I", ["repaint", "repaint@exact"], (0.380, 0.735)),
-    ("II", ["goalpin", "goalpin@T1@exact"], (0.150, 0.100)),
-    ("III", ["noise0.05@T1", "noise0.05@T1@exact"], None),
-    ("III", ["noise0.15@T1", "noise0.15@T1@exact"], (0.560, 1.000)),
-    ("IV", ["missing0.25", "missing0.25@exact"], None),
-    ("IV", ["missing0.5", "missing0.5@exact"], None),
-    ("IV", ["missing0.75", "missing0.75@exact"], (0.420, 0.790)),
+    _headline("I", "pred", "pred@exact", (0.385, 0.741)),
+    _headline("I", "repaint", "repaint@exact", (0.380, 0.735)),
+    _headline("II", "goalpin", "goalpin@T1@exact", (0.150, 0.100)),
+    _headline("III", "noise0.05@T1", "noise0.05@T1@exact", None),
+    _headline("III", "noise0.15@T1", "noise0.15@T1@exact", (0.560, 1.000)),
+    _headline("IV", "missing0.25", "missing0.25@exact", None),
+    _headline("IV", "missing0.5", "missing0.5@exact", None),
+    _headline("IV", "missing0.75", "missing0.75@exact", (0.420, 0.790)),
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
 defaults, and the exact sampler's row where one was run."""
@@ -85,7 +94,8 @@ LABELS = (
     "Row labels: the condition alone is the current defaults; `@T1` temperature 1 (the noisy-history "
     "conditions' own default, chosen on val); `@observed` the observed "
     "agent frame; `@exact` the exact sampler (Alg. 1: the exact Jacobian at every step down to SNR 1e-5, one "
-    "temperature); `@J4@fullJ` the previous default (the exact Jacobian, ε held fixed from SNR 4). Each block "
+    "temperature); `@J4@fullJ` the previous default (the exact Jacobian, ε held fixed from SNR 4); "
+    f"`{OLD_FRAMES}` the auto frame's previous thresholds (no curve band, the line from 0.075 m). Each block "
     "lists the current row first, then constant velocity on the same input and the paper."
 )
 
@@ -109,17 +119,20 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
 - 50 sampling steps (respaced from the trained 100; the default): average val minJADE 0.414 at 50 steps
   against 0.413 at 100, 0.432 at 35 and 0.520 at 25 (`val_steps_*`, 60 windows a split). No guidance below
   SNR 1e-5 (the clamped first cosine step).
-- Agent frames `auto`: a line fit through each agent's observed frames gives the origin and heading when
-  a window's estimated history noise exceeds 0.075 m, else the observed current position and heading
-  (`val_frame_*`: the fit lost at σ = 0.05 and won at σ = 0.1 and 0.15). Rows written before this
-  option existed (no `agent_frame` in their record) used the observed frame.
-- The `curve` agent frame (a quadratic through each agent's observed frames) is an option, not part of
-  `auto`. On val (`val_frame_curve_sweep`, 40 windows a split, the same random streams) it scored 0.481 at
-  σ = 0.05 against 0.498 observed, 0.515 line-fitted and 0.505 `auto`, and 0.606 at σ = 0.15 against 0.560
-  for the line (`auto`'s choice there); on clean histories it cost 7.7 % (0.440 against 0.409,
-  `val_frame_curve_clean`, 60 windows). Giving it, under `auto`, to the windows whose estimated noise lies
-  between 0.035 m and 0.075 m (`--curve-std 0.035`) gained 2.1 % at σ = 0.05 (0.495 against 0.505) and
-  lost 1.5 % on clean val (0.415 against 0.409; `val_curve_band*`), so it stays off.
+- Agent frames `auto`: each agent's origin and heading come from a line fit through its observed frames
+  when a window's estimated history noise exceeds 0.1 m, from a quadratic fit (the `curve` frame) when it
+  lies between 0.045 m and 0.1 m, else from the observed current position and heading. Both thresholds
+  were chosen on val (`val_noisy_rule_*`, 40 windows a split, the same random streams), by the mean of the
+  average minJADE on clean histories and at σ = 0.05, 0.1 and 0.15, fixed before the runs: 0.5000 for
+  0.045 / 0.1 (clean 0.412, σ = 0.05 0.489, 0.1 0.533, 0.15 0.567), 0.5021 for 0.045 / 0.075, 0.5071 for
+  the previous rule (no curve band, line from 0.075 m: 0.412 / 0.507 / 0.545 / 0.564) and 0.5163 for the
+  line from 0.1 m without the band. Rows labelled `@curve-off@noisy0.075` ran under that previous rule;
+  rows written before agent frames were an option (no `agent_frame` in their record) used the observed
+  frame. Earlier evidence: the line fit lost at σ = 0.05 and won at σ = 0.1 and 0.15 (`val_frame_*`); the
+  `curve` frame for every window scored 0.481 at σ = 0.05 against 0.498 observed, 0.515 line-fitted and
+  0.505 `auto`, and 0.606 at σ = 0.15 against 0.560 for the line (`val_frame_curve_sweep`), and cost 7.7 %
+  on clean histories (`val_frame_curve_clean`); a band from 0.035 m lost 1.5 % on clean val
+  (`val_curve_band*`).
 - Temperature 0.75 (every diffusion step's noise scaled by 0.75; the default): average val minJADE /
   minJFDE 0.409 / 0.832 against 0.427 / 0.861 at 1 and 0.435 / 0.91 at 0.5, and 0.416 / 0.841 for 1 below
   7 agents (`val_temperature*`, 60 windows a split). By agent count (`temperature_by_n.md`) it is even
@@ -165,8 +178,9 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
 - No guidance below SNR 0.01 (the default; the three noisiest of 50 steps): val 0.4128 / 0.8436 against
   0.4122 / 0.8428 at 1e-5 (`val_min_snr_0.01` against `val_noisy_temperature`). 40 steps lost 3.8 %
   (`val_steps_40_j4`: 0.4278).
-- Windows whose history looks noisy (the `auto` frame's estimate above 0.075 m) sample at temperature 1
-  when none is given (the default): clean val 0.4122 / 0.8428 against 0.4116 / 0.8347 without the rule
+- Windows whose history looks noisy (above the `auto` frame's line threshold: 0.075 m when this was chosen,
+  now 0.1 m) sample at temperature 1 when none is given (the default): clean val 0.4122 / 0.8428 against
+  0.4116 / 0.8347 without the rule
   (`val_noisy_temperature` against `val_jacobian_4`); σ = 0.15 val the same as temperature 1 for every
   window (`val_noise0.15_noisy_temperature`, `val_noise0.15_temperature1_j4`).
 - Rows labelled `@exact` used the sampler from before these three options (the exact gradient at every step
@@ -347,6 +361,14 @@ def _solo_label(row: dict) -> str:
     return "@solo-off"
 
 
+def _frame_rule_label(row: dict, frame: str | None) -> str:
+    """``@curve-off@noisy0.075`` (or ``@noisy0.075`` after its own ``@curve<x>``) for an ``auto``-frame row from
+    before the current thresholds (no ``noisy_std`` stored: the line from 0.075 m, a curve band only if set)."""
+    if frame != "auto" or "noisy_std" in row:
+        return ""
+    return OLD_FRAMES if row.get("curve_std") is None else "@noisy0.075"
+
+
 def merged(part: str) -> dict | None:
     """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
@@ -363,6 +385,7 @@ def merged(part: str) -> dict | None:
                 r["condition"] += f"@T{tau:g}"
             r["condition"] += _jacobian_label(r)
             r["condition"] += _solo_label(r)
+            r["condition"] += _frame_rule_label(r, r.get("agent_frame", rec.get("agent_frame")))
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
@@ -381,6 +404,14 @@ def _shown(row: dict) -> str:
     text = tau if isinstance(tau, str) else f"{tau:g}"
     rules = [f"{row[key]:g} {name}" for key, name in RULES if row.get(key) is not None]
     return text if not rules else f"{text} ({', '.join(rules)})"
+
+
+def _frame_shown(frame: str, row: dict) -> str:
+    """An agent frame as text; for ``auto`` its thresholds (the line from 0.075 m in rows that stored none)."""
+    if frame != "auto":
+        return frame
+    curve = "" if row.get("curve_std") is None else f"curve > {row['curve_std']:g}, "
+    return f"auto ({curve}line > {row.get('noisy_std', 0.075):g})"
 
 
 def val_choices() -> list[str]:
@@ -407,7 +438,7 @@ def val_choices() -> list[str]:
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
                 f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
-                f"{rec.get('agent_frame', 'observed')} | {_shown(first)} | {_jacobian(first):g}"
+                f"{_frame_shown(rec.get('agent_frame', 'observed'), first)} | {_shown(first)} | {_jacobian(first):g}"
                 f"{' fast' if first.get('fast_jacobian') else ''} | "
                 f"{rec['steps'] or 'default'} | "
                 f"{windows} | "
@@ -436,7 +467,8 @@ def holdout_choices() -> list[str]:
         tag = path.stem.split("_")[1]
         for r in rec["rows"]:
             out.append(
-                f"| {path.stem} | {tag} | {r['condition']} | `{r['guidance']}` | {r['agent_frame']} | {_shown(r)} | "
+                f"| {path.stem} | {tag} | {r['condition']} | `{r['guidance']}` | {_frame_shown(r['agent_frame'], r)} | "
+                f"{_shown(r)} | "
                 f"{rec['limit'] or 'all'} | {_pair(r['metrics'])} | {_pair(r['cv'])} |"
             )
     return [*out, ""]

@@ -20,7 +20,7 @@ StepsOption = Annotated[
 ]
 AgentFrameOption = Annotated[
     str,
-    typer.Option(help="Agent frames: auto (line fit on noisy histories), observed, fitted (line), curve (quadratic)."),
+    typer.Option(help="Agent frames: auto (line or quadratic fit if noisy), observed, fitted (line), curve."),
 ]
 TemperatureOption = Annotated[
     float | None,
