@@ -22,13 +22,16 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 SOURCE = _record.RESULTS / "paper_test_fig4.json"
 METHODS = {"gftd": "GFTD (rec)", "repaint": "GFTD + RePaint"}
+ROW = r"fig4_(gftd|repaint)_([0-9.]+)@T1"
+"""The rows ``paper.py`` writes for Fig. 4 at the current defaults (the conditions sample at temperature 1);
+rows labelled without ``@T1`` come from before the temperature label and are not plotted."""
 
 
 def curves(rows: list[dict]) -> dict[str, dict[float, dict[str, float]]]:
     """``{method: {σ: {metric: mean over scenes}}}``, methods ``gftd``, ``repaint`` and ``cv``."""
     sums: dict[str, dict[float, list[dict]]] = defaultdict(lambda: defaultdict(list))
     for row in rows:
-        match = re.fullmatch(r"fig4_(gftd|repaint)_([0-9.]+)", row["condition"])
+        match = re.fullmatch(ROW, row["condition"])
         if match:
             sums[match[1]][float(match[2])].append(row["metrics"])
             if match[1] == "gftd":
