@@ -127,8 +127,8 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   0.045 / 0.1 (clean 0.412, σ = 0.05 0.489, 0.1 0.533, 0.15 0.567), 0.5021 for 0.045 / 0.075, 0.5071 for
   the previous rule (no curve band, line from 0.075 m: 0.412 / 0.507 / 0.545 / 0.564) and 0.5163 for the
   line from 0.1 m without the band. Test rows rerun under the current thresholds: `pred`, `repaint`,
-  `goalpin`, σ = 0.05 and 0.15, 50 % missing and Fig. 4 (`paper_test_band*`); the others (25 % missing, the
-  `@exact` rows) still carry the previous rule's label. At 75 % missing every agent keeps 2 of 8 frames, fewer
+  `goalpin`, σ = 0.05 and 0.15, 25 and 50 % missing and Fig. 4 (`paper_test_band*`); the `@exact` rows still
+  carry the previous rule's label. At 75 % missing every agent keeps 2 of 8 frames, fewer
   than the 4 the noise estimate needs, so no window reaches either threshold and the rows are the same under
   both rules (a partial rerun reproduced ETH, HOTEL and ZARA1 to the digit). Rows labelled
   `@curve-off@noisy0.075` ran under that previous rule;
