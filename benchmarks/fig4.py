@@ -1,7 +1,7 @@
 """Paper Fig. 4: GFTD versus GFTD + RePaint as the history noise σ grows (test, five scenes).
 
-Reads the ``fig4_*`` rows of ``benchmarks/results/paper_test_fig4.json`` (written by
-``paper.py --conditions fig4_gftd_0.0,...,fig4_repaint_0.2 --name paper_test_fig4``) and writes
+Reads the ``fig4_*`` rows of ``benchmarks/results/paper_test_fig4_defaults.json`` (written by
+``paper.py --conditions fig4_gftd_0.0,...,fig4_repaint_0.2 --name paper_test_fig4_defaults``) and writes
 ``benchmarks/results/fig4.png`` and ``fig4.md``: minJADE and minJFDE averaged over the scenes
 at each σ, with the constant-velocity baseline under the same noise.
 
@@ -20,11 +20,12 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-SOURCE = _record.RESULTS / "paper_test_fig4.json"
+SOURCE = _record.RESULTS / "paper_test_fig4_defaults.json"
 METHODS = {"gftd": "GFTD (rec)", "repaint": "GFTD + RePaint"}
-ROW = r"fig4_(gftd|repaint)_([0-9.]+)@T1"
-"""The rows ``paper.py`` writes for Fig. 4 at the current defaults (the conditions sample at temperature 1);
-rows labelled without ``@T1`` come from before the temperature label and are not plotted."""
+ROW = r"fig4_(gftd|repaint)_([0-9.]+)"
+"""The rows ``paper.py`` writes for Fig. 4 at the current defaults (the predictor's temperature rules); rows
+with a tag (``@T1``: temperature 1 for every window, the previous default) are not plotted. The previous
+file, ``paper_test_fig4.json``, keeps the ``@T1`` rows and, unlabelled, older ones from before that label."""
 
 
 def curves(rows: list[dict]) -> dict[str, dict[float, dict[str, float]]]:

@@ -72,17 +72,19 @@ OLD_FRAMES = "@curve-off@noisy0.075"
 """The label suffix of rows under the auto frame's previous thresholds (:func:`_frame_rule_label`)."""
 
 
-def _headline(table: str, label: str, exact: str, target: tuple[float, float] | None) -> tuple:
-    """A summary entry: the defaults' row, the previous frame rule's, and the exact sampler's (either rule)."""
-    return table, [label, label + OLD_FRAMES, exact, exact + OLD_FRAMES], target
+def _headline(table: str, label: str, exact: str, target: tuple[float, float] | None, *earlier: str) -> tuple:
+    """A summary entry: the defaults' row, the ``earlier`` defaults' rows, the previous frame rule's, and the
+    exact sampler's (either rule)."""
+    labels = [label, *earlier, label + OLD_FRAMES, exact, exact + OLD_FRAMES]
+    return table, labels, target
 
 
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
     _headline("I", "pred", "pred@exact", (0.385, 0.741)),
     _headline("I", "repaint", "repaint@exact", (0.380, 0.735)),
     _headline("II", "goalpin", "goalpin@T1@exact", (0.150, 0.100)),
-    _headline("III", "noise0.05@T1", "noise0.05@T1@exact", None),
-    _headline("III", "noise0.15@T1", "noise0.15@T1@exact", (0.560, 1.000)),
+    _headline("III", "noise0.05", "noise0.05@T1@exact", None, "noise0.05@T1"),
+    _headline("III", "noise0.15", "noise0.15@T1@exact", (0.560, 1.000), "noise0.15@T1"),
     _headline("IV", "missing0.25", "missing0.25@exact", None),
     _headline("IV", "missing0.5", "missing0.5@exact", None),
     _headline("IV", "missing0.75", "missing0.75@exact", (0.420, 0.790)),
@@ -91,8 +93,8 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
 defaults, and the exact sampler's row where one was run."""
 
 LABELS = (
-    "Row labels: the condition alone is the current defaults; `@T1` temperature 1 (the noisy-history "
-    "conditions' own default, chosen on val); `@observed` the observed "
+    "Row labels: the condition alone is the current defaults; `@T1` temperature 1 for every window (the "
+    "noisy-history conditions' previous default); `@observed` the observed "
     "agent frame; `@exact` the exact sampler (Alg. 1: the exact Jacobian at every step down to SNR 1e-5, one "
     "temperature); `@J4@fullJ` the previous default (the exact Jacobian, ε held fixed from SNR 4); "
     f"`{OLD_FRAMES}` the auto frame's previous thresholds (no curve band, the line from 0.075 m). Each block "
@@ -163,9 +165,15 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   0.409, `val_pred_per_agent`), so Table I keeps `rec`.
 - Evaluation batches hold at most 64 padded agents (speed only; `eval_batch.md`); this changes which
   windows share a batch, hence the random streams, against rows run before it.
-- Noisy history (Table III, Fig. 4) samples at temperature 1, not 0.75: on σ = 0.15 val 0.557 / 0.984 at 1
-  against 0.568 / 1.006 at 0.75 (`val_noise0.15_temperature*`, 40 windows a split); σ = 0.05 follows σ = 0.15
-  (not measured on val separately). The `noise*` rows without `@T1` ran at 0.75 and are shown for comparison.
+- Noisy history (Table III, Fig. 4) samples with the predictor's own temperature rules (the default: 1 for
+  windows whose estimated noise exceeds 0.1 m and for single agents, else 0.75), no longer at 1 for every
+  window: on val (100 windows a split, the same random streams; `val_noise_T_rule_B` against `_A`) minJADE /
+  minJFDE at σ = 0.05 0.441 / 0.832 against 0.458 / 0.854 at 1, at σ = 0.1 0.500 / 0.880 against 0.506 /
+  0.897, at σ = 0.15 0.545 / 0.937 against 0.545 / 0.936 (almost every window there is above 0.1 m), and
+  RePaint at σ = 0.05 (Fig. 4) 0.450 / 0.839 against 0.454 / 0.844. Before, temperature 1 for every window
+  had been chosen on σ = 0.15 val alone (0.557 / 0.984 against 0.568 / 1.006 at 0.75,
+  `val_noise0.15_temperature*`, 40 windows a split) and applied to σ = 0.05 unmeasured; those rows are
+  labelled `@T1`, and the `noise*@exact` rows without it ran at 0.75.
 - Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
   constant-velocity baseline (`val_noise0.15_gauss`).
 - Guidance differentiates through the denoiser at every step (J = inf, the default) by its fast,
@@ -374,6 +382,18 @@ def _frame_rule_label(row: dict, frame: str | None) -> str:
     return OLD_FRAMES if row.get("curve_std") is None else "@noisy0.075"
 
 
+def _legacy_label(row: dict, frame: str | None) -> str:
+    """The tags ``paper.py`` gives a row sampled off today's defaults, for rows written before it did: a
+    temperature other than the default, then the Jacobian, single-agent and frame-threshold rules' tags."""
+    tau = _temperature(row)
+    tagged = dict(row, condition=row["condition"])  # each labeller reads the tags added before it
+    if tau != DEFAULT_TEMPERATURE and "@T" not in row["condition"]:
+        tagged["condition"] += f"@T{tau:g}"
+    for labeller in (_jacobian_label, _solo_label):
+        tagged["condition"] += labeller(tagged)
+    return tagged["condition"][len(row["condition"]) :] + _frame_rule_label(row, frame)
+
+
 def merged(part: str) -> dict | None:
     """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
     records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
@@ -384,13 +404,8 @@ def merged(part: str) -> dict | None:
         if "agent_frame" not in rec:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
-        for r in rec["rows"]:  # a temperature other than the default: a row of its own
-            tau = _temperature(r)
-            if tau != DEFAULT_TEMPERATURE and "@T" not in r["condition"]:
-                r["condition"] += f"@T{tau:g}"
-            r["condition"] += _jacobian_label(r)
-            r["condition"] += _solo_label(r)
-            r["condition"] += _frame_rule_label(r, r.get("agent_frame", rec.get("agent_frame")))
+        for r in rec["rows"]:
+            r["condition"] += _legacy_label(r, r.get("agent_frame", rec.get("agent_frame")))
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})

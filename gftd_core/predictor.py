@@ -176,10 +176,10 @@ class DiffusionPredictor:
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""
-        noisy = self.noisy_windows(batch) if self.agent_frame == "auto" or self.noisy_temperature is not None else None
-        batch = self.framed(batch, noisy)
+        sigma = estimate_noise_std(batch.history, batch.history_mask)  # σ̂ once: both rules read it
+        batch = self.framed(batch, sigma)
         problem = self.model.problem(batch, goals, goal_mask)
-        rows = {"temperature": self.window_temperature(batch, noisy), "exact": self.exact_windows(batch)}
+        rows = {"temperature": self.window_temperature(batch, sigma), "exact": self.exact_windows(batch)}
         out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress, **rows)
         with torch.no_grad():
             world = self.model.decode(out.z0, problem.expand(samples))
@@ -193,47 +193,51 @@ class DiffusionPredictor:
         frames = batch.agent_mask.sum(1) * batch.history_mask.shape[-1]
         return seen < self.exact_observed * frames.clamp_min(1)
 
-    def noisy_windows(self, batch: Batch) -> Tensor:
-        """``(W,)`` bool: windows whose estimated history noise exceeds ``noisy_std`` (both rules' test)."""
-        return estimate_noise_std(batch.history, batch.history_mask) > self.noisy_std
+    def noisy_windows(self, batch: Batch, sigma: Tensor | None = None) -> Tensor:
+        """``(W,)`` bool: windows whose estimated history noise exceeds ``noisy_std`` (both rules' test).
 
-    def window_temperature(self, batch: Batch, noisy: Tensor | None = None) -> Tensor | None:
+        ``sigma``: the windows' :func:`~gftd_core.data.frames.estimate_noise_std` when already computed.
+        """
+        sigma = estimate_noise_std(batch.history, batch.history_mask) if sigma is None else sigma
+        return sigma > self.noisy_std
+
+    def window_temperature(self, batch: Batch, sigma: Tensor | None = None) -> Tensor | None:
         """``(W,)`` temperatures: ``noisy_temperature`` where the history looks noisy, else
         ``solo_temperature`` for a single agent, else the options'.
 
         None (the options' temperature for every window) when both rules are off or leave every window
-        alone. ``noisy``: :meth:`noisy_windows` of ``batch`` when already computed.
+        alone. ``sigma``: as in :meth:`noisy_windows`.
         """
         tau = torch.full(batch.agent_mask.shape[:1], self.sampler.options.tau)
         if self.solo_temperature is not None:
             tau = torch.where(batch.agent_mask.sum(1) == 1, self.solo_temperature, tau)
         if self.noisy_temperature is not None:
-            noisy = self.noisy_windows(batch) if noisy is None else noisy
-            tau = torch.where(noisy, self.noisy_temperature, tau)
+            tau = torch.where(self.noisy_windows(batch, sigma), self.noisy_temperature, tau)
         return None if bool((tau == self.sampler.options.tau).all()) else tau
 
-    def framed(self, batch: Batch, noisy: Tensor | None = None) -> Batch:
+    def framed(self, batch: Batch, sigma: Tensor | None = None) -> Batch:
         """``batch`` in the agent frames chosen by ``agent_frame`` (see the class docstring).
 
-        ``noisy``: :meth:`noisy_windows` of ``batch`` when already computed.
+        ``sigma``: as in :meth:`noisy_windows`.
         """
         if self.agent_frame == "observed":
             return batch
         degree = FIT_DEGREE[self.agent_frame]
         origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle, degree)
         if self.agent_frame == "auto":
-            noisy = self.noisy_windows(batch) if noisy is None else noisy
-            quiet_origin, quiet_angle = self._quiet_frame(batch, noisy)
+            sigma = estimate_noise_std(batch.history, batch.history_mask) if sigma is None else sigma
+            noisy = self.noisy_windows(batch, sigma)
+            quiet_origin, quiet_angle = self._quiet_frame(batch, sigma, noisy)
             origin = torch.where(noisy[:, None, None], origin, quiet_origin)
             angle = torch.where(noisy[:, None], angle, quiet_angle)
         return batch.reframed(origin, angle)
 
-    def _quiet_frame(self, batch: Batch, noisy: Tensor) -> tuple[Tensor, Tensor]:
+    def _quiet_frame(self, batch: Batch, sigma: Tensor, noisy: Tensor) -> tuple[Tensor, Tensor]:
         """Under ``"auto"``, the frames of the windows not ``noisy``: observed, or the curve frame
-        where the estimated noise exceeds ``curve_std``."""
+        where the estimated noise ``sigma`` exceeds ``curve_std``."""
         if self.curve_std is None:
             return batch.origin, batch.angle
-        curvy = (estimate_noise_std(batch.history, batch.history_mask) > self.curve_std) & ~noisy
+        curvy = (sigma > self.curve_std) & ~noisy
         origin, angle = fitted_frame(batch.history, batch.history_mask, batch.origin, batch.angle, FIT_DEGREE["curve"])
         return torch.where(curvy[:, None, None], origin, batch.origin), torch.where(curvy[:, None], angle, batch.angle)
 
