@@ -68,19 +68,19 @@ class Condition:
 
 
 CONDITIONS: dict[str, Condition] = {
-    "pred": Condition("I", "rec"),
+    "pred": Condition("I", "gauss:weight=0.1"),  # chosen on val, as every guidance below
     "repaint": Condition("I", "rec:weight=0.05,repaint"),
     "goal": Condition("II", "rec,goal:weight=0.1", oracle_goals=True),
     "goalpin": Condition("II", "rec,goalpin", oracle_goals=True),
-    "noise0.05": Condition("III", "rec", "noise:sigma=0.05"),  # T: the predictor's rules (chosen on val)
-    "noise0.15": Condition("III", "rec", "noise:sigma=0.15"),
+    "noise0.05": Condition("III", "gauss:weight=0.1", "noise:sigma=0.05"),  # T: the predictor's rules
+    "noise0.15": Condition("III", "gauss:weight=0.1", "noise:sigma=0.15"),
     "missing0.25": Condition("IV", "rec", "missing:ratio=0.25"),
     "missing0.5": Condition("IV", "rec", "missing:ratio=0.5"),
     "missing0.75": Condition("IV", "rec:per_agent=true", "missing:ratio=0.75"),  # chosen on val
 }
 for sigma in (0.0, 0.05, 0.1, 0.15, 0.2):
     noise = f"noise:sigma={sigma}" if sigma else None
-    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "rec", noise)
+    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "gauss:weight=0.1", noise)
     CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "rec:weight=0.05,repaint", noise)
 
 

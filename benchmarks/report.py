@@ -9,6 +9,8 @@ import json
 import math
 from pathlib import Path
 
+from paper import CONDITIONS
+
 from gftd_core.predictor import DEFAULT_TEMPERATURE
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -72,32 +74,28 @@ OLD_FRAMES = "@curve-off@noisy0.075"
 """The label suffix of rows under the auto frame's previous thresholds (:func:`_frame_rule_label`)."""
 
 
-def _headline(table: str, label: str, exact: str, target: tuple[float, float] | None, *earlier: str) -> tuple:
-    """A summary entry: the defaults' row, the ``earlier`` defaults' rows, the previous frame rule's, and the
-    exact sampler's (either rule)."""
-    labels = [label, *earlier, label + OLD_FRAMES, exact, exact + OLD_FRAMES]
-    return table, labels, target
-
-
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
-    _headline("I", "pred", "pred@exact", (0.385, 0.741)),
-    _headline("I", "repaint", "repaint@exact", (0.380, 0.735)),
-    _headline("II", "goalpin", "goalpin@T1@exact", (0.150, 0.100)),
-    _headline("III", "noise0.05", "noise0.05@T1@exact", None, "noise0.05@T1"),
-    _headline("III", "noise0.15", "noise0.15@T1@exact", (0.560, 1.000), "noise0.15@T1"),
-    _headline("IV", "missing0.25", "missing0.25@exact", None),
-    _headline("IV", "missing0.5", "missing0.5@exact", None),
-    _headline("IV", "missing0.75", "missing0.75@exact", (0.420, 0.790)),
+    ("I", ["pred", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"], (0.385, 0.741)),
+    ("I", ["repaint", f"repaint@exact{OLD_FRAMES}"], (0.380, 0.735)),
+    ("II", ["goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
+    ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
+    ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
+    ("IV", ["missing0.25", f"missing0.25@exact{OLD_FRAMES}"], None),
+    ("IV", ["missing0.5", f"missing0.5@exact{OLD_FRAMES}"], None),
+    ("IV", ["missing0.75", f"missing0.75@exact{OLD_FRAMES}"], (0.420, 0.790)),
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
-defaults, and the exact sampler's row where one was run."""
+defaults, the previous defaults (``@rec``: before ``gauss``; ``@T1``: before the temperature rules), and the
+exact sampler's row (run under the previous frame rule)."""
 
 LABELS = (
     "Row labels: the condition alone is the current defaults; `@T1` temperature 1 for every window (the "
     "noisy-history conditions' previous default); `@observed` the observed "
     "agent frame; `@exact` the exact sampler (Alg. 1: the exact Jacobian at every step down to SNR 1e-5, one "
     "temperature); `@J4@fullJ` the previous default (the exact Jacobian, ε held fixed from SNR 4); "
-    f"`{OLD_FRAMES}` the auto frame's previous thresholds (no curve band, the line from 0.075 m). Each block "
+    f"`{OLD_FRAMES}` the auto frame's previous thresholds (no curve band, the line from 0.075 m); `@<guidance>` "
+    "a guidance other than the condition's current one (`@rec`: from before `gauss` guided prediction and noisy "
+    "histories). Each block "
     "lists the current row first, then constant velocity on the same input and the paper."
 )
 
@@ -117,7 +115,9 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
 - `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2; again at the current defaults
   (0.4118 / 0.4099 / 0.4218, `val_fast_rec_*` and `val_fast_jacobian_inf`, 60 windows a split).
 - `repaint`: ridge δ = 0.5 m chosen on ETH-val windows (δ 0.02 → 0.5 lowered minJADE 0.35 → 0.18; the exact
-  pseudo-inverse gave 40 m), with `rec` weight 0.05 (the configuration measured on val).
+  pseudo-inverse gave 40 m), with `rec` weight 0.05 (the configuration measured on val). `gauss` at weight 0.05
+  in its place was even on val (100 windows a split: 0.3689 / 0.7498 against 0.3679 / 0.7445,
+  `val_repaint_gauss`), so RePaint keeps `rec`.
 - 50 sampling steps (respaced from the trained 100; the default): average val minJADE 0.414 at 50 steps
   against 0.413 at 100, 0.432 at 35 and 0.520 at 25 (`val_steps_*`, 60 windows a split). No guidance below
   SNR 1e-5 (the clamped first cosine step).
@@ -174,8 +174,15 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   had been chosen on σ = 0.15 val alone (0.557 / 0.984 against 0.568 / 1.006 at 0.75,
   `val_noise0.15_temperature*`, 40 windows a split) and applied to σ = 0.05 unmeasured; those rows are
   labelled `@T1`, and the `noise*@exact` rows without it ran at 0.75.
-- Noisy history (Table III, Fig. 4) uses `rec`, not `gauss`: on σ = 0.15 val `gauss` scored about the
-  constant-velocity baseline (`val_noise0.15_gauss`).
+- Prediction (Table I), noisy history (Table III) and the GFTD curve of Fig. 4 use `gauss` (the Gaussian
+  likelihood of the history with σ estimated per window, floor 0.02 m) at weight 0.1, not `rec`. The weight was
+  chosen at σ = 0.05 (100 windows a split, `val_noise0.05_gauss*`, `val_noise_gauss_c`): average minJADE 0.618
+  / 0.498 / 0.442 / 0.437 / 0.438 / 0.447 at 0.005 / 0.02 / 0.05 / 0.1 / 0.2 / 0.5, against 0.441 for `rec`
+  (`val_noise_T_rule_B`). At 0.1 it also beat `rec` at σ = 0.1 (0.497 against 0.500) and 0.15 (0.538 against
+  0.545), and on clean histories (200 windows a split, `val200_clean_*`: 0.381 / 0.772 against 0.388 /
+  0.780, lower on all five splits). Before, `gauss` at weight 1 had scored about the constant-velocity baseline
+  at σ = 0.15 (`val_noise0.15_gauss`), and rows labelled `@rec` ran with `rec`. RePaint, goals and missing
+  frames keep `rec` (see their entries).
 - Guidance differentiates through the denoiser at every step (J = inf, the default) by its fast,
   node-path Jacobian (the default: the GAT's per-edge hidden layer and its attention read-out held
   constant in the backward; the values are unchanged). Val, 200 windows a split, the same random streams
@@ -391,7 +398,14 @@ def _legacy_label(row: dict, frame: str | None) -> str:
         tagged["condition"] += f"@T{tau:g}"
     for labeller in (_jacobian_label, _solo_label):
         tagged["condition"] += labeller(tagged)
-    return tagged["condition"][len(row["condition"]) :] + _frame_rule_label(row, frame)
+    return tagged["condition"][len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row)
+
+
+def _guidance_label(row: dict) -> str:
+    """``@<guidance>`` for a row whose guidance is not its condition's current one (``paper.CONDITIONS``): rows
+    from before a default changed, or run with ``--set``."""
+    current = CONDITIONS.get(row["condition"].split("@")[0])
+    return "" if current is None or row["guidance"] == current.guidance else f"@{row['guidance']}"
 
 
 def merged(part: str) -> dict | None:

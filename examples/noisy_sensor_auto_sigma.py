@@ -8,9 +8,9 @@ samples twice: with ``rec``, which fits the noise, and with
 Reports each result's error against the *clean* history and writes a PNG of
 the ``gauss`` samples.
 
-``gauss`` is a sharp likelihood taken with the posterior step β_t/√α_t; on
-the bundled models its steps must be clipped (``SamplerOptions(clip=0.3)``)
-or the first, almost pure-noise steps diverge.
+``gauss`` is a likelihood taken with the posterior step β_t/√α_t, tempered by
+its default weight 0.1 (chosen on val); at weight 1 its steps must be clipped
+(``SamplerOptions(clip=0.3)``) or the first, almost pure-noise steps diverge.
 
 Run: ``python examples/noisy_sensor_auto_sigma.py [--checkpoint eth] [--sigma 0.1] [--samples 20]``
 """
@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 
 from gftd_core.api import Sampler, SampleResult
-from gftd_core.sampler import SamplerOptions
 from gftd_core.scene import Scene, load_scene
 from gftd_guidance.noise import GaussianLikelihood, estimate_noise_std
 from gftd_guidance.terms import Reconstruction
@@ -64,7 +63,7 @@ def main() -> None:
     sigma_hat = float(estimate_noise_std(batch.history, batch.history_mask)[0])
     print(f"true sigma {args.sigma:.3f} m, estimated {sigma_hat:.3f} m")
     rec = Sampler(args.checkpoint, Reconstruction(weight=0.3), steps=args.steps)
-    gauss = Sampler(rec.model, GaussianLikelihood(), steps=args.steps, options=SamplerOptions(clip=0.3))
+    gauss = Sampler(rec.model, GaussianLikelihood(), steps=args.steps)
     for name, sampler in (("rec", rec), ("gauss (auto sigma)", gauss)):
         result = sampler.sample(noisy, samples=args.samples, seed=args.seed)
         print(f"{name:>18}: error to the clean history {history_error(result, clean):.3f} m")

@@ -47,9 +47,17 @@ class GaussianNoise:
         return (sq / (2 * variance)).sum((1, 2))
 
 
+GAUSS_WEIGHT = 0.1
+"""Default multiplier of ``gauss`` (a tempered likelihood), chosen on val with σ estimated: minJADE at history
+noise σ = 0.05 (100 windows a split) 0.618 / 0.498 / 0.442 / 0.437 / 0.438 / 0.447 at weight 0.005 / 0.02 /
+0.05 / 0.1 / 0.2 / 0.5, against 0.441 for ``rec``; at 0.1 it also beat ``rec`` at σ = 0.1 (0.497 / 0.500), σ =
+0.15 (0.538 / 0.545) and on clean histories (200 windows, 0.381 / 0.388). ``benchmarks/results/val_*gauss*``."""
+
+
 class GaussParams(TermParams):
     """Parameters of ``gauss``."""
 
+    weight: float = Field(GAUSS_WEIGHT, ge=0, allow_inf_nan=False, description="multiplier of the loss (chosen on val)")
     noise_std: float | None = Field(
         None,
         gt=0,
@@ -65,8 +73,10 @@ class GaussianLikelihood(Term):
     name = "gauss"
     likelihood = True
 
-    def __init__(self, noise_std: float | None = None, floor: float = 0.02, **window: float) -> None:
-        super().__init__(**window)
+    def __init__(
+        self, noise_std: float | None = None, floor: float = 0.02, weight: float = GAUSS_WEIGHT, **window: float
+    ) -> None:
+        super().__init__(weight=weight, **window)
         self.noise_std = noise_std
         self.floor = floor
         self.noise = GaussianNoise()
