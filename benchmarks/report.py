@@ -82,11 +82,12 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
     ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
     ("IV", ["missing0.25", f"missing0.25@exact{OLD_FRAMES}"], None),
     ("IV", ["missing0.5", f"missing0.5@exact{OLD_FRAMES}"], None),
-    ("IV", ["missing0.75", f"missing0.75@exact{OLD_FRAMES}"], (0.420, 0.790)),
+    ("IV", ["missing0.75", f"missing0.75{OLD_FRAMES}", f"missing0.75@exact{OLD_FRAMES}"], (0.420, 0.790)),
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
 defaults, the previous defaults (``@rec``: before ``gauss``; ``@T1``: before the temperature rules), and the
-exact sampler's row (run under the previous frame rule)."""
+exact sampler's row (run under the previous frame rule). At 75 % missing the previous frame rule's row stands
+for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree."""
 
 LABELS = (
     "Row labels: the condition alone is the current defaults; `@T1` temperature 1 for every window (the "
