@@ -80,7 +80,7 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
     ("II", ["goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
     ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
-    ("IV", ["missing0.25", f"missing0.25@exact{OLD_FRAMES}"], None),
+    ("IV", ["missing0.25", "missing0.25@rec", f"missing0.25@exact{OLD_FRAMES}@rec"], None),
     ("IV", ["missing0.5", f"missing0.5@exact{OLD_FRAMES}"], None),
     ("IV", ["missing0.75", f"missing0.75{OLD_FRAMES}", f"missing0.75@exact{OLD_FRAMES}"], (0.420, 0.790)),
 ]
@@ -182,8 +182,9 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   (`val_noise_T_rule_B`). At 0.1 it also beat `rec` at σ = 0.1 (0.497 against 0.500) and 0.15 (0.538 against
   0.545), and on clean histories (200 windows a split, `val200_clean_*`: 0.381 / 0.772 against 0.388 /
   0.780, lower on all five splits). Before, `gauss` at weight 1 had scored about the constant-velocity baseline
-  at σ = 0.15 (`val_noise0.15_gauss`), and rows labelled `@rec` ran with `rec`. RePaint, goals and missing
-  frames keep `rec` (see their entries).
+  at σ = 0.15 (`val_noise0.15_gauss`), and rows labelled `@rec` ran with `rec`. With 25 % of the history
+  frames missing it also won (100 windows a split: 0.378 / 0.756 against 0.383 / 0.763, `val_missing_*100`), so
+  Table IV at 25 % uses it too. RePaint, goals, and 50 and 75 % missing keep `rec` (see their entries).
 - Guidance differentiates through the denoiser at every step (J = inf, the default) by its fast,
   node-path Jacobian (the default: the GAT's per-edge hidden layer and its attention read-out held
   constant in the backward; the values are unchanged). Val, 200 windows a split, the same random streams
