@@ -21,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 SOURCE = _record.RESULTS / "paper_test_fig4_defaults.json"
-METHODS = {"gftd": "GFTD (rec)", "repaint": "GFTD + RePaint"}
+METHODS = {"gftd": "GFTD", "repaint": "GFTD + RePaint"}
 ROW = r"fig4_(gftd|repaint)_([0-9.]+)"
 """The rows ``paper.py`` writes for Fig. 4 at the current defaults (the predictor's temperature rules); rows
 with a tag (``@T1``: temperature 1 for every window, the previous default) are not plotted. The previous
@@ -46,12 +46,24 @@ def curves(rows: list[dict]) -> dict[str, dict[float, dict[str, float]]]:
     }
 
 
+def method_names(rows: list[dict]) -> dict[str, str]:
+    """Each method's legend name with the guidance its plotted rows used, e.g. ``GFTD (gauss:weight=0.1)``."""
+    used: dict[str, set[str]] = defaultdict(set)
+    for row in rows:
+        match = re.fullmatch(ROW, row["condition"])
+        if match:
+            used[match[1]].add(row["guidance"])
+    return {m: f"{name} ({' / '.join(sorted(used[m]))})" for m, name in METHODS.items()}
+
+
 def main() -> None:
     record = json.loads(SOURCE.read_text())
     data = curves(record["rows"])
+    names = method_names(record["rows"])
+    commands = "`; `".join(sorted({r.get("command", record["command"]) for r in record["rows"]}))
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
     for ax, metric, label in zip(axes, ("min_jade", "min_jfde"), ("minJADE (m)", "minJFDE (m)"), strict=True):
-        for method, name in (*METHODS.items(), ("cv", "constant velocity")):
+        for method, name in (*names.items(), ("cv", "constant velocity")):
             sigmas = list(data[method])
             ax.plot(sigmas, [data[method][s][metric] for s in sigmas], "o-" if method != "cv" else "s--", label=name)
         ax.set_xlabel("history noise σ (m)")
@@ -64,12 +76,12 @@ def main() -> None:
     lines = [
         "# Fig. 4: noise sweep",
         "",
-        f"From `{record['command']}` at {record['commit']} on {record['date']} (window subset per scene: "
+        f"From `{commands}` (the last at {record['commit']} on {record['date']}; window subset per scene: "
         f"{record['limit'] or 'all'}); plotted by `python benchmarks/fig4.py`.",
         "",
         "![Fig. 4](benchmarks/results/fig4.png)",
         "",
-        "| σ (m) | " + " | ".join([*METHODS.values(), "constant velocity"]) + " | scenes |",
+        "| σ (m) | " + " | ".join([*names.values(), "constant velocity"]) + " | scenes |",
         "|---|---|---|---|---|",
     ]
     for sigma in data["gftd"]:
