@@ -68,7 +68,7 @@ class Condition:
 
 
 CONDITIONS: dict[str, Condition] = {
-    "pred": Condition("I", "gauss:weight=0.1"),  # chosen on val, as every guidance below
+    "pred": Condition("I", "gauss:weight=0.05"),  # chosen on val, as every guidance below
     "repaint": Condition("I", "rec:weight=0.05,repaint"),
     "goal": Condition("II", "rec,goal:weight=0.1", oracle_goals=True),
     "goalpin": Condition("II", "rec,goalpin", oracle_goals=True),

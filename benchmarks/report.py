@@ -75,7 +75,7 @@ OLD_FRAMES = "@curve-off@noisy0.075"
 
 
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
-    ("I", ["pred", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"], (0.385, 0.741)),
+    ("I", ["pred", "pred@gauss:weight=0.1", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"], (0.385, 0.741)),
     ("I", ["repaint", f"repaint@exact{OLD_FRAMES}"], (0.380, 0.735)),
     ("II", ["goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
@@ -175,13 +175,15 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   had been chosen on σ = 0.15 val alone (0.557 / 0.984 against 0.568 / 1.006 at 0.75,
   `val_noise0.15_temperature*`, 40 windows a split) and applied to σ = 0.05 unmeasured; those rows are
   labelled `@T1`, and the `noise*@exact` rows without it ran at 0.75.
-- Prediction (Table I), noisy history (Table III) and the GFTD curve of Fig. 4 use `gauss` (the Gaussian
-  likelihood of the history with σ estimated per window, floor 0.02 m) at weight 0.1, not `rec`. The weight was
-  chosen at σ = 0.05 (100 windows a split, `val_noise0.05_gauss*`, `val_noise_gauss_c`): average minJADE 0.618
+- Prediction (Table I), noisy history (Table III), 25 % missing (Table IV) and the GFTD curve of Fig. 4 use
+  `gauss` (the Gaussian likelihood of the history with σ estimated per window, floor 0.02 m), not `rec`: at
+  weight 0.05 for Table I, chosen on clean val (200 windows a split, `val200_clean_*`: average minJADE / minJFDE
+  0.3914 / 0.7677, 0.3764 / 0.7564, 0.3816 / 0.7719 and 0.3840 / 0.7747 at 0.025 / 0.05 / 0.1 / 0.2, against
+  0.3882 / 0.7797 for `rec`), and at 0.1 (the term's default) elsewhere. That weight was chosen at σ = 0.05
+  (100 windows a split, `val_noise0.05_gauss*`, `val_noise_gauss_c`): average minJADE 0.618
   / 0.498 / 0.442 / 0.437 / 0.438 / 0.447 at 0.005 / 0.02 / 0.05 / 0.1 / 0.2 / 0.5, against 0.441 for `rec`
   (`val_noise_T_rule_B`). At 0.1 it also beat `rec` at σ = 0.1 (0.497 against 0.500) and 0.15 (0.538 against
-  0.545), and on clean histories (200 windows a split, `val200_clean_*`: 0.381 / 0.772 against 0.388 /
-  0.780, lower on all five splits). Before, `gauss` at weight 1 had scored about the constant-velocity baseline
+  0.545). Before, `gauss` at weight 1 had scored about the constant-velocity baseline
   at σ = 0.15 (`val_noise0.15_gauss`), and rows labelled `@rec` ran with `rec`. With 25 % of the history
   frames missing it also won (100 windows a split: 0.378 / 0.756 against 0.383 / 0.763, `val_missing_*100`), so
   Table IV at 25 % uses it too. RePaint, goals, and 50 and 75 % missing keep `rec` (see their entries).
