@@ -286,6 +286,7 @@ def main() -> None:
         label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
         label += _sampler_tag(args)
         label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)
+        label += "" if cond.guidance == base.guidance else f"@{cond.guidance}"  # --set: a row of its own
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

@@ -406,10 +406,11 @@ def _legacy_label(row: dict, frame: str | None) -> str:
 
 
 def _guidance_label(row: dict) -> str:
-    """``@<guidance>`` for a row whose guidance is not its condition's current one (``paper.CONDITIONS``): rows
-    from before a default changed, or run with ``--set``."""
-    current = CONDITIONS.get(row["condition"].split("@")[0])
-    return "" if current is None or row["guidance"] == current.guidance else f"@{row['guidance']}"
+    """``@<guidance>`` for a row whose guidance is not its condition's current one (``paper.CONDITIONS``) and
+    that ``paper.py`` did not tag itself (it tags ``--set`` rows): rows from before a default changed."""
+    current, tag = CONDITIONS.get(row["condition"].split("@")[0]), f"@{row['guidance']}"
+    untagged = current is not None and row["guidance"] != current.guidance and not row["condition"].endswith(tag)
+    return tag if untagged else ""
 
 
 def merged(part: str) -> dict | None:
