@@ -186,7 +186,10 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   0.545). Before, `gauss` at weight 1 had scored about the constant-velocity baseline
   at σ = 0.15 (`val_noise0.15_gauss`), and rows labelled `@rec` ran with `rec`. With 25 % of the history
   frames missing it also won (100 windows a split: 0.378 / 0.756 against 0.383 / 0.763, `val_missing_*100`), so
-  Table IV at 25 % uses it too. RePaint, goals, and 50 and 75 % missing keep `rec` (see their entries).
+  Table IV at 25 % uses it too. At 50 % missing it was 0.7 % lower on val (0.3894 / 0.7638 against 0.3922 /
+  0.7706, `val_missing0.5_*100`; lower on ETH and HOTEL, higher on the other three), and that test row was not
+  rerun in time, so `missing0.5` stays on `rec` (a `missing0.5@gauss:weight=0.1` row, where present, is that
+  run). RePaint, goals and 75 % missing keep `rec` (see their entries).
 - Guidance differentiates through the denoiser at every step (J = inf, the default) by its fast,
   node-path Jacobian (the default: the GAT's per-edge hidden layer and its attention read-out held
   constant in the backward; the values are unchanged). Val, 200 windows a split, the same random streams
