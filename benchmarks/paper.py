@@ -75,7 +75,7 @@ CONDITIONS: dict[str, Condition] = {
     "noise0.05": Condition("III", "gauss:weight=0.1", "noise:sigma=0.05"),  # T: the predictor's rules
     "noise0.15": Condition("III", "gauss:weight=0.1", "noise:sigma=0.15"),
     "missing0.25": Condition("IV", "gauss:weight=0.1", "missing:ratio=0.25"),
-    "missing0.5": Condition("IV", "rec", "missing:ratio=0.5"),
+    "missing0.5": Condition("IV", "gauss:weight=0.1", "missing:ratio=0.5"),
     "missing0.75": Condition("IV", "rec:per_agent=true", "missing:ratio=0.75"),  # chosen on val
 }
 for sigma in (0.0, 0.05, 0.1, 0.15, 0.2):

@@ -81,13 +81,14 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
     ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
     ("IV", ["missing0.25", "missing0.25@rec", f"missing0.25@exact{OLD_FRAMES}@rec"], None),
-    ("IV", ["missing0.5", f"missing0.5@exact{OLD_FRAMES}"], None),
+    ("IV", ["missing0.5@gauss:weight=0.1", "missing0.5@rec", f"missing0.5@exact{OLD_FRAMES}@rec"], None),
     ("IV", ["missing0.75", f"missing0.75{OLD_FRAMES}", f"missing0.75@exact{OLD_FRAMES}"], (0.420, 0.790)),
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
 defaults, the previous defaults (``@rec``: before ``gauss``; ``@T1``: before the temperature rules), and the
 exact sampler's row (run under the previous frame rule). At 75 % missing the previous frame rule's row stands
-for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree."""
+for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree.
+The 50 % missing ``gauss`` row ran through ``--set`` before it became the default, and keeps that tag."""
 
 LABELS = (
     "Row labels: the condition alone is the current defaults; `@T1` temperature 1 for every window (the "
@@ -187,9 +188,8 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   at σ = 0.15 (`val_noise0.15_gauss`), and rows labelled `@rec` ran with `rec`. With 25 % of the history
   frames missing it also won (100 windows a split: 0.378 / 0.756 against 0.383 / 0.763, `val_missing_*100`), so
   Table IV at 25 % uses it too. At 50 % missing it was 0.7 % lower on val (0.3894 / 0.7638 against 0.3922 /
-  0.7706, `val_missing0.5_*100`; lower on ETH and HOTEL, higher on the other three), and that test row was not
-  rerun in time, so `missing0.5` stays on `rec` (a `missing0.5@gauss:weight=0.1` row, where present, is that
-  run). RePaint, goals and 75 % missing keep `rec` (see their entries).
+  0.7706, `val_missing0.5_*100`; lower on ETH and HOTEL, higher on the other three), so Table IV at 50 % uses
+  it too. RePaint, goals and 75 % missing keep `rec` (see their entries).
 - Guidance differentiates through the denoiser at every step (J = inf, the default) by its fast,
   node-path Jacobian (the default: the GAT's per-edge hidden layer and its attention read-out held
   constant in the backward; the values are unchanged). Val, 200 windows a split, the same random streams
