@@ -81,14 +81,13 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
     ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
     ("IV", ["missing0.25", "missing0.25@rec", f"missing0.25@exact{OLD_FRAMES}@rec"], None),
-    ("IV", ["missing0.5@gauss:weight=0.1", "missing0.5@rec", f"missing0.5@exact{OLD_FRAMES}@rec"], None),
+    ("IV", ["missing0.5", "missing0.5@rec", f"missing0.5@exact{OLD_FRAMES}@rec"], None),
     ("IV", ["missing0.75", f"missing0.75{OLD_FRAMES}", f"missing0.75@exact{OLD_FRAMES}"], (0.420, 0.790)),
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
 defaults, the previous defaults (``@rec``: before ``gauss``; ``@T1``: before the temperature rules), and the
 exact sampler's row (run under the previous frame rule). At 75 % missing the previous frame rule's row stands
-for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree.
-The 50 % missing ``gauss`` row ran through ``--set`` before it became the default, and keeps that tag."""
+for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree."""
 
 LABELS = (
     "Row labels: the condition alone is the current defaults; `@T1` temperature 1 for every window (the "
@@ -400,12 +399,18 @@ def _legacy_label(row: dict, frame: str | None) -> str:
     """The tags ``paper.py`` gives a row sampled off today's defaults, for rows written before it did: a
     temperature other than the default, then the Jacobian, single-agent and frame-threshold rules' tags."""
     tau = _temperature(row)
-    tagged = dict(row, condition=row["condition"])  # each labeller reads the tags added before it
-    if tau != DEFAULT_TEMPERATURE and "@T" not in row["condition"]:
-        tagged["condition"] += f"@T{tau:g}"
-    for labeller in (_jacobian_label, _solo_label):
-        tagged["condition"] += labeller(tagged)
-    return tagged["condition"][len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row)
+    label = row["condition"] + (f"@T{tau:g}" if tau != DEFAULT_TEMPERATURE and "@T" not in row["condition"] else "")
+    for labeller in (_jacobian_label, _solo_label):  # each reads the tags added before it
+        label += labeller({**row, "condition": label})
+    return label[len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row)
+
+
+def _without_current_guidance_tag(row: dict) -> str:
+    """A row's label without the ``@<guidance>`` tag ``paper.py`` gave a ``--set`` run whose guidance has since
+    become the condition's default: the row now stands for the defaults."""
+    current, tag = CONDITIONS.get(row["condition"].split("@")[0]), f"@{row['guidance']}"
+    stale = current is not None and row["guidance"] == current.guidance and row["condition"].endswith(tag)
+    return row["condition"][: -len(tag)] if stale else row["condition"]
 
 
 def _guidance_label(row: dict) -> str:
@@ -427,6 +432,7 @@ def merged(part: str) -> dict | None:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
         for r in rec["rows"]:
+            r["condition"] = _without_current_guidance_tag(r)
             r["condition"] += _legacy_label(r, r.get("agent_frame", rec.get("agent_frame")))
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])

@@ -81,13 +81,22 @@ class GaussianLikelihood(Term):
         self.noise_std = noise_std
         self.floor = floor
         self.noise = GaussianNoise()
+        self._estimate: tuple[tuple[Tensor, ...], Tensor] | None = None
 
     def sigma(self, ctx: StepContext) -> Tensor:
-        """σ per row ``(B,)``: the given value or the per-window estimate."""
+        """σ per row ``(B,)``: the given value or the per-window estimate.
+
+        The estimate reads only the observed history, which no sampling step changes, so it is computed
+        once per problem (the sampler passes the same tensors at every step) instead of once per step.
+        """
         prob = ctx.problem
         if self.noise_std is not None:
             return torch.full((prob.agent_mask.shape[0],), max(self.noise_std, self.floor))
-        return estimate_noise_std(prob.history, prob.history_mask & prob.agent_mask.unsqueeze(-1), self.floor)
+        inputs = (prob.history, prob.history_mask, prob.agent_mask)
+        if self._estimate is None or any(a is not b for a, b in zip(self._estimate[0], inputs, strict=True)):
+            mask = prob.history_mask & prob.agent_mask.unsqueeze(-1)
+            self._estimate = inputs, estimate_noise_std(prob.history, mask, self.floor)
+        return self._estimate[1]
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob = ctx.problem
