@@ -39,7 +39,7 @@ from gftd_core.data.frames import CURVE_STD, NOISY_STD
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.errors import GftdError
 from gftd_core.evaluation import evaluate
-from gftd_core.guidance_spec import build_guidance
+from gftd_core.guidance_spec import build_guidance, build_selector
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import (
     DEFAULT_FAST_JACOBIAN,
@@ -116,7 +116,7 @@ def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredicto
     return DiffusionPredictor(
         model, terms, ops, args.steps, options, agent_frame=args.agent_frame,
         noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature, curve_std=args.curve_std,
-        noisy_std=args.noisy_std,
+        noisy_std=args.noisy_std, selector=build_selector(args.select, regs),
     )  # fmt: skip
 
 
@@ -158,6 +158,7 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "min_snr": predictor.sampler.options.min_snr,
         "fast_jacobian": predictor.sampler.options.fast_jacobian,
         "agent_frame": args.agent_frame,
+        "select": args.select,
         "metrics": ours.metrics,
         "cv": cv.metrics,
     }
@@ -243,6 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--noisy-std", type=float, default=NOISY_STD,
         help="estimated history noise (m) above which a window counts as noisy (line frame, noisy temperature)",
     )  # fmt: skip
+    parser.add_argument(
+        "--select", default=None, help="a selector summarising more drawn samples by the K scored, e.g. "
+        "kmeans:candidates=100 (default: none, the K samples of Alg. 1)",
+    )  # fmt: skip
     parser.add_argument("--name", required=True)
     parser.add_argument(
         "--exact", action="store_true",
@@ -287,6 +292,7 @@ def main() -> None:
         label += _sampler_tag(args)
         label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)
         label += "" if cond.guidance == base.guidance else f"@{cond.guidance}"  # --set: a row of its own
+        label += f"@select={args.select}" if args.select else ""
         for split in args.splits.split(","):
             row = run_condition(label, cond, split, args, regs)
             if not lead:

@@ -74,9 +74,13 @@ OLD_FRAMES = "@curve-off@noisy0.075"
 """The label suffix of rows under the auto frame's previous thresholds (:func:`_frame_rule_label`)."""
 
 
+KMEANS = "@select=kmeans:candidates=60"
+"""The tag of rows that return K = 20 k-means means of 60 drawn samples (``paper.py --select``)."""
+
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
-    ("I", ["pred", "pred@gauss:weight=0.1", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"], (0.385, 0.741)),
-    ("I", ["repaint", f"repaint@exact{OLD_FRAMES}"], (0.380, 0.735)),
+    ("I", ["pred", f"pred{KMEANS}", "pred@gauss:weight=0.1", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"],
+     (0.385, 0.741)),
+    ("I", ["repaint", f"repaint{KMEANS}", f"repaint@exact{OLD_FRAMES}"], (0.380, 0.735)),
     ("II", ["goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
     ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
@@ -86,7 +90,8 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
 defaults, the previous defaults (``@rec``: before ``gauss``; ``@T1``: before the temperature rules), and the
-exact sampler's row (run under the previous frame rule). At 75 % missing the previous frame rule's row stands
+exact sampler's row (run under the previous frame rule), and rows summarising more samples by K (``KMEANS``).
+At 75 % missing the previous frame rule's row stands
 for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree."""
 
 LABELS = (
@@ -96,7 +101,8 @@ LABELS = (
     "temperature); `@J4@fullJ` the previous default (the exact Jacobian, ε held fixed from SNR 4); "
     f"`{OLD_FRAMES}` the auto frame's previous thresholds (no curve band, the line from 0.075 m); `@<guidance>` "
     "a guidance other than the condition's current one (`@rec`: from before `gauss` guided prediction and noisy "
-    "histories). Each block "
+    "histories); `@select=<selector>` K = 20 summaries of more drawn samples (`kmeans:candidates=60`: the means "
+    "of 20 k-means clusters of 60 joint samples, not Alg. 1's samples). Each block "
     "lists the current row first, then constant velocity on the same input and the paper."
 )
 
@@ -240,6 +246,12 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   choice). Every ETH cell below comes from the current model (`paper_test_eth_model3*`, the rows' own
   settings).
 - Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
+- Rows tagged `@select=kmeans:candidates=60` (Table I) draw 60 joint samples per window and score the means of
+  20 k-means clusters of them (`gftd_core/selection.py`; not the paper's Alg. 1, whose rows stay beside them).
+  Chosen on val before any test row: 100 windows a split, the rows' other settings, average minJADE / minJFDE
+  0.3652 / 0.7321 against 0.3818 / 0.7623 (`val_select_pred`), RePaint 0.3531 / 0.7190 against 0.3679 /
+  0.7445 (`val_select_repaint`, `val_repaint_gauss`), lower on every split. 60 candidates: see
+  `selection_val.md` below (one set of 100 samples a window, scored by each selection).
 """
 
 
@@ -462,6 +474,11 @@ def _frame_shown(frame: str, row: dict) -> str:
     return f"auto ({curve}line > {row.get('noisy_std', 0.075):g})"
 
 
+def _selector_shown(row: dict) -> str:
+    """`` + select `kmeans:...` `` for a row that summarised more drawn samples by K, else nothing."""
+    return f" + select `{row['select']}`" if row.get("select") else ""
+
+
 def val_choices() -> list[str]:
     """Every ``val_*.json`` sweep: the evidence behind each default (chosen on val, never on test).
 
@@ -485,7 +502,7 @@ def val_choices() -> list[str]:
             crowd = rec.get("min_agents", 1)
             windows = f"{rec['limit'] or 'all'}" + (f" (N ≥ {crowd})" if crowd > 1 else "")
             out.append(
-                f"| {path.stem} | `{first['guidance']}` | {first['corruption'] or 'none'} | "
+                f"| {path.stem} | `{first['guidance']}`{_selector_shown(first)} | {first['corruption'] or 'none'} | "
                 f"{_frame_shown(rec.get('agent_frame', 'observed'), first)} | {_shown(first)} | {_jacobian(first):g}"
                 f"{' fast' if first.get('fast_jacobian') else ''} | "
                 f"{rec['steps'] or 'default'} | "

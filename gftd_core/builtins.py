@@ -1,4 +1,4 @@
-"""The core's own plugin: built-in denoisers and scene sources.
+"""The core's own plugin: built-in denoisers, scene sources and the ``kmeans`` selector.
 
 Registered through the ``gftd`` entry-point group like any third-party plugin
 (``core = "gftd_core.builtins"`` in pyproject.toml).
@@ -22,3 +22,10 @@ def register_denoisers(register: Registrar) -> None:
     from gftd_core.gat import GATDenoiser, GATParams
 
     register("gat", GATDenoiser, GATParams)
+
+
+@hookimpl
+def register_selectors(register: Registrar) -> None:
+    from gftd_core.selection import KMeansModes, KMeansParams
+
+    register("kmeans", KMeansModes, KMeansParams)

@@ -43,6 +43,7 @@ def make_predictor(
     temperature: float | None = None,
     jacobian_snr: float | None = None,
     fast_jacobian: bool | None = None,
+    select: str | None = None,
 ) -> Predictor:
     """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance``)."""
     if method == "cv":
@@ -51,14 +52,15 @@ def make_predictor(
         raise UnknownComponentError(f"unknown method '{method}'; available: {', '.join(METHODS)}")
     from gftd_core.checkpoint import load_model
     from gftd_core.cli import registries as cli_registries
-    from gftd_core.guidance_spec import build_guidance
+    from gftd_core.guidance_spec import build_guidance, build_selector
     from gftd_core.predictor import DiffusionPredictor
 
     regs = registries or cli_registries()
     model, _ = load_model(checkpoint, regs)
     terms, conditioners = build_guidance(guidance, regs)
     options = sampler_options(temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian)
-    return DiffusionPredictor(model, terms, conditioners, steps, options, agent_frame=agent_frame)
+    selector = build_selector(select, regs)
+    return DiffusionPredictor(model, terms, conditioners, steps, options, agent_frame=agent_frame, selector=selector)
 
 
 def eval_command(
@@ -77,6 +79,10 @@ def eval_command(
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
     fast_jacobian: FastJacobianOption = None,
+    select: Annotated[
+        str | None,
+        typer.Option(help="summarise more drawn samples by the K scored, e.g. kmeans:candidates=60 (default: none)"),
+    ] = None,
     part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
     samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
@@ -101,6 +107,7 @@ def eval_command(
     predictor = make_predictor(
         method, checkpoint or split, guidance, steps,
         agent_frame=agent_frame, temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian,
+        select=select,
     )  # fmt: skip
     corruption = [parse_corruption(spec) for spec in corrupt or []] or None
     windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)[:limit]
@@ -126,7 +133,7 @@ def eval_command(
         info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame,
                     temperature=predictor.sampler.options.tau,
                     jacobian_snr=predictor.sampler.options.jacobian_snr,
-                    fast_jacobian=predictor.sampler.options.fast_jacobian)  # fmt: skip
+                    fast_jacobian=predictor.sampler.options.fast_jacobian, select=select)  # fmt: skip
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)

@@ -50,3 +50,14 @@ def build_guidance(text: str | None, registries: Registries) -> tuple[list[Any],
             known = registries.guidance.names() + registries.conditioner.names()
             raise UnknownComponentError(f"unknown guidance '{name}'; available: {', '.join(sorted(known))}")
     return terms, conditioners
+
+
+def build_selector(text: str | None, registries: Registries) -> Any:
+    """The selector named by a ``--select`` string such as ``kmeans:candidates=100`` (None: no selector)."""
+    if not text:
+        return None
+    entries = parse_spec(text)
+    if len(entries) != 1:
+        raise ParameterError(f"--select '{text}': name one selector")
+    name, params = entries[0]
+    return registries.selector.create(name, **params)

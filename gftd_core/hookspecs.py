@@ -72,6 +72,15 @@ def register_corruptions(register: Registrar) -> None:
     """
 
 
+@hookspec
+def register_selectors(register: Registrar) -> None:
+    """Register selectors: summaries of M drawn joint samples by the K returned.
+
+    A selector factory returns a callable ``(samples, agent_mask, k) -> Tensor`` with an attribute
+    ``candidates`` (the M to draw), see :mod:`gftd_core.selection`.
+    """
+
+
 KINDS: dict[str, str] = {
     "guidance": "register_guidance",
     "conditioner": "register_conditioners",
@@ -79,5 +88,6 @@ KINDS: dict[str, str] = {
     "denoiser": "register_denoisers",
     "dataset": "register_datasets",
     "corruption": "register_corruptions",
+    "selector": "register_selectors",
 }
 """Component kind -> the hook through which plugins register it."""

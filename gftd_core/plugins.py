@@ -64,6 +64,10 @@ class Registries:
     def corruption(self) -> Registry:
         return self.by_kind["corruption"]
 
+    @property
+    def selector(self) -> Registry:
+        return self.by_kind["selector"]
+
 
 def blocked_from_env() -> set[str]:
     """Plugin names listed in ``GFTD_BLOCK_PLUGINS``."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from typing import Any, Literal, get_args
+from typing import Any, Literal, Protocol, get_args
 
 import torch
 from torch import Tensor
@@ -24,6 +24,17 @@ from gftd_core.model import TrajectoryModel
 from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
 
 AgentFrame = Literal["auto", "observed", "fitted", "curve"]
+
+
+class Selector(Protocol):
+    """K of ``candidates`` joint samples per window (a ``selector`` plugin, :mod:`gftd_core.selection`)."""
+
+    candidates: int
+
+    def __call__(self, samples: Tensor, agent_mask: Tensor, k: int) -> Tensor:
+        """``(W, k, N, T, 2)`` from ``samples`` ``(W, M, N, T, 2)``."""
+        ...
+
 
 FIT_DEGREE = {"fitted": 1, "curve": 2, "auto": 1}
 """Degree of the polynomial each fitting agent frame draws through the observed frames."""
@@ -133,6 +144,8 @@ class DiffusionPredictor:
     Windows that observed less than ``exact_observed`` of their history frames take the exact
     guidance gradient at every step; the others follow the options' ``jacobian_snr`` and
     ``fast_jacobian`` (None: all of them).
+    A ``selector`` (:mod:`gftd_core.selection`) has ``selector.candidates`` samples drawn per window and
+    returns the K asked for as its summary of them (None: the K samples themselves, as in Alg. 1).
     """
 
     def __init__(
@@ -148,8 +161,10 @@ class DiffusionPredictor:
         exact_observed: float | None = MIN_OBSERVED,
         curve_std: float | None = CURVE_STD,
         noisy_std: float = NOISY_STD,
+        selector: Selector | None = None,
     ) -> None:
         self.model = model
+        self.selector = selector
         self.agent_frame = check_agent_frame(agent_frame)
         schedule = model.schedule
         steps = min(DEFAULT_STEPS, schedule.steps) if steps is None else steps
@@ -175,15 +190,18 @@ class DiffusionPredictor:
         goal_mask: Tensor | None = None,
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
-        """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output."""
+        """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output (all candidates drawn)."""
+        drawn = samples if self.selector is None else max(samples, self.selector.candidates)
         sigma = estimate_noise_std(batch.history, batch.history_mask)  # σ̂ once: both rules read it
         batch = self.framed(batch, sigma)
         problem = self.model.problem(batch, goals, goal_mask)
         rows = {"temperature": self.window_temperature(batch, sigma), "exact": self.exact_windows(batch)}
-        out = self.sampler.sample(self.model.context(batch), problem, samples, generator, progress, **rows)
+        out = self.sampler.sample(self.model.context(batch), problem, drawn, generator, progress, **rows)
         with torch.no_grad():
-            world = self.model.decode(out.z0, problem.expand(samples))
-        return out.per_window(world), out
+            world = out.per_window(self.model.decode(out.z0, problem.expand(drawn)))
+            if self.selector is not None:
+                world = self.selector(world, batch.agent_mask, samples)
+        return world, out
 
     def exact_windows(self, batch: Batch) -> Tensor | None:
         """``(W,)`` bool: windows whose agents observed less than ``exact_observed`` of their history frames."""
