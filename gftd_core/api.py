@@ -30,7 +30,7 @@ from gftd_core.guidance import ConditionOperator, Term, as_terms
 from gftd_core.model import TrajectoryModel
 from gftd_core.plotting import plot_scene
 from gftd_core.plugins import Registries, load_registries
-from gftd_core.predictor import AgentFrame, DiffusionPredictor
+from gftd_core.predictor import AgentFrame, DiffusionPredictor, Selector
 from gftd_core.sampler import SampleOutput, SamplerOptions
 from gftd_core.scene import Scene, load_scene
 
@@ -89,7 +89,7 @@ class SampleResult:
 
     @property
     def losses(self) -> dict[str, list[float]]:
-        """Each term's final (unweighted) loss per sample."""
+        """Each term's final (unweighted) loss per drawn sample (with a selector: per candidate, M of them)."""
         return {k: v.tolist() for k, v in self.output.final_losses.items()}
 
     @property
@@ -110,6 +110,7 @@ class SampleResult:
             "scene": s.name,
             "frame": s.frame,
             "samples": int(self.futures.shape[0]),
+            "candidates": int(self.output.samples),
             "ignored_agents": [int(a) for a in s.ignored],
             "losses": self.losses,
             "agents": agents,
@@ -127,7 +128,8 @@ class SampleResult:
 class Sampler:
     """A checkpoint plus guidance, ready to sample scenes.
 
-    ``agent_frame``: the agent frames sampled in, see :class:`~gftd_core.predictor.DiffusionPredictor`.
+    ``agent_frame``: the agent frames sampled in, and ``selector`` the K made of more drawn samples (None:
+    the samples themselves), see :class:`~gftd_core.predictor.DiffusionPredictor`.
     """
 
     def __init__(
@@ -140,6 +142,7 @@ class Sampler:
         registries: Registries | None = None,
         max_memory_gib: float | None = DEFAULT_MAX_MEMORY_GIB,
         agent_frame: AgentFrame = "auto",
+        selector: Selector | None = None,
     ) -> None:
         _check_weights(guidance)
         if max_memory_gib is not None and not (math.isfinite(max_memory_gib) and max_memory_gib > 0):
@@ -149,7 +152,9 @@ class Sampler:
             self.model = checkpoint
         else:
             self.model, _ = load_model(checkpoint, registries or load_registries())
-        self.predictor = DiffusionPredictor(self.model, guidance, conditioners, steps, options, agent_frame)
+        self.predictor = DiffusionPredictor(
+            self.model, guidance, conditioners, steps, options, agent_frame, selector=selector
+        )
 
     def sample(
         self,
@@ -171,7 +176,8 @@ class Sampler:
         if goals:
             scene = dataclasses.replace(scene, goals={**scene.goals, **_goal_items(goals)})
         g, gm = scene.goal_tensors()
-        self._check_memory(scene, samples)
+        selector = self.predictor.selector
+        self._check_memory(scene, samples if selector is None else selector.candidates)
         with torch.random.fork_rng(devices=[]):
             world, out = self.predictor.sample(
                 scene.to_batch(), samples, torch.Generator().manual_seed(seed), g, gm, progress

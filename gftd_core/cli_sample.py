@@ -116,6 +116,10 @@ def sample_command(
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
     fast_jacobian: FastJacobianOption = None,
+    select: Annotated[
+        str | None,
+        typer.Option(help="Return K summaries of more drawn samples, e.g. kmeans:candidates=60 (default: none)."),
+    ] = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -132,7 +136,7 @@ def sample_command(
     """Sample K joint futures of a scene under the chosen guidance."""
     from gftd_core.api import Sampler
     from gftd_core.cli import registries
-    from gftd_core.guidance_spec import build_guidance
+    from gftd_core.guidance_spec import build_guidance, build_selector
     from gftd_core.scene import load_scene
 
     options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
@@ -148,7 +152,8 @@ def sample_command(
         )
     if goals and not any(getattr(t, "name", "") == "goal" for t in terms):
         typer.echo("note: --goal has no effect without a 'goal' term (e.g. --guidance rec,goal)", err=True)
-    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame)
+    selector = build_selector(select, regs)
+    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame, selector)
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))

@@ -191,7 +191,9 @@ class DiffusionPredictor:
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
         """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output (all candidates drawn)."""
-        drawn = samples if self.selector is None else max(samples, self.selector.candidates)
+        drawn = samples if self.selector is None else self.selector.candidates
+        if drawn < samples:  # before any sampling, not after
+            raise ParameterError(f"selector: {samples} samples asked of {drawn} candidates (raise its candidates)")
         sigma = estimate_noise_std(batch.history, batch.history_mask)  # σ̂ once: both rules read it
         batch = self.framed(batch, sigma)
         problem = self.model.problem(batch, goals, goal_mask)

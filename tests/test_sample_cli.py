@@ -78,6 +78,8 @@ def test_the_real_entry_point_exits_2_with_one_line(tiny_checkpoint, tmp_path):
         (["--goal", "9:1,1", "--guidance", "rec,goal"], "goal for agent 9, which is not in the scene"),
         (["--guidance", "rec,goal"], "goal guidance needs goals"),
         (["--checkpoint", "nowhere"], "checkpoint 'nowhere' is neither a folder nor a bundled model"),
+        (["--select", "medoids"], "unknown selector 'medoids'"),
+        (["--select", "kmeans:candidates=2"], "selector: 3 samples asked of 2 candidates"),
     ],
 )
 def test_other_user_errors_are_one_line(tiny_checkpoint, tmp_path, capsys, sgan_scene, extra, match):
@@ -111,6 +113,14 @@ def test_sample_the_bundled_demo_scene(tiny_checkpoint, tmp_path, capsys):
     assert sorted(doc["losses"]) == ["rec", "rep"] and all(len(v) == 3 for v in doc["losses"].values())
     assert doc["agents"][0]["goal"] == [3.5, 1.0]
     assert doc["scene"] == "demo_scene.json" and doc["ignored_agents"] == []
+
+
+def test_sample_with_a_selector_returns_k_means_of_the_candidates(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "modes.json"
+    code, _, err = run_cli(_sample_args(tiny_checkpoint, out, "--select", "kmeans:candidates=7"), capsys)
+    assert code == 0, err
+    doc = _check_output(out, [1, 2, 3, 4])
+    assert doc["candidates"] == 7 and all(len(v) == 7 for v in doc["losses"].values())
 
 
 @pytest.fixture
