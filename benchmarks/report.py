@@ -250,8 +250,11 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   20 k-means clusters of them (`gftd_core/selection.py`; not the paper's Alg. 1, whose rows stay beside them).
   Chosen on val before any test row: 100 windows a split, the rows' other settings, average minJADE / minJFDE
   0.3652 / 0.7321 against 0.3818 / 0.7623 (`val_select_pred`), RePaint 0.3531 / 0.7190 against 0.3679 /
-  0.7445 (`val_select_repaint`, `val_repaint_gauss`), lower on every split. 60 candidates: see
-  `selection_val.md` below (one set of 100 samples a window, scored by each selection).
+  0.7445 (`val_select_repaint`, `val_repaint_gauss`), lower on every split. 60 candidates: from one set of 100
+  samples a window (60 windows a split, `selection_val.md`), the K samples score 0.4046 / 0.8177, kmeans on 40 /
+  60 / 100 of them 0.3932 / 0.7961, 0.3875 / 0.7915 and 0.3887 / 0.7912, farthest-point selection 0.3953 /
+  0.8009; 100 costs 1.7 x the time of 60 for nothing (a scratch run of this comparison, on the same windows and
+  seeds, chose 60 before the test rows ran; the script reproduces it).
 """
 
 
