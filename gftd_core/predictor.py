@@ -18,7 +18,7 @@ from torch import Tensor
 from gftd_core.data.batching import Batch
 from gftd_core.data.frames import CURVE_STD, NOISY_STD, estimate_noise_std, fitted_frame
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.errors import ParameterError
+from gftd_core.errors import ParameterError, PluginError
 from gftd_core.guidance import ConditionOperator, StepContext, Term
 from gftd_core.model import TrajectoryModel
 from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
@@ -202,8 +202,18 @@ class DiffusionPredictor:
         with torch.no_grad():
             world = out.per_window(self.model.decode(out.z0, problem.expand(drawn)))
             if self.selector is not None:
-                world = self.selector(world, batch.agent_mask, samples)
+                world = self._selected(world, batch.agent_mask, samples)
         return world, out
+
+    def _selected(self, world: Tensor, agent_mask: Tensor, samples: int) -> Tensor:
+        """The selector's ``samples`` of the drawn ``world``, refused with a one-line error if misshapen."""
+        chosen = self.selector(world, agent_mask, samples)  # type: ignore[misc]
+        expected = (world.shape[0], samples, *world.shape[2:])
+        if tuple(chosen.shape) != expected:
+            raise PluginError(
+                f"selector {type(self.selector).__name__} returned shape {tuple(chosen.shape)}, expected {expected}"
+            )
+        return chosen
 
     def exact_windows(self, batch: Batch) -> Tensor | None:
         """``(W,)`` bool: windows whose agents observed less than ``exact_observed`` of their history frames."""

@@ -9,7 +9,7 @@ import torch
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import collate
 from gftd_core.data.windows import Window
-from gftd_core.errors import ParameterError, UnknownComponentError
+from gftd_core.errors import ParameterError, PluginError, UnknownComponentError
 from gftd_core.guidance_spec import build_selector
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import DiffusionPredictor
@@ -96,3 +96,17 @@ def test_kmeans_is_blind_to_the_candidates_order_and_moves_with_the_scene() -> N
     shifted = sel(samples[None] + torch.tensor([3.0, -2.0]), mask, 5)[0]
     assert as_set(out) == pytest.approx(as_set(shuffled), abs=1e-4)
     assert torch.allclose(shifted, out + torch.tensor([3.0, -2.0]), atol=1e-4)
+
+
+def test_a_misshapen_selector_is_refused_naming_it(tiny_checkpoint) -> None:
+    class FirstOnly:
+        candidates = 5
+
+        def __call__(self, samples, agent_mask, k):
+            return samples[:, :1]
+
+    model, _ = load_model(tiny_checkpoint, load_registries())
+    batch = collate([Window("s", 0, np.arange(2), np.cumsum(np.full((2, 20, 2), 0.4), 1), np.arange(20))])
+    predictor = DiffusionPredictor(model, None, steps=2, selector=FirstOnly())
+    with pytest.raises(PluginError, match=r"selector FirstOnly returned shape \(1, 1, 2, 20, 2\)"):
+        predictor.sample(batch, 3, torch.Generator().manual_seed(0))
