@@ -24,13 +24,15 @@ def main() -> None:
     parser.add_argument("--condition", default="pred")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--select", default=None, help="a selector, as paper.py --select (default: none)")
     parser.add_argument("--name", default="seeds", help="results/<name>.{json,md}")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
     rows = []
     for seed in args.seeds:
-        run = parse_args(["--part", "test", "--seed", str(seed), "--name", "seeds"])
+        select = ["--select", args.select] if args.select else []
+        run = parse_args(["--part", "test", "--seed", str(seed), "--name", "seeds", *select])
         row = run_condition(args.condition, CONDITIONS[args.condition], args.split, run, regs)
         rows.append({"seed": seed, **row})
         print(seed, row["metrics"]["min_jade"], row["metrics"]["min_jfde"], flush=True)
@@ -38,7 +40,7 @@ def main() -> None:
     jfde = np.array([r["metrics"]["min_jfde"] for r in rows])
     record = {**_record.header(), "split": args.split, "condition": args.condition, "rows": rows}
     lines = [
-        f"# Seed spread: {args.condition} on {args.split} test",
+        f"# Seed spread: {args.condition}{f' @select={args.select}' if args.select else ''} on {args.split} test",
         "",
         f"`{record['command']}` at {record['commit']} on {record['date']}; K = 20, default steps.",
         "",
