@@ -24,12 +24,17 @@ from torch import Tensor
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.errors import ParameterError
 
+DEFAULT_CANDIDATES = 60
+"""Candidates of ``kmeans`` when none are given. Chosen on val (``benchmarks/results/selection_val.md``: one
+set of 100 samples a window, 60 windows a split): average minJADE 0.3932 / 0.3875 / 0.3887 on 40 / 60 / 100
+candidates against 0.4046 for the K samples themselves; 100 costs 1.7 x the time of 60."""
+
 
 class KMeansParams(BaseModel):
     """Parameters of the ``kmeans`` selector."""
 
     model_config = ConfigDict(extra="forbid")
-    candidates: int = Field(100, ge=2, description="joint samples drawn per window before clustering")
+    candidates: int = Field(DEFAULT_CANDIDATES, ge=2, description="joint samples drawn per window before clustering")
     iterations: int = Field(10, ge=0, description="Lloyd iterations after the farthest-point seeds")
 
 
@@ -62,7 +67,7 @@ def _means(assign: Tensor, values: Tensor, fallback: Tensor, k: int) -> Tensor:
 class KMeansModes:
     """The ``kmeans`` selector: k-means cluster means of ``candidates`` joint samples (module doc)."""
 
-    def __init__(self, candidates: int = 100, iterations: int = 10) -> None:
+    def __init__(self, candidates: int = DEFAULT_CANDIDATES, iterations: int = 10) -> None:
         self.candidates = candidates
         self.iterations = iterations
 

@@ -13,7 +13,7 @@ from gftd_core.errors import ParameterError, PluginError, UnknownComponentError
 from gftd_core.guidance_spec import build_selector
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import DiffusionPredictor
-from gftd_core.selection import KMeansModes, farthest_points
+from gftd_core.selection import DEFAULT_CANDIDATES, KMeansModes, farthest_points
 
 
 def modes_and_samples(per_mode: int = 10, spread: float = 0.01) -> tuple[torch.Tensor, torch.Tensor]:
@@ -64,6 +64,7 @@ def test_the_selector_is_a_registered_plugin_with_checked_parameters() -> None:
     regs = load_registries()
     assert build_selector(None, regs) is None
     assert build_selector("kmeans:candidates=7", regs).candidates == 7
+    assert build_selector("kmeans", regs).candidates == DEFAULT_CANDIDATES
     with pytest.raises(ParameterError, match="kmeans"):
         build_selector("kmeans:candidates=1", regs)
     with pytest.raises(UnknownComponentError, match="selector 'nope'"):
