@@ -30,9 +30,10 @@ from gftd_core.guidance import ConditionOperator, Term, as_terms
 from gftd_core.model import TrajectoryModel
 from gftd_core.plotting import plot_scene
 from gftd_core.plugins import Registries, load_registries
-from gftd_core.predictor import AgentFrame, DiffusionPredictor, Selector
+from gftd_core.predictor import AgentFrame, DiffusionPredictor
 from gftd_core.sampler import SampleOutput, SamplerOptions
 from gftd_core.scene import Scene, load_scene
+from gftd_core.selection import Selector
 
 DEFAULT_MAX_MEMORY_GIB = 4.0
 """Bound on the estimated memory of one guided step (:func:`sampling_memory_bytes`); see docs/reliability.md."""

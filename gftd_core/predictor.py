@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from typing import Any, Literal, Protocol, get_args
+from typing import Any, Literal, get_args
 
 import torch
 from torch import Tensor
@@ -22,18 +22,9 @@ from gftd_core.errors import ParameterError, PluginError
 from gftd_core.guidance import ConditionOperator, StepContext, Term
 from gftd_core.model import TrajectoryModel
 from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
+from gftd_core.selection import Selector
 
 AgentFrame = Literal["auto", "observed", "fitted", "curve"]
-
-
-class Selector(Protocol):
-    """K of ``candidates`` joint samples per window (a ``selector`` plugin, :mod:`gftd_core.selection`)."""
-
-    candidates: int
-
-    def __call__(self, samples: Tensor, agent_mask: Tensor, k: int) -> Tensor:
-        """``(W, k, N, T, 2)`` from ``samples`` ``(W, M, N, T, 2)``."""
-        ...
 
 
 FIT_DEGREE = {"fitted": 1, "curve": 2, "auto": 1}
@@ -202,18 +193,8 @@ class DiffusionPredictor:
         with torch.no_grad():
             world = out.per_window(self.model.decode(out.z0, problem.expand(drawn)))
             if self.selector is not None:
-                world = self._selected(world, batch.agent_mask, samples)
+                world = _selected(self.selector, world, batch.agent_mask, samples)
         return world, out
-
-    def _selected(self, world: Tensor, agent_mask: Tensor, samples: int) -> Tensor:
-        """The selector's ``samples`` of the drawn ``world``, refused with a one-line error if misshapen."""
-        chosen = self.selector(world, agent_mask, samples)  # type: ignore[misc]
-        expected = (world.shape[0], samples, *world.shape[2:])
-        if tuple(chosen.shape) != expected:
-            raise PluginError(
-                f"selector {type(self.selector).__name__} returned shape {tuple(chosen.shape)}, expected {expected}"
-            )
-        return chosen
 
     def exact_windows(self, batch: Batch) -> Tensor | None:
         """``(W,)`` bool: windows whose agents observed less than ``exact_observed`` of their history frames."""
@@ -275,3 +256,13 @@ class DiffusionPredictor:
         """Futures ``(W, K, N, 12, 2)`` in metres (the evaluation protocol)."""
         world, self.last = self.sample(batch, samples, generator)
         return world[:, :, :, OBS_LEN:]
+
+
+def _selected(selector: Selector, world: Tensor, agent_mask: Tensor, samples: int) -> Tensor:
+    """``selector``'s ``samples`` of the drawn ``world``, refused with a one-line error if misshapen."""
+    chosen = selector(world, agent_mask, samples)
+    expected = (world.shape[0], samples, *world.shape[2:])
+    if tuple(chosen.shape) != expected:
+        name = type(selector).__name__
+        raise PluginError(f"selector {name} returned shape {tuple(chosen.shape)}, expected {expected}")
+    return chosen

@@ -16,6 +16,8 @@ aggregation of many predictions into a few).
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import torch
 import torch.nn.functional as F
 from pydantic import BaseModel, ConfigDict, Field
@@ -28,6 +30,16 @@ DEFAULT_CANDIDATES = 60
 """Candidates of ``kmeans`` when none are given. Chosen on val (``benchmarks/results/selection_val.md``: one
 set of 100 samples a window, 60 windows a split): average minJADE 0.3932 / 0.3875 / 0.3887 on 40 / 60 / 100
 candidates against 0.4046 for the K samples themselves; 100 costs 1.7 x the time of 60."""
+
+
+class Selector(Protocol):
+    """What a ``selector`` plugin builds (module doc)."""
+
+    candidates: int
+
+    def __call__(self, samples: Tensor, agent_mask: Tensor, k: int) -> Tensor:
+        """``(W, k, N, T, 2)`` from ``samples`` ``(W, M, N, T, 2)``."""
+        ...
 
 
 class KMeansParams(BaseModel):
@@ -76,9 +88,8 @@ class KMeansModes:
         w, m = samples.shape[:2]
         if k > m:
             raise ParameterError(f"selector 'kmeans': {k} samples asked of {m} candidates (raise candidates)")
-        keep = agent_mask[:, None, :, None, None].to(samples.dtype)
-        full = (samples * keep).reshape(w, m, -1).double()
-        future = (samples[:, :, :, OBS_LEN:] * keep).reshape(w, m, -1).double()
+        masked = samples.double() * agent_mask[:, None, :, None, None]
+        full, future = masked.reshape(w, m, -1), masked[:, :, :, OBS_LEN:].reshape(w, m, -1)
         seeds = farthest_points(future, k)
         centres = future.gather(1, seeds[..., None].expand(-1, -1, future.shape[-1]))
         for _ in range(self.iterations):
