@@ -70,7 +70,7 @@ class Condition:
 CONDITIONS: dict[str, Condition] = {
     "pred": Condition("I", "gauss:weight=0.05"),  # chosen on val, as every guidance below
     "repaint": Condition("I", "rec:weight=0.05,repaint"),
-    "goal": Condition("II", "rec,goal:weight=0.1", oracle_goals=True),
+    "goal": Condition("II", "rec,goal", oracle_goals=True),  # the soft goal energy at its defaults (paper Table II)
     "goalpin": Condition("II", "rec,goalpin", oracle_goals=True),
     "noise0.05": Condition("III", "gauss:weight=0.1", "noise:sigma=0.05"),  # T: the predictor's rules
     "noise0.15": Condition("III", "gauss:weight=0.1", "noise:sigma=0.15"),

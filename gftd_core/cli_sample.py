@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from importlib import resources
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.progress import Progress
@@ -54,6 +54,27 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
     if not all(math.isfinite(v) for v in goal[1]):
         raise ParameterError(f"--goal '{text}': X and Y must be finite numbers")
     return goal
+
+
+def reach_notes(terms: list, scene: Any, goals: dict[int, tuple[float, float]]) -> list[str]:
+    """One line per goal further from its agent than a goal term's ``max_speed`` reaches in the horizon."""
+    from gftd_core.scene import HORIZON_S
+
+    notes = []
+    index = {int(a): i for i, a in enumerate(scene.agent_ids)}
+    for term in terms:
+        speed = getattr(term, "max_speed", None) if getattr(term, "uses_goals", False) else None
+        for agent, (x, y) in {**scene.goals, **goals}.items():
+            if speed is None or agent not in index:
+                continue
+            here = scene.history[index[agent], -1]
+            distance = math.hypot(x - here[0], y - here[1])
+            if distance > speed * HORIZON_S:
+                notes.append(
+                    f"goal of agent {agent} is {distance:.1f} m away, beyond {speed * HORIZON_S:g} m "
+                    f"({term.name}:max_speed={speed:g} m/s for {HORIZON_S:g} s): aiming at the point on the way"
+                )
+    return notes
 
 
 def sampler_options(
@@ -150,8 +171,10 @@ def sample_command(
             f"ignored agents (absent at frame {the_scene.frame}, or seen only there): {the_scene.ignored}",
             err=True,
         )
-    if goals and not any(getattr(t, "name", "") == "goal" for t in terms):
-        typer.echo("note: --goal has no effect without a 'goal' term (e.g. --guidance rec,goal)", err=True)
+    if goals and not any(getattr(c, "uses_goals", False) for c in [*terms, *conditioners]):
+        typer.echo("note: --goal has no effect without a goal term (e.g. --guidance rec,goal)", err=True)
+    for note in reach_notes(terms, the_scene, goals):
+        typer.echo(f"note: {note}", err=True)
     selector = build_selector(select, regs)
     sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame, selector)
     with Progress(disable=not progress, transient=True) as bar:

@@ -19,6 +19,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
+from gftd_core.errors import ParameterError
 from gftd_core.schedule import NoiseSchedule
 
 Decoder = Callable[[Tensor, "Problem"], Tensor]
@@ -35,7 +36,11 @@ class Problem:
     ``(W, N)``; ``extras``: plugin data with a leading ``W`` dimension (the
     per-agent transforms, for example). ``decoder`` maps latents to metres;
     decoded trajectories hold ``history_steps`` observed frames (the last is
-    the current frame) then the future, ``dt`` seconds apart.
+    the current frame) then the future, ``dt`` seconds apart. ``frame_cov``
+    ``(T, T)``: the metres² that a unit of every latent coordinate puts on
+    (and between) the frames of any agent's trajectory, C = A Aᵀ for the
+    decoder's linear part A (x and y averaged); energies read it through
+    :meth:`StepContext.spread` (None: a decoder without one, spread 0).
     """
 
     agent_mask: Tensor
@@ -48,6 +53,7 @@ class Problem:
     goal_mask: Tensor | None = None
     extras: dict[str, Tensor] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
+    frame_cov: Tensor | None = None
 
     def expand(self, samples: int) -> Problem:
         """Repeat every per-window tensor ``samples`` times (window-major rows)."""
@@ -55,7 +61,7 @@ class Problem:
         def rep(x: Any) -> Any:
             return x.repeat_interleave(samples, dim=0) if isinstance(x, Tensor) else x
 
-        skip = ("extras", "meta", "decoder")
+        skip = ("extras", "meta", "decoder", "frame_cov")
         changes = {f.name: rep(getattr(self, f.name)) for f in fields(self) if f.name not in skip}
         return replace(self, **changes, extras={k: rep(v) for k, v in self.extras.items()})
 
@@ -70,6 +76,8 @@ class StepContext:
     """Everything a term or operator sees at one reverse step ``i`` (trained ``t``).
 
     ``progress`` is ``t / (T - 1)``: 1 at pure noise, 0 at the last step.
+    ``clean``: ``x0`` is a finished sample, not an estimate (the final losses), so
+    :attr:`uncertainty` is 0.
     ``x0`` is the Tweedie estimate in the latent (Alg. 1 line 5); ``world``
     decodes it to metres through the problem's decoder, graph intact.
     """
@@ -85,10 +93,42 @@ class StepContext:
     windows: int
     samples: int
     generator: torch.Generator | None = None
+    clean: bool = False
 
     @cached_property
     def world(self) -> Tensor:
         return self.problem.decode(self.x0)
+
+    @property
+    def uncertainty(self) -> float:
+        """1 - ᾱ_t: Cov(x0 | z_t) ≈ (1 - ᾱ_t) I of the standardised latent (ΠGDM); 0 when ``clean``."""
+        return 0.0 if self.clean else float(1 - self.schedule.alpha_bars[self.i])
+
+    def spread(self, coeffs: Tensor) -> Tensor:
+        """Metres² per unit latent variance of the frame combinations ``coeffs`` ``(F, T)``: diag(c C cᵀ).
+
+        Row f of ``coeffs`` weighs the frames of one quantity (a one-hot row: a position; ``[-1, 1]``
+        over two frames divided by dt: a velocity). ``(F,)``; zeros when the problem has no
+        ``frame_cov``.
+        """
+        cov = self.problem.frame_cov
+        if cov is None:
+            return torch.zeros(coeffs.shape[0], dtype=coeffs.dtype, device=coeffs.device)
+        cov = cov.to(coeffs)
+        return ((coeffs @ cov) * coeffs).sum(-1)
+
+
+def gaussian_energy(residual: Tensor, tolerance: float | Tensor, spread: Tensor | float, ctx: StepContext) -> Tensor:
+    """ρ² / (2 (s² + (1 - ᾱ_t) v)): the energy -log N(ρ; 0, s²) of a residual ρ in physical units.
+
+    ``tolerance`` s is the spread the user accepts around the constraint (metres, m/s, ...); ``spread``
+    v (:meth:`StepContext.spread`, broadcastable to ``residual``) is what one unit of latent variance
+    puts on ρ. The (1 - ᾱ_t) v term is ΠGDM's Cov(x0 | z_t): with the sampler's energy step
+    (``step_rule = "energy"``) one step moves x̂0's ρ by the fraction (1-ᾱ_t)v/(s² + (1-ᾱ_t)v) < 1
+    of itself, whatever s, so sharp constraints converge without overshoot and energies add
+    (docs/guidance.md). Element-wise: the caller sums over its constraints.
+    """
+    return residual**2 / (2 * (tolerance**2 + ctx.uncertainty * spread))
 
 
 class TermParams(BaseModel):
@@ -128,14 +168,21 @@ class Term:
     """Base class of guidance terms: weight, active window, composition.
 
     Subclasses implement :meth:`raw_loss`; :meth:`loss` multiplies it by the
-    weight. The term is active while ``stop <= progress <= start``. A term
-    whose loss is a true negative log-likelihood -log p(c | x̂0) sets
-    ``likelihood = True``; the sampler then scales it by β_t/√α_t, the factor
-    of the exact posterior score.
+    weight. The term is active while ``stop <= progress <= start``.
+    ``step_rule`` says how the sampler steps its gradient
+    (:data:`~gftd_core.sampler.StepRule`): ``"energy"`` for an energy in
+    physical units (:func:`gaussian_energy`; every built-in constraint), whose
+    weight is then a tempering exponent (1: the energy as written) that keeps
+    its meaning at any step count and beside any other energy
+    (docs/guidance.md); ``"posterior"`` (or ``likelihood = True``) for a
+    likelihood of the observation taken with the exact posterior factor
+    β_t/√α_t (``gauss``); None, the constant step λ_t = stride of Alg. 1
+    (``rec``, plain callables).
     """
 
     name: str = "term"
     likelihood: bool = False
+    step_rule: str | None = None
 
     def __init__(self, weight: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
         self.weight = float(weight)
@@ -200,13 +247,18 @@ class FunctionTerm(Term):
 
 
 def as_terms(guidance: Term | Callable[[StepContext], Tensor] | list | None) -> list[Term]:
-    """Normalise terms, sums, callables or lists of them to a flat list of leaves."""
+    """Normalise terms, protocol objects, sums, callables or lists of them to a flat list of leaves."""
     if guidance is None:
         return []
     if isinstance(guidance, (list, tuple)):
         return [leaf for g in guidance for leaf in as_terms(g)]
     if isinstance(guidance, Term):
         return guidance.terms()
+    if all(callable(getattr(guidance, attr, None)) for attr in ("loss", "active")) and hasattr(guidance, "name"):
+        return [guidance]  # the GuidanceTerm protocol: any object with name, loss and active
     if callable(guidance):
         return [FunctionTerm(guidance)]
-    raise TypeError(f"not a guidance term: {guidance!r}")
+    raise ParameterError(
+        f"not a guidance term: {guidance!r} (expected a Term, an object with name, loss(ctx) and "
+        "active(progress), or a callable ctx -> loss)"
+    )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import torch
 from torch import Tensor
 
 from gftd_core.data.batching import Batch
@@ -60,18 +61,24 @@ class TrajectoryModel:
                 "angle": batch.angle,
                 "history_var": self.history_variance(batch),
             },
+            frame_cov=self.frame_covariance(),
             meta={
                 "history_operator": tuple(x.float() for x in self.pca.history_operator()),
                 "goal_operator": tuple(x.float() for x in self.pca.frame_operator([self.pca.frames - 1])),
             },
         )
 
-    def history_variance(self, batch: Batch) -> Tensor:
-        """Metres² that a unit of every latent coordinate puts on each history frame ``(W, N, H)``.
+    def frame_covariance(self) -> Tensor:
+        """``(T, T)`` metres² that a unit of every latent coordinate puts on and between frames.
 
-        The diagonal of A Aᵀ for the PCA history operator A, averaged over x
-        and y (a rotation mixes them); used by likelihood terms (ΠGDM).
+        C = A Aᵀ for the PCA's full-trajectory operator A, x and y averaged (a
+        rotation mixes them); what energies read as the prior spread (ΠGDM).
         """
-        op, _ = self.pca.history_operator()
-        per_coord = (op**2).sum(-1).view(-1, 2).mean(-1).float()  # (H,)
-        return per_coord.expand(*batch.agent_mask.shape, -1)
+        op, _ = self.pca.frame_operator(range(self.pca.frames))
+        per_axis = op.float().view(self.pca.frames, 2, -1)
+        return torch.einsum("fck,gck->fg", per_axis, per_axis) / 2
+
+    def history_variance(self, batch: Batch) -> Tensor:
+        """The diagonal of :meth:`frame_covariance` over the history frames, ``(W, N, H)`` (for ``gauss``)."""
+        per_frame = self.frame_covariance().diagonal()[:OBS_LEN]
+        return per_frame.expand(*batch.agent_mask.shape, -1)

@@ -28,6 +28,10 @@ from gftd_core.guidance import ConditionOperator, Problem, StepContext, Term, as
 from gftd_core.schedule import NoiseSchedule
 
 StepSize = Literal["constant", "annealed", "posterior"]
+StepRule = Literal["constant", "posterior", "energy"]
+"""How a term's gradient is stepped: ``constant`` (the options' ``step_size``, Alg. 1), ``posterior``
+(β_t/√α_t: a likelihood's exact posterior score, ``gauss``) or ``energy`` (ΠGDM's update, see
+:meth:`GuidedSampler._energy_step`; every built-in constraint energy). docs/guidance.md."""
 MIN_SNR = 1e-5
 """The sampler's own guidance floor: below the cosine schedule's clamped first step only."""
 NonFinitePolicy = Literal["raise", "skip"]
@@ -113,6 +117,14 @@ class SampleOutput:
     def per_window(self, x: Tensor) -> Tensor:
         """Reshape a row-major ``(B, ...)`` tensor to ``(W, K, ...)``."""
         return x.reshape(self.windows, self.samples, *x.shape[1:])
+
+
+def step_rule(term: Any) -> StepRule:
+    """A term's :data:`StepRule`: its ``step_rule``, else ``posterior`` for ``likelihood = True``, else ``constant``."""
+    rule = getattr(term, "step_rule", None)
+    if rule is not None:
+        return rule
+    return "posterior" if getattr(term, "likelihood", False) else "constant"
 
 
 def _unweighted(term: Any, loss: Tensor) -> Tensor:
@@ -276,6 +288,23 @@ class GuidedSampler:
         """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""
         return float(self.schedule.betas[i] / self.schedule.alphas[i].sqrt())
 
+    def _energy_step(self, i: int) -> float:
+        """√(ᾱ_{t-1} ᾱ_t)(1-ᾱ_t): ΠGDM's update (Song et al. 2023, Alg. 1) for an energy E.
+
+        The ΠGDM Kalman step of x̂0, Δx̂0 = -(1-ᾱ_t)∇_{x̂0}E with Cov(x0 | z_t) ≈ (1-ᾱ_t) I, carried
+        to z_{t-1} as DDIM carries x̂0 (Δz_{t-1} = √ᾱ_{t-1} Δx̂0, with ∇_{x̂0} ≈ √ᾱ_t ∇_{z_t}).
+        """
+        s = self.schedule
+        return float((s.alpha_bars_prev[i] * s.alpha_bars[i]).sqrt() * (1 - s.alpha_bars[i]))
+
+    def _rule_step(self, i: int, rule: StepRule) -> float:
+        """λ_t of a term by its step rule: the options' step size, the posterior factor or the energy step."""
+        if rule == "energy":
+            return self._energy_step(i)
+        if rule == "posterior":
+            return self._posterior_step(i)
+        return self._step_size(i)
+
     def _step_size(self, i: int) -> float:
         if self.options.step_size == "posterior":
             return self._posterior_step(i)
@@ -296,9 +325,8 @@ class GuidedSampler:
         if not losses:
             return torch.zeros_like(ctx.z_t), {}, 0
         step = self._step_size(ctx.i)
-        ratio = self._posterior_step(ctx.i) / step
         total = sum(
-            loss * (ratio if getattr(t, "likelihood", False) else 1.0)
+            loss * (self._rule_step(ctx.i, step_rule(t)) / step)
             for (_, t), loss in zip(active, losses.values(), strict=True)
         )
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
@@ -350,5 +378,5 @@ class GuidedSampler:
         """Each term's unweighted loss on the final sample (x̂0 = z_0)."""
         if not self.terms:
             return {}
-        ctx = StepContext(0, 0, 0.0, self.schedule, z0, torch.zeros_like(z0), z0, problem, windows, samples)
+        ctx = StepContext(0, 0, 0.0, self.schedule, z0, torch.zeros_like(z0), z0, problem, windows, samples, clean=True)
         return {n: getattr(t, "raw_loss", t.loss)(ctx) for n, t in zip(self.names, self.terms, strict=True)}

@@ -12,7 +12,7 @@ from pydantic import Field
 from torch import Tensor
 
 from gftd_core.errors import ParameterError
-from gftd_core.guidance import StepContext, Term, TermParams
+from gftd_core.guidance import Problem, StepContext, Term, TermParams, gaussian_energy
 
 TINY = 1e-12
 
@@ -68,51 +68,94 @@ class GoalParams(TermParams):
     """Parameters of ``goal``."""
 
     step: int = Field(-1, description="future step attracted to the goal (-1: the final one)")
+    tolerance: float = Field(
+        0.1, gt=0, allow_inf_nan=False, description="accepted distance to the goal, metres (the energy's σ)"
+    )
+    max_speed: float = Field(
+        2.0, gt=0, allow_inf_nan=False, description="goals beyond reach at this speed: aim on the way, m/s"
+    )
+
+
+def future_frame(step: int, history_steps: int, frames: int) -> int:
+    """The trajectory frame of future ``step`` (-1: the last), or a one-line error naming it."""
+    future = frames - history_steps
+    if not -future <= step < future:
+        raise ParameterError(f"goal step {step}: expected 0..{future - 1} or -1..-{future} (future steps)")
+    return history_steps + step if step >= 0 else frames + step
+
+
+def reachable_goals(prob: Problem, frame: int, max_speed: float) -> tuple[Tensor, Tensor]:
+    """Goals ``(W, N, 2)`` moved onto the disc each agent can reach by ``frame`` at ``max_speed``, and a
+    ``(W, N)`` bool of the goals that were moved (further than that from the current position)."""
+    if prob.goals is None or prob.goal_mask is None or prob.history is None:
+        raise ParameterError("goal guidance needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
+    current = prob.extras["origin"] if "origin" in prob.extras else prob.history[:, :, -1]
+    reach = max_speed * prob.dt * (frame - prob.history_steps + 1)
+    offset = torch.where(prob.goal_mask.unsqueeze(-1), prob.goals - current, torch.zeros_like(prob.goals))
+    dist = safe_norm(offset, (-1,))
+    far = (dist > reach) & prob.goal_mask & prob.agent_mask
+    scale = torch.where(far, reach / dist, torch.ones_like(dist))
+    return current + offset * scale.unsqueeze(-1), far
 
 
 class Goal(Term):
-    """L_goal = Σ_i ‖p_i(step) - g_i‖₂ over agents with a goal (paper Table II, goal guidance).
+    """L_goal = Σ_i ‖p_i(step) - g_i‖² / (2(s² + (1-ᾱ_t) v)) over agents with a goal (paper Table II).
 
-    Goals are world positions in metres, ``problem.goals`` ``(W, N, 2)`` with
-    ``problem.goal_mask``; ``step`` indexes the future (-1: final position).
+    The paper's attraction term as an energy: a Gaussian likelihood of the goal g_i with tolerance
+    s metres around the agent's position at ``step`` (-1: the final one), v that frame's prior spread
+    (:func:`~gftd_core.guidance.gaussian_energy`). A goal further from the agent's current position
+    than ``max_speed`` can cover by then is aimed at the reachable point on the way to it.
     """
 
     name = "goal"
+    step_rule = "energy"
+    uses_goals = True
 
-    def __init__(self, step: int = -1, **window: float) -> None:
+    def __init__(self, step: int = -1, tolerance: float = 0.1, max_speed: float = 2.0, **window: float) -> None:
         super().__init__(**window)
-        self.step = step
+        self.step, self.tolerance, self.max_speed = step, tolerance, max_speed
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
-        prob = ctx.problem
-        if prob.goals is None or prob.goal_mask is None:
-            raise ParameterError(
-                "goal guidance needs goals: give --goal AGENT:X,Y or goals in the scene JSON"
-            )
-        future = ctx.world[:, :, prob.history_steps :]
-        dist = safe_norm(future[:, :, self.step] - prob.goals, (-1,))
-        return (dist * (prob.goal_mask & prob.agent_mask).to(dist.dtype)).sum(-1)
+        prob, world = ctx.problem, ctx.world
+        frame = future_frame(self.step, prob.history_steps, world.shape[2])
+        target, _ = reachable_goals(prob, frame, self.max_speed)
+        spread = ctx.spread(torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1])
+        energy = gaussian_energy(safe_norm(world[:, :, frame] - target, (-1,)), self.tolerance, spread, ctx)
+        return (energy * (prob.goal_mask & prob.agent_mask).to(energy.dtype)).sum(-1)
 
 
 class RepParams(TermParams):
     """Parameters of ``rep``."""
 
     radius: float = Field(0.5, gt=0, allow_inf_nan=False, description="repeller threshold r, metres")
+    tolerance: float = Field(
+        0.1, gt=0, allow_inf_nan=False, description="accepted intrusion inside r, metres (the energy's σ)"
+    )
 
 
 class Repeller(Term):
-    """L_rep = (1/N_a) Σ_{i≠j,k} max(1 - d^{ij}_k / r, 0) over all frames (paper Eq. L_rep)."""
+    """L_rep = Σ_{i<j, k≥H} relu(r - d^{ij}_k)² / (2(s² + (1-ᾱ_t) 2v_k)) (paper Eq. L_rep as an energy).
+
+    Pairs of real agents closer than r at a future frame k pay a Gaussian energy of their intrusion
+    with tolerance s metres; 2v_k is the prior spread of a distance between two agents at frame k.
+    The observed history is the history terms' business, so it is not repelled.
+    """
 
     name = "rep"
+    step_rule = "energy"
 
-    def __init__(self, radius: float = 0.5, **window: float) -> None:
+    def __init__(self, radius: float = 0.5, tolerance: float = 0.1, **window: float) -> None:
         super().__init__(**window)
-        self.radius = radius
+        self.radius, self.tolerance = radius, tolerance
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
-        world, mask = ctx.world, ctx.problem.agent_mask
-        diff = world.unsqueeze(2) - world.unsqueeze(1)  # (B, N, N, T, 2)
-        dist = safe_norm(diff, (-1,))
-        pair = (mask.unsqueeze(2) & mask.unsqueeze(1)) & ~torch.eye(mask.shape[1], dtype=torch.bool)
-        push = torch.relu(1 - dist / self.radius) * pair.unsqueeze(-1).to(dist.dtype)
-        return push.sum((1, 2, 3)) / mask.sum(-1).clamp_min(1).to(dist.dtype)
+        world, mask, h = ctx.world, ctx.problem.agent_mask, ctx.problem.history_steps
+        future = world[:, :, h:]
+        dist = safe_norm(future.unsqueeze(2) - future.unsqueeze(1), (-1,))  # (B, N, N, F)
+        n = mask.shape[1]
+        upper = torch.ones(n, n, dtype=torch.bool, device=mask.device).triu(1)
+        pair = mask.unsqueeze(2) & mask.unsqueeze(1) & upper
+        frames = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
+        spread = 2 * ctx.spread(frames)  # (F,)
+        energy = gaussian_energy(torch.relu(self.radius - dist), self.tolerance, spread, ctx)
+        return (energy * pair.unsqueeze(-1).to(energy.dtype)).sum((1, 2, 3))

@@ -49,7 +49,8 @@ def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_
     assert sorted(result.losses) == ["goal", "rec", "rep"]
     assert all(len(v) == SAMPLES for v in result.losses.values())
     goal_distance = np.linalg.norm(result.futures[:, 0, -1] - np.array(scene.goals[1]), axis=-1)
-    assert result.losses["goal"] == pytest.approx(goal_distance.tolist(), rel=1e-4), "unweighted final loss"
+    energy = goal_distance**2 / (2 * 0.1**2)  # the goal energy at its default tolerance, on the clean sample
+    assert result.losses["goal"] == pytest.approx(energy.tolist(), rel=1e-4), "unweighted final loss"
     snr = Sampler(str(tiny_checkpoint), guidance).predictor.sampler.schedule.snr[1:]
     guided = int((snr >= DEFAULT_MIN_SNR).sum())  # steps 1..T-1 above the guidance floor
     assert 0 < guided < len(snr) + 1

@@ -68,10 +68,14 @@ class LinearDecoder:
         local = self.mean + (latent @ self.basis).unflatten(-1, (FRAMES, 2))
         return to_world(local, problem.extras["origin"], problem.extras["angle"])
 
+    def frame_covariance(self) -> Tensor:
+        """``(T, T)`` metres² one unit of every latent coordinate puts on and between frames."""
+        per_axis = self.basis.view(-1, FRAMES, 2)
+        return torch.einsum("kfc,kgc->fg", per_axis, per_axis) / 2
+
     def history_variance(self) -> Tensor:
         """Metres² one unit of every latent coordinate puts on each history frame ``(H,)``."""
-        per_coord = (self.basis**2).sum(0).view(FRAMES, 2).mean(-1)
-        return per_coord[:HISTORY_STEPS]
+        return self.frame_covariance().diagonal()[:HISTORY_STEPS]
 
 
 def _placement(windows: int, agents: int, gen: torch.Generator) -> tuple[Tensor, Tensor]:
@@ -103,7 +107,7 @@ def synthetic_problem(windows: int, agents: int, latent_dim: int, gen: torch.Gen
         "angle": angle * agent_mask,
         "history_var": decoder.history_variance().expand(windows, agents, -1).clone(),
     }
-    problem = Problem(agent_mask, decoder, HISTORY_STEPS, DT, extras=extras)
+    problem = Problem(agent_mask, decoder, HISTORY_STEPS, DT, extras=extras, frame_cov=decoder.frame_covariance())
     truth = decoder(torch.randn(windows, agents, latent_dim, generator=gen), problem)
     noise = 0.02 * torch.randn(windows, agents, HISTORY_STEPS, 2, generator=gen)
     observed = truth[:, :, :HISTORY_STEPS] + noise

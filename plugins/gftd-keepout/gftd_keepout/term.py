@@ -1,12 +1,14 @@
 """``keepout``: keep generated futures out of static obstacles (circles and polygons).
 
-    L_keepout = (1/N_a) Σ_i Σ_{k ≥ H} Σ_o relu(m - d_o(p_k^i))²
+    L_keepout = Σ_i Σ_{k ≥ H} Σ_o relu(m - d_o(p_k^i))² / (2(s² + (1-ᾱ_t) v_k))
 
-over the real agents i of a row (N_a of them), the generated future frames
-k ≥ H and the obstacles o, with d_o the signed distance to obstacle o in
-metres (negative inside, see :mod:`gftd_keepout.geometry`) and m the margin.
-The squared hinge is zero beyond the margin and has a continuous gradient
-that points out of the nearest obstacle boundary.
+over the real agents i of a row, the generated future frames k ≥ H and the
+obstacles o, with d_o the signed distance to obstacle o in metres (negative
+inside, see :mod:`gftd_keepout.geometry`), m the margin, s the tolerance and
+v_k the prior spread of frame k: a Gaussian energy of the intrusion
+(:func:`gftd_core.guidance.gaussian_energy`), taken with the posterior step
+like every built-in energy. The squared hinge is zero beyond the margin and
+has a continuous gradient that points out of the nearest obstacle boundary.
 
 Obstacles are world metres, ``{"center": [x, y], "radius": r}`` or
 ``{"points": [[x, y], ...]}``, given inline (Python API) or in a JSON/YAML
@@ -36,7 +38,7 @@ from pydantic import (
 from torch import Tensor
 
 from gftd_core.errors import ParameterError
-from gftd_core.guidance import StepContext, Term, TermParams
+from gftd_core.guidance import StepContext, Term, TermParams, gaussian_energy
 from gftd_core.registry import format_validation_error
 from gftd_keepout.geometry import circle_distance, polygon_distance
 
@@ -104,6 +106,7 @@ class KeepoutParams(TermParams):
     obstacles: list[Obstacle] = Field(default_factory=list, description="circles and polygons, world metres")
     file: Path | None = Field(None, description="JSON/YAML file {obstacles: [...]} (relative to the cwd)")
     margin: FiniteFloat = Field(0.2, ge=0, description="clearance kept outside every obstacle, metres")
+    tolerance: FiniteFloat = Field(0.05, gt=0, description="accepted intrusion into the margin, metres (energy σ)")
 
 
 _OBSTACLES = TypeAdapter(list[Obstacle])
@@ -139,25 +142,27 @@ def load_obstacles(path: Path) -> list[Circle | Polygon]:
 
 
 class Keepout(Term):
-    """Keep generated futures out of static circles and polygons (squared hinge on signed distance).
+    """Keep generated futures out of static circles and polygons (Gaussian energy of the intrusion).
 
-    L_keepout = (1/N_a) Σ_i Σ_{k≥H} Σ_o relu(m - d_o(p_k^i))², d_o the signed distance to obstacle o.
+    L_keepout = Σ_i Σ_{k≥H} Σ_o relu(m - d_o(p_k^i))² / (2(s² + (1-ᾱ_t) v_k)), d_o the signed distance.
     """
 
     name = "keepout"
+    step_rule = "energy"
 
     def __init__(
         self,
         obstacles: Sequence[Any] = (),
         file: Path | None = None,
         margin: float = 0.2,
+        tolerance: float = 0.05,
         **window: float,
     ) -> None:
         super().__init__(**window)
         self.obstacles = parse_obstacles(list(obstacles)) + (load_obstacles(file) if file else [])
         if not self.obstacles:
             raise ParameterError("keepout: give obstacles, or file=PATH (CLI: keepout:file=obstacles.json)")
-        self.margin = margin
+        self.margin, self.tolerance = margin, tolerance
 
     def signed_distances(self, points: Tensor) -> Tensor:
         """``(..., 2)`` -> ``(..., O)``: the signed distance to every obstacle."""
@@ -165,7 +170,10 @@ class Keepout(Term):
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob = ctx.problem
-        future = ctx.world[:, :, prob.history_steps :]
-        intrusion = torch.relu(self.margin - self.signed_distances(future)).pow(2).sum((-2, -1))
-        mask = prob.agent_mask.to(future.dtype)
-        return (intrusion * mask).sum(-1) / mask.sum(-1).clamp_min(1)
+        world, h = ctx.world, prob.history_steps
+        future = world[:, :, h:]
+        frames = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
+        spread = ctx.spread(frames).unsqueeze(-1)  # (F, 1): one per frame, any obstacle
+        intrusion = torch.relu(self.margin - self.signed_distances(future))
+        energy = gaussian_energy(intrusion, self.tolerance, spread, ctx).sum((-2, -1))
+        return (energy * prob.agent_mask.to(future.dtype)).sum(-1)

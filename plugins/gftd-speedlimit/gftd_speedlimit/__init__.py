@@ -1,9 +1,13 @@
 """``speed``: penalise future speeds above ``v_max`` and accelerations above ``a_max``.
 
-L_speed = (1/N_a) Σ_i Σ_k [ relu(‖v_k^i‖ - v_max)² + relu(‖a_k^i‖ - a_max)² ]
+L_speed = Σ_i Σ_k [ relu(‖v_k^i‖ - v_max)² / (2(s_v² + (1-ᾱ_t) u_k))
+                   + relu(‖a_k^i‖ - a_max)² / (2(s_a² + (1-ᾱ_t) w_k)) ]
 
 with v_k = (p_{k} - p_{k-1}) / dt over the generated future (starting from
-the current frame) and a_k = (v_k - v_{k-1}) / dt, in m/s and m/s².
+the current frame) and a_k = (v_k - v_{k-1}) / dt, in m/s and m/s²: Gaussian
+energies of the excess (:func:`gftd_core.guidance.gaussian_energy`) with
+tolerances s_v, s_a and the prior spreads u_k, w_k of a velocity and an
+acceleration (:meth:`gftd_core.guidance.StepContext.spread`).
 """
 
 from __future__ import annotations
@@ -12,7 +16,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.guidance import StepContext, Term
+from gftd_core.guidance import StepContext, Term, gaussian_energy
 from gftd_core.hookspecs import hookimpl
 from gftd_core.registry import Registrar
 
@@ -25,6 +29,7 @@ class SpeedParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
     v_max: float = Field(2.5, gt=0, description="speed limit, m/s")
     a_max: float = Field(3.0, gt=0, description="acceleration limit, m/s²")
+    tolerance: float = Field(0.1, gt=0, description="accepted speed excess, m/s (the acceleration's: /dt)")
     weight: float = Field(1.0, ge=0)
     start: float = Field(1.0, ge=0, le=1)
     stop: float = Field(0.0, ge=0, le=1)
@@ -39,21 +44,27 @@ class SpeedLimit(Term):
     """Penalise future speeds above v_max and accelerations above a_max."""
 
     name = "speed"
+    step_rule = "energy"
 
-    def __init__(self, v_max: float = 2.5, a_max: float = 3.0, **window: float) -> None:
+    def __init__(self, v_max: float = 2.5, a_max: float = 3.0, tolerance: float = 0.1, **window: float) -> None:
         super().__init__(**window)
-        self.v_max = v_max
-        self.a_max = a_max
+        self.v_max, self.a_max, self.tolerance = v_max, a_max, tolerance
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         world, prob = ctx.world, ctx.problem
-        future = world[:, :, prob.history_steps - 1 :]
+        first = prob.history_steps - 1
+        future = world[:, :, first:]
         vel = torch.diff(future, dim=2) / prob.dt
         acc = torch.diff(vel, dim=2) / prob.dt
-        over_v = torch.relu(_norm(vel) - self.v_max).pow(2).sum(-1)
-        over_a = torch.relu(_norm(acc) - self.a_max).pow(2).sum(-1)
+        eye = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[first:]
+        d1 = torch.diff(eye, dim=0) / prob.dt  # rows: the velocities as frame combinations
+        d2 = torch.diff(d1, dim=0) / prob.dt
+        over_v = gaussian_energy(torch.relu(_norm(vel) - self.v_max), self.tolerance, ctx.spread(d1), ctx)
+        over_a = gaussian_energy(
+            torch.relu(_norm(acc) - self.a_max), self.tolerance / prob.dt, ctx.spread(d2), ctx
+        )
         mask = prob.agent_mask.to(world.dtype)
-        return ((over_v + over_a) * mask).sum(-1) / mask.sum(-1).clamp_min(1)
+        return ((over_v.sum(-1) + over_a.sum(-1)) * mask).sum(-1)
 
 
 @hookimpl

@@ -1,0 +1,234 @@
+"""Guidance that composes: goals, repeller, keep-out and speed terms at their defaults (issue 19).
+
+On val windows of all five splits, each *scenario* is a goal setup, a guidance string and an
+optional corruption of the observed history, sampled with the split's bundled model at the
+predictor's defaults; the baseline is the same history term without the goal (``rec``, or ``gauss``
+for noisy histories) on the same windows, corruptions and seeds. Goal setups, from the ground truth:
+
+- ``true``: every agent's goal is its true final position (paper Table II);
+- ``side``: every agent's goal is its true final position moved 1 m sideways (perpendicular to
+  its true displacement), something the data did not do;
+- ``one``: the same sideways goal for the first agent of the window only (the others are free);
+- ``far``: the first agent's goal 30 m ahead along its observed heading (unreachable in 4.8 s).
+
+Per scenario: the goal agents' mean final distance to their goals; the history fit (mean distance
+of the samples' observed frames to the observation); minJADE of the agents without a goal against
+the ground truth; the collision rate (``col_mean``); the 95th percentiles of speed and acceleration
+over the samples' futures (the data's own beside them); time per window. Results go to
+``benchmarks/results/<name>.json``; ``benchmarks/report.py`` puts them in BENCHMARKS.md.
+
+    python benchmarks/composition.py --limit 10 --steps 50 --name composition_val_50
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import dataclass
+
+import _record
+import numpy as np
+import torch
+
+from gftd_core.checkpoint import load_model
+from gftd_core.data.batching import Batch, collate
+from gftd_core.data.windows import OBS_LEN
+from gftd_core.guidance_spec import build_guidance, parse_spec
+from gftd_core.metrics import collision_rates
+from gftd_core.plugins import load_registries
+from gftd_core.predictor import DiffusionPredictor
+
+SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
+SIDEWAYS = 1.0
+FAR = 30.0
+OBSTACLE_RADIUS = 0.4
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Goal setup (None: no goals), guidance, corruption, and the baseline scenario it is compared with."""
+
+    goals: str | None
+    guidance: str
+    corruption: str | None = None
+    baseline: str = "rec"
+    keepout: bool = False
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "rec": Scenario(None, "rec"),
+    "goal_true": Scenario("true", "rec,goal"),
+    "goal_side": Scenario("side", "rec,goal"),
+    "goal_one": Scenario("one", "rec,goal"),
+    "goal_far": Scenario("far", "rec,goal"),
+    "rep_goal": Scenario("one", "rec,rep,goal"),
+    "keepout_goal": Scenario("one", "rec,goal,keepout", keepout=True),
+    "speed_goal": Scenario("one", "rec,goal,speed"),
+    "missing": Scenario(None, "rec", "missing:ratio=0.5", baseline="missing"),
+    "missing_goal": Scenario("one", "rec,goal", "missing:ratio=0.5", baseline="missing"),
+    "noisy": Scenario(None, "gauss", "noise:sigma=0.1", baseline="noisy"),
+    "noisy_goal": Scenario("one", "gauss,goal", "noise:sigma=0.1", baseline="noisy"),
+}
+
+
+def _unit(v: torch.Tensor) -> torch.Tensor:
+    """Unit vectors along the last axis (the x axis where ``v`` is below 1 cm)."""
+    norm = v.norm(dim=-1, keepdim=True)
+    fallback = torch.zeros_like(v)
+    fallback[..., 0] = 1.0
+    return torch.where(norm > 0.01, v / norm.clamp_min(1e-9), fallback)
+
+
+def make_goals(setup: str, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+    """Goals ``(1, N, 2)`` and goal mask ``(1, N)`` of a one-window batch for a goal setup."""
+    world, mask = batch.world, batch.agent_mask
+    current, final = world[:, :, OBS_LEN - 1], world[:, :, -1]
+    along = _unit(final - current)
+    side = final + SIDEWAYS * torch.stack([-along[..., 1], along[..., 0]], -1)
+    goal_mask = mask.clone()
+    if setup != "true" and setup != "side":
+        goal_mask = mask & (torch.arange(mask.shape[1]) == 0)
+    if setup == "true":
+        return final, goal_mask
+    if setup == "far":
+        heading = torch.stack([batch.angle.cos(), batch.angle.sin()], -1)
+        return current + FAR * heading, goal_mask
+    return side, goal_mask
+
+
+def obstacle(batch: Batch, goals: torch.Tensor) -> dict:
+    """A disc half-way along the first agent's straight path from its current position to its goal."""
+    start = batch.world[0, 0, OBS_LEN - 1]
+    centre = (start + goals[0, 0]) / 2
+    return {"center": [float(centre[0]), float(centre[1])], "radius": OBSTACLE_RADIUS}
+
+
+def percentile95(paths: torch.Tensor, mask: torch.Tensor, dt: float) -> tuple[float, float]:
+    """95th percentiles of speed and acceleration over the futures ``(..., N, 13, 2)`` of real agents."""
+    vel = torch.diff(paths, dim=-2) / dt
+    acc = torch.diff(vel, dim=-2) / dt
+    m = mask.reshape(*mask.shape, 1).expand(*vel.shape[:-1])
+    speed = vel.norm(dim=-1)[m]
+    m_acc = mask.reshape(*mask.shape, 1).expand(*acc.shape[:-1])
+    accel = acc.norm(dim=-1)[m_acc]
+    return float(torch.quantile(speed, 0.95)), float(torch.quantile(accel, 0.95))
+
+
+def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles) -> dict[str, float]:
+    """Scores of one window's samples ``(1, K, N, 20, 2)``."""
+    mask = batch.agent_mask[0]
+    samples = world[0][:, mask]  # (K, n, 20, 2)
+    gt = batch.world[0][mask]
+    hist_mask = batch.history_mask[0][mask]
+    fit = (samples[:, :, :OBS_LEN] - batch.history[0][mask]).norm(dim=-1)
+    scores = {"hist_fit": float(fit[:, hist_mask].mean())}
+    col = collision_rates(world[:, :, :, OBS_LEN:], batch.agent_mask)
+    scores["col"] = float(col.mean())
+    future = samples[:, :, OBS_LEN - 1 :]
+    dt = 0.4
+    scores["speed_p95"], scores["acc_p95"] = percentile95(future, torch.ones(future.shape[:2], dtype=torch.bool), dt)
+    scores["data_speed_p95"], scores["data_acc_p95"] = percentile95(
+        gt[None, :, OBS_LEN - 1 :], torch.ones(1, gt.shape[0], dtype=torch.bool), dt
+    )
+    if goals is not None:
+        gm = goal_mask[0][mask]
+        final = (samples[:, gm, -1] - goals[0][mask][gm]).norm(dim=-1)
+        scores["goal_dist"] = float(final.mean())
+        travelled = (samples[:, gm, -1] - samples[:, gm, OBS_LEN - 1]).norm(dim=-1)
+        scores["goal_travel"] = float(travelled.mean())
+        others = ~gm
+        if bool(others.any()):
+            err = (samples[:, others, OBS_LEN:] - gt[others, OBS_LEN:]).norm(dim=-1).mean((1, 2))
+            scores["others_minjade"] = float(err.min())
+    if obstacles is not None:
+        centre = torch.tensor(obstacles["center"])
+        inside = (samples[:, 0, OBS_LEN:] - centre).norm(dim=-1) < obstacles["radius"]
+        scores["obstacle_hit"] = float(inside.any(-1).float().mean())
+    return scores
+
+
+def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args, regs) -> dict:
+    model, _ = load_model(args.checkpoint.format(split=split), regs)
+    corruption = None
+    if scenario.corruption:
+        [(kind, params)] = parse_spec(scenario.corruption)
+        corruption = [regs.corruption.create(kind, **params)]
+    per_window: list[dict[str, float]] = []
+    start = time.perf_counter()
+    for index, window in enumerate(windows):
+        batch = collate([window], corruption, seeds=[args.seed * 100003 + index] if corruption else None)
+        goals, goal_mask, obstacles, spec = None, None, None, scenario.guidance
+        if scenario.goals is not None:
+            goals, goal_mask = make_goals(scenario.goals, batch)
+        if scenario.keepout:
+            obstacles = obstacle(batch, goals)
+            spec = spec.replace("keepout", "")
+        terms, ops = build_guidance(with_params(spec.strip(","), args.term_params), regs)
+        if obstacles is not None:
+            terms.append(regs.guidance.create("keepout", obstacles=[obstacles]))
+        predictor = DiffusionPredictor(model, terms, ops, args.steps)
+        generator = torch.Generator().manual_seed(args.seed * 100003 + index)
+        world, _ = predictor.sample(batch, args.samples, generator, goals, goal_mask)
+        if not bool(torch.isfinite(world).all()):
+            raise SystemExit(f"{name} / {split} window {index}: non-finite samples")
+        per_window.append(window_scores(world, batch, goals, goal_mask, obstacles))
+    seconds = time.perf_counter() - start
+    keys = sorted({k for s in per_window for k in s})
+    means = {k: float(np.mean([s[k] for s in per_window if k in s])) for k in keys}
+    return {"scenario": name, "split": split, "guidance": scenario.guidance, "goals": scenario.goals,
+            "corruption": scenario.corruption, "baseline": scenario.baseline, "windows": len(windows),
+            "seconds_per_window": seconds / len(windows), "metrics": means}  # fmt: skip
+
+
+def with_params(spec: str, extra: list[str]) -> str:
+    """``spec`` with each ``NAME:k=v`` of ``extra`` appended to its entries named NAME."""
+    entries = spec.split(",")
+    for item in extra:
+        name, _, params = item.partition(":")
+        entries = [f"{e}:{params}" if e.split(":")[0] == name else e for e in entries]
+    return ",".join(entries)
+
+
+def subset(windows: list, limit: int | None, seed: int = 0) -> list:
+    """A fixed random subset of ``limit`` windows, in the original order."""
+    if limit is None or limit >= len(windows):
+        return windows
+    keep = np.sort(np.random.default_rng(seed).choice(len(windows), limit, replace=False))
+    return [windows[i] for i in keep]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--splits", default=",".join(SPLITS))
+    parser.add_argument("--scenarios", default=",".join(SCENARIOS))
+    parser.add_argument("--limit", type=int, default=10, help="val windows per split")
+    parser.add_argument("--steps", type=int, default=None, help="sampling steps (default: the predictor's)")
+    parser.add_argument("--samples", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--checkpoint", default="{split}", help="model per split ({split} is replaced)")
+    parser.add_argument("--name", default="composition_val")
+    parser.add_argument(
+        "--term-params", nargs="*", default=[], help="NAME:k=v appended to every entry NAME, e.g. goal:tolerance=0.05"
+    )
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    regs = load_registries()
+    rows = []
+    for split in args.splits.split(","):
+        source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
+        windows = subset(list(source.windows("val")), args.limit, args.seed)
+        for name in args.scenarios.split(","):
+            row = run_scenario(name, SCENARIOS[name], split, windows, args, regs)
+            rows.append(row)
+            shown = ", ".join(f"{k} {v:.3f}" for k, v in row["metrics"].items() if not k.startswith("data"))
+            print(f"{split:6s} {name:13s} {shown}  ({row['seconds_per_window']:.2f} s/window)", flush=True)
+    out = _record.RESULTS / f"{args.name}.json"
+    header = {**_record.header(), "steps": args.steps, "term_params": args.term_params}
+    out.write_text(json.dumps({**header, "rows": rows}, indent=1))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
