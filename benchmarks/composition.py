@@ -38,6 +38,7 @@ from gftd_core.guidance_spec import build_guidance, parse_spec
 from gftd_core.metrics import collision_rates
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import DiffusionPredictor
+from gftd_core.sampler import LINE_SEARCH, SamplerOptions
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 SIDEWAYS = 1.0
@@ -47,9 +48,11 @@ OBSTACLE_RADIUS = 0.4
 
 @dataclass(frozen=True)
 class Scenario:
-    """Goal setup (None: no goals), guidance, corruption, and the baseline scenario it is compared with."""
+    """Goal setup, guidance, corruption, and the baseline scenario it is compared with.
 
-    goals: str | None
+    A baseline's guidance has no goal term: its goals only score how far it ends from them."""
+
+    goals: str
     guidance: str
     corruption: str | None = None
     baseline: str = "rec"
@@ -57,7 +60,7 @@ class Scenario:
 
 
 SCENARIOS: dict[str, Scenario] = {
-    "rec": Scenario(None, "rec"),
+    "rec": Scenario("one", "rec"),  # the baseline, scored against the "one" goals it does not see
     "goal_true": Scenario("true", "rec,goal"),
     "goal_side": Scenario("side", "rec,goal"),
     "goal_one": Scenario("one", "rec,goal"),
@@ -65,9 +68,9 @@ SCENARIOS: dict[str, Scenario] = {
     "rep_goal": Scenario("one", "rec,rep,goal"),
     "keepout_goal": Scenario("one", "rec,goal,keepout", keepout=True),
     "speed_goal": Scenario("one", "rec,goal,speed"),
-    "missing": Scenario(None, "rec", "missing:ratio=0.5", baseline="missing"),
+    "missing": Scenario("one", "rec", "missing:ratio=0.5", baseline="missing"),
     "missing_goal": Scenario("one", "rec,goal", "missing:ratio=0.5", baseline="missing"),
-    "noisy": Scenario(None, "gauss", "noise:sigma=0.1", baseline="noisy"),
+    "noisy": Scenario("one", "gauss", "noise:sigma=0.1", baseline="noisy"),
     "noisy_goal": Scenario("one", "gauss,goal", "noise:sigma=0.1", baseline="noisy"),
 }
 
@@ -131,7 +134,7 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
     scores["data_speed_p95"], scores["data_acc_p95"] = percentile95(
         gt[None, :, OBS_LEN - 1 :], torch.ones(1, gt.shape[0], dtype=torch.bool), dt
     )
-    if goals is not None:
+    if goal_mask is not None:
         gm = goal_mask[0][mask]
         final = (samples[:, gm, -1] - goals[0][mask][gm]).norm(dim=-1)
         scores["goal_dist"] = float(final.mean())
@@ -158,16 +161,15 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
     start = time.perf_counter()
     for index, window in enumerate(windows):
         batch = collate([window], corruption, seeds=[args.seed * 100003 + index] if corruption else None)
-        goals, goal_mask, obstacles, spec = None, None, None, scenario.guidance
-        if scenario.goals is not None:
-            goals, goal_mask = make_goals(scenario.goals, batch)
+        obstacles, spec = None, scenario.guidance
+        goals, goal_mask = make_goals(scenario.goals, batch)
         if scenario.keepout:
             obstacles = obstacle(batch, goals)
             spec = spec.replace("keepout", "")
         terms, ops = build_guidance(with_params(spec.strip(","), args.term_params), regs)
         if obstacles is not None:
             terms.append(regs.guidance.create("keepout", obstacles=[obstacles]))
-        predictor = DiffusionPredictor(model, terms, ops, args.steps)
+        predictor = DiffusionPredictor(model, terms, ops, args.steps, SamplerOptions(line_search=args.line_search))
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)
         world, _ = predictor.sample(batch, args.samples, generator, goals, goal_mask)
         if not bool(torch.isfinite(world).all()):
@@ -198,6 +200,10 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
     return [windows[i] for i in keep]
 
 
+def _line_search(text: str) -> float | None:
+    return None if text == "off" else float(text)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--splits", default=",".join(SPLITS))
@@ -209,6 +215,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--checkpoint", default="{split}", help="model per split ({split} is replaced)")
     parser.add_argument("--name", default="composition_val")
+    parser.add_argument("--line-search", type=_line_search, default=LINE_SEARCH, help="largest step multiple, or off")
     parser.add_argument(
         "--term-params", nargs="*", default=[], help="NAME:k=v appended to every entry NAME, e.g. goal:tolerance=0.05"
     )
@@ -225,7 +232,7 @@ def main() -> None:
             shown = ", ".join(f"{k} {v:.3f}" for k, v in row["metrics"].items() if not k.startswith("data"))
             print(f"{split:6s} {name:13s} {shown}  ({row['seconds_per_window']:.2f} s/window)", flush=True)
     out = _record.RESULTS / f"{args.name}.json"
-    header = {**_record.header(), "steps": args.steps, "term_params": args.term_params}
+    header = {**_record.header(), "steps": args.steps, "term_params": args.term_params, "line_search": args.line_search}
     out.write_text(json.dumps({**header, "rows": rows}, indent=1))
     print(f"wrote {out}")
 

@@ -40,7 +40,7 @@ class Problem:
     ``(T, T)``: the metres² that a unit of every latent coordinate puts on
     (and between) the frames of any agent's trajectory, C = A Aᵀ for the
     decoder's linear part A (x and y averaged); energies read it through
-    :meth:`StepContext.spread` (None: a decoder without one, spread 0).
+    :meth:`StepContext.covariance` (None: a decoder without one, covariance 0).
     """
 
     agent_mask: Tensor
@@ -104,31 +104,45 @@ class StepContext:
         """1 - ᾱ_t: Cov(x0 | z_t) ≈ (1 - ᾱ_t) I of the standardised latent (ΠGDM); 0 when ``clean``."""
         return 0.0 if self.clean else float(1 - self.schedule.alpha_bars[self.i])
 
-    def spread(self, coeffs: Tensor) -> Tensor:
-        """Metres² per unit latent variance of the frame combinations ``coeffs`` ``(F, T)``: diag(c C cᵀ).
+    def covariance(self, rows: Tensor) -> Tensor:
+        """Metres² per unit latent variance of, and between, the frame combinations ``rows`` ``(F, T)``.
 
-        Row f of ``coeffs`` weighs the frames of one quantity (a one-hot row: a position; ``[-1, 1]``
-        over two frames divided by dt: a velocity). ``(F,)``; zeros when the problem has no
-        ``frame_cov``.
+        Row f weighs the frames of one quantity (a one-hot row: a position; ``[-1, 1]`` over two
+        frames divided by dt: a velocity): ``R C Rᵀ`` ``(F, F)`` for the problem's ``frame_cov`` C,
+        zeros without one.
         """
         cov = self.problem.frame_cov
         if cov is None:
-            return torch.zeros(coeffs.shape[0], dtype=coeffs.dtype, device=coeffs.device)
-        cov = cov.to(coeffs)
-        return ((coeffs @ cov) * coeffs).sum(-1)
+            return rows.new_zeros(rows.shape[0], rows.shape[0])
+        return rows @ cov.to(rows) @ rows.T
 
 
-def gaussian_energy(residual: Tensor, tolerance: float | Tensor, spread: Tensor | float, ctx: StepContext) -> Tensor:
-    """ρ² / (2 (s² + (1 - ᾱ_t) v)): the energy -log N(ρ; 0, s²) of a residual ρ in physical units.
+def gaussian_energy(
+    residual: Tensor, tolerance: float | Tensor, ctx: StepContext, rows: Tensor, mask: Tensor | None = None
+) -> Tensor:
+    """½ Σ_d ρ_dᵀ (s² I + (1 - ᾱ_t) R C Rᵀ)⁻¹ ρ_d: -log N(ρ; 0, s² I) of residuals in physical units.
 
-    ``tolerance`` s is the spread the user accepts around the constraint (metres, m/s, ...); ``spread``
-    v (:meth:`StepContext.spread`, broadcastable to ``residual``) is what one unit of latent variance
-    puts on ρ. The (1 - ᾱ_t) v term is ΠGDM's Cov(x0 | z_t): with the sampler's energy step
-    (``step_rule = "energy"``) one step moves x̂0's ρ by the fraction (1-ᾱ_t)v/(s² + (1-ᾱ_t)v) < 1
-    of itself, whatever s, so sharp constraints converge without overshoot and energies add
-    (docs/guidance.md). Element-wise: the caller sums over its constraints.
+    ``residual`` ``(..., F, D)``: one residual per frame combination of ``rows`` ``(F, T)``
+    (:meth:`StepContext.covariance`) and coordinate (D = 2 for a position, 1 for a distance);
+    ``tolerance`` s (metres, m/s, ...; a number or broadcastable to ``(...)``) is the spread the user
+    accepts around the constraint; ``mask`` ``(..., F)`` marks the residuals that count (default:
+    all), the others are left out of the system, not only zeroed. (1 - ᾱ_t) R C Rᵀ is ΠGDM's
+    Cov(x0 | z_t) ≈ (1 - ᾱ_t) I of the standardised latent carried to the residuals with their
+    correlations, so that the sampler's energy step (``step_rule = "energy"``) moves the residuals of
+    a linear constraint by the factor (1-ᾱ_t)G (s² I + (1-ᾱ_t)G)⁻¹, G = R C Rᵀ, whose eigenvalues
+    are all below 1, whatever s and however many correlated residuals (docs/guidance.md).
+    Returns the energies, shape ``(...)``.
     """
-    return residual**2 / (2 * (tolerance**2 + ctx.uncertainty * spread))
+    lead, f = residual.shape[:-2], rows.shape[0]
+    s2 = torch.as_tensor(tolerance, dtype=residual.dtype, device=residual.device).square()[..., None, None]
+    eye = torch.eye(f, dtype=residual.dtype, device=residual.device)
+    system = (s2 * eye + ctx.uncertainty * ctx.covariance(rows)).expand(*lead, f, f)
+    if mask is not None:
+        pair = mask.unsqueeze(-1) & mask.unsqueeze(-2)
+        system = torch.where(pair, system, s2 * eye)
+        residual = residual * mask.unsqueeze(-1).to(residual.dtype)
+    solved = torch.linalg.solve(system, residual)
+    return 0.5 * (residual * solved).sum((-2, -1))
 
 
 class TermParams(BaseModel):

@@ -72,7 +72,7 @@ class TrajectoryModel:
         """``(T, T)`` metres² that a unit of every latent coordinate puts on and between frames.
 
         C = A Aᵀ for the PCA's full-trajectory operator A, x and y averaged (a
-        rotation mixes them); what energies read as the prior spread (ΠGDM).
+        rotation mixes them); what energies read as the prior covariance (ΠGDM).
         """
         op, _ = self.pca.frame_operator(range(self.pca.frames))
         per_axis = op.float().view(self.pca.frames, 2, -1)

@@ -35,6 +35,11 @@ StepRule = Literal["constant", "posterior", "energy"]
 MIN_SNR = 1e-5
 """The sampler's own guidance floor: below the cosine schedule's clamped first step only."""
 NonFinitePolicy = Literal["raise", "skip"]
+STEP_LENGTHS = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 7.0)
+"""The step lengths the line search tries (and ``line_search`` itself), in multiples of the guidance step."""
+LINE_SEARCH = 10.0
+"""Largest multiple of the guidance step the line search may take where an energy term is active
+(``SamplerOptions.line_search``; None: no line search). Chosen on val: docs/choices.md."""
 
 
 @dataclass
@@ -69,6 +74,9 @@ class SamplerOptions:
     :meth:`~gftd_core.denoiser.Denoiser.forward_fast_jacobian` (the same ε; a cheaper approximate
     ∂ε/∂z_t where the denoiser offers one); None is off (Alg. 1) here and the val-chosen
     :data:`~gftd_core.predictor.DEFAULT_FAST_JACOBIAN` in a ``DiffusionPredictor``.
+    ``line_search``: at steps where an energy term (``step_rule = "energy"``) is active, the step is
+    rescaled by the minimiser along it of the guidance objective, measured through one more denoiser
+    call and clipped to ``[0, line_search]`` (:meth:`GuidedSampler._step_length`); None: off.
     """
 
     step_size: StepSize = "constant"
@@ -81,10 +89,13 @@ class SamplerOptions:
     temperature: float | None = None
     jacobian_snr: float | None = None
     fast_jacobian: bool | None = None
+    line_search: float | None = LINE_SEARCH
 
     def __post_init__(self) -> None:
         if self.temperature is not None and not (self.temperature > 0 and math.isfinite(self.temperature)):
             raise ValueError(f"temperature must be a positive number, got {self.temperature}")
+        if self.line_search is not None and not (self.line_search > 0 and math.isfinite(self.line_search)):
+            raise ValueError(f"line_search must be a positive number or None, got {self.line_search}")
         if self.jacobian_snr is not None and not self.jacobian_snr > 0:
             raise ValueError(f"jacobian_snr must be a positive number or inf, got {self.jacobian_snr}")
 
@@ -195,7 +206,7 @@ class GuidedSampler:
             ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
             z_prev = self._ancestral_step(ctx, generator, tau)
             if self._guided(i):
-                delta, losses, bad = self._guidance(ctx)
+                delta, losses, bad = self._guidance(ctx, cond)
                 z_prev = z_prev + delta
                 skipped += bad
                 if self.options.record_traces:
@@ -256,9 +267,15 @@ class GuidedSampler:
         return torch.where(exact_rows.view(-1, 1, 1), eps, other)
 
     def _guided(self, i: int) -> bool:
-        """Whether step ``i`` takes a guidance step (terms, not the last step, SNR high enough)."""
-        last_ok = i > 0 or self.options.guide_last_step
+        """Whether step ``i`` takes a guidance step (terms, SNR high enough, not the last step unless
+        ``guide_last_step`` or an energy term asks for it)."""
+        last_ok = i > 0 or self.options.guide_last_step or any(step_rule(t) == "energy" for t in self.terms)
         return bool(self.terms) and last_ok and float(self.schedule.snr[i]) >= self.options.snr_floor
+
+    def _steps_at(self, term: Any, i: int) -> bool:
+        """Whether ``term`` guides step ``i``: every step, but the last only for energies (ΠGDM's last
+        update lands the sample, with no denoiser call after it) or with ``guide_last_step``."""
+        return i > 0 or self.options.guide_last_step or step_rule(term) == "energy"
 
     def _jacobian_free(self, i: int) -> bool:
         """Whether step ``i``'s guidance gradient holds ε fixed (SNR(t) ≥ ``options.jacobian_snr``)."""
@@ -312,9 +329,14 @@ class GuidedSampler:
             return float(self.schedule.stride[i] * (1 - self.schedule.alpha_bars_prev[i]).sqrt())
         return float(self.schedule.stride[i])
 
-    def _guidance(self, ctx: StepContext) -> tuple[Tensor, dict[str, Tensor], int]:
-        """λ_t·g with g = -∇_{z_t} Σ w·L (Alg. 1 lines 6–7), clipped per row."""
-        active = [(n, t) for n, t in zip(self.names, self.terms, strict=True) if t.active(ctx.progress)]
+    def _guidance(self, ctx: StepContext, cond: Any) -> tuple[Tensor, dict[str, Tensor], int]:
+        """λ_t·g with g = -∇_{z_t} Σ w·L (Alg. 1 lines 6–7), line-searched where an energy is active
+        (:meth:`_step_length`), clipped per row. ``cond``: the denoiser's prepared context."""
+        active = [
+            (n, t)
+            for n, t in zip(self.names, self.terms, strict=True)
+            if t.active(ctx.progress) and self._steps_at(t, ctx.i)
+        ]
         losses = {n: t.loss(ctx) for n, t in active}
         for name, value in losses.items():
             if value.shape != (ctx.z_t.shape[0],):
@@ -325,19 +347,44 @@ class GuidedSampler:
         if not losses:
             return torch.zeros_like(ctx.z_t), {}, 0
         step = self._step_size(ctx.i)
-        total = sum(
-            loss * (self._rule_step(ctx.i, step_rule(t)) / step)
-            for (_, t), loss in zip(active, losses.values(), strict=True)
-        )
+        factors = [self._rule_step(ctx.i, step_rule(t)) / step for _, t in active]
+        total = sum(loss * f for loss, f in zip(losses.values(), factors, strict=True))
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
         delta = -step * grad
         bad = self._check_finite(delta, losses, ctx, dict(active))
+        if self.options.line_search is not None and any(step_rule(t) == "energy" for _, t in active):
+            weighted = [(t, f) for (_, t), f in zip(active, factors, strict=True)]
+            delta = delta * self._step_length(ctx, cond, delta, weighted)
         if self.options.clip is not None:
             norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)
             delta = delta * (self.options.clip / norm).clamp(max=1.0).view(-1, 1, 1)
         detached = {n: _unweighted(t, losses[n]).detach() for n, t in active}
         return delta.detach(), detached, bad
+
+    def _step_length(self, ctx: StepContext, cond: Any, delta: Tensor, weighted: list[tuple[Any, float]]) -> Tensor:
+        """Per-row length α of the guidance step ``delta``, from :data:`STEP_LENGTHS` up to ``options.line_search``.
+
+        The denoiser's own response to the step is measured with one more call: x̂0 at z_t + δ√(ᾱ_t/ᾱ_{t-1})
+        (the change of z_t that moves x̂0 as δ moves z_{t-1}) gives the direction Δx̂0 that x̂0 actually
+        takes. Along it the guidance objective E(α) = Σ_k f_k L_k(x̂0 + αΔx̂0) (the sum whose gradient gave
+        δ) is evaluated on a grid of lengths and each row takes its minimiser: the step ΠGDM's
+        linearisation promised, rescaled to what the learned prior delivers, within a trust region of
+        ``line_search`` times it (docs/guidance.md). Returns ``(B, 1, 1)``.
+        """
+        s, i = self.schedule, ctx.i
+        with torch.no_grad():
+            moved = ctx.z_t.detach() + delta * float((s.alpha_bars[i] / s.alpha_bars_prev[i]).sqrt())
+            t = torch.full((moved.shape[0],), ctx.t, dtype=torch.long)
+            direction = s.predict_x0(moved, i, self.denoiser(moved, t, cond)) - ctx.x0.detach()
+            lengths = [a for a in STEP_LENGTHS if a < self.options.line_search] + [self.options.line_search]
+            x0 = ctx.x0.detach()
+            values = torch.stack(
+                [sum(term.loss(replace(ctx, x0=x0 + a * direction)) * f for term, f in weighted) for a in lengths]
+            )
+            values = torch.nan_to_num(values, nan=math.inf)
+            best = torch.tensor(lengths, dtype=delta.dtype, device=delta.device)[values.argmin(0)]
+        return best.view(-1, 1, 1)
 
     def _check_finite(
         self, delta: Tensor, losses: dict[str, Tensor], ctx: StepContext, terms: dict[str, Any] | None = None

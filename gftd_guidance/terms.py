@@ -7,6 +7,8 @@ translation with the autograd graph intact (field notes §3).
 
 from __future__ import annotations
 
+import math
+
 import torch
 from pydantic import Field
 from torch import Tensor
@@ -72,7 +74,7 @@ class GoalParams(TermParams):
         0.1, gt=0, allow_inf_nan=False, description="accepted distance to the goal, metres (the energy's σ)"
     )
     max_speed: float = Field(
-        2.0, gt=0, allow_inf_nan=False, description="goals beyond reach at this speed: aim on the way, m/s"
+        3.0, gt=0, allow_inf_nan=False, description="goals beyond reach at this speed: aim on the way, m/s"
     )
 
 
@@ -87,9 +89,11 @@ def future_frame(step: int, history_steps: int, frames: int) -> int:
 def reachable_goals(prob: Problem, frame: int, max_speed: float) -> tuple[Tensor, Tensor]:
     """Goals ``(W, N, 2)`` moved onto the disc each agent can reach by ``frame`` at ``max_speed``, and a
     ``(W, N)`` bool of the goals that were moved (further than that from the current position)."""
-    if prob.goals is None or prob.goal_mask is None or prob.history is None:
+    if prob.goals is None or prob.goal_mask is None:
         raise ParameterError("goal guidance needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
-    current = prob.extras["origin"] if "origin" in prob.extras else prob.history[:, :, -1]
+    current = prob.extras.get("origin", None if prob.history is None else prob.history[:, :, -1])
+    if current is None:  # nothing to measure the reach from: the goals as given
+        return prob.goals, torch.zeros_like(prob.goal_mask)
     reach = max_speed * prob.dt * (frame - prob.history_steps + 1)
     offset = torch.where(prob.goal_mask.unsqueeze(-1), prob.goals - current, torch.zeros_like(prob.goals))
     dist = safe_norm(offset, (-1,))
@@ -99,11 +103,11 @@ def reachable_goals(prob: Problem, frame: int, max_speed: float) -> tuple[Tensor
 
 
 class Goal(Term):
-    """L_goal = Σ_i ‖p_i(step) - g_i‖² / (2(s² + (1-ᾱ_t) v)) over agents with a goal (paper Table II).
+    """L_goal = Σ_i ‖p_i(step) - g_i‖² / (2(s² + (1-ᾱ_t) C_ff)) over agents with a goal (paper Table II).
 
     The paper's attraction term as an energy: a Gaussian likelihood of the goal g_i with tolerance
-    s metres around the agent's position at ``step`` (-1: the final one), v that frame's prior spread
-    (:func:`~gftd_core.guidance.gaussian_energy`). A goal further from the agent's current position
+    s metres around the agent's position at ``step`` (-1: the final one, frame f), C_ff that frame's
+    prior variance (:func:`~gftd_core.guidance.gaussian_energy`). A goal further from the agent's current position
     than ``max_speed`` can cover by then is aimed at the reachable point on the way to it.
     """
 
@@ -111,7 +115,7 @@ class Goal(Term):
     step_rule = "energy"
     uses_goals = True
 
-    def __init__(self, step: int = -1, tolerance: float = 0.1, max_speed: float = 2.0, **window: float) -> None:
+    def __init__(self, step: int = -1, tolerance: float = 0.1, max_speed: float = 3.0, **window: float) -> None:
         super().__init__(**window)
         self.step, self.tolerance, self.max_speed = step, tolerance, max_speed
 
@@ -119,9 +123,10 @@ class Goal(Term):
         prob, world = ctx.problem, ctx.world
         frame = future_frame(self.step, prob.history_steps, world.shape[2])
         target, _ = reachable_goals(prob, frame, self.max_speed)
-        spread = ctx.spread(torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1])
-        energy = gaussian_energy(safe_norm(world[:, :, frame] - target, (-1,)), self.tolerance, spread, ctx)
-        return (energy * (prob.goal_mask & prob.agent_mask).to(energy.dtype)).sum(-1)
+        rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1]
+        residual = (world[:, :, frame] - target).unsqueeze(-2)  # (B, N, 1, 2)
+        energy = gaussian_energy(residual, self.tolerance, ctx, rows, (prob.goal_mask & prob.agent_mask)[..., None])
+        return energy.sum(-1)
 
 
 class RepParams(TermParams):
@@ -134,11 +139,12 @@ class RepParams(TermParams):
 
 
 class Repeller(Term):
-    """L_rep = Σ_{i<j, k≥H} relu(r - d^{ij}_k)² / (2(s² + (1-ᾱ_t) 2v_k)) (paper Eq. L_rep as an energy).
+    """L_rep = Σ_{i<j} ½ ρ_ijᵀ (s² I + (1-ᾱ_t) 2C)⁻¹ ρ_ij, ρ_ij,k = relu(r - d^{ij}_k) (paper Eq. L_rep as an energy).
 
-    Pairs of real agents closer than r at a future frame k pay a Gaussian energy of their intrusion
-    with tolerance s metres; 2v_k is the prior spread of a distance between two agents at frame k.
-    The observed history is the history terms' business, so it is not repelled.
+    Pairs of real agents closer than r at future frames k pay a Gaussian energy of their intrusions
+    with tolerance s metres; 2C (over the intruding future frames) is the prior covariance of the
+    difference of two agents' positions (:func:`~gftd_core.guidance.gaussian_energy`). The observed
+    history is the history terms' business, so it is not repelled.
     """
 
     name = "rep"
@@ -155,7 +161,7 @@ class Repeller(Term):
         n = mask.shape[1]
         upper = torch.ones(n, n, dtype=torch.bool, device=mask.device).triu(1)
         pair = mask.unsqueeze(2) & mask.unsqueeze(1) & upper
-        frames = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
-        spread = 2 * ctx.spread(frames)  # (F,)
-        energy = gaussian_energy(torch.relu(self.radius - dist), self.tolerance, spread, ctx)
-        return (energy * pair.unsqueeze(-1).to(energy.dtype)).sum((1, 2, 3))
+        rows = math.sqrt(2) * torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]  # a difference
+        intrusion = torch.relu(self.radius - dist)
+        energy = gaussian_energy(intrusion.unsqueeze(-1), self.tolerance, ctx, rows, (intrusion > 0) & pair[..., None])
+        return energy.sum((1, 2))

@@ -42,7 +42,7 @@ def _sample(checkpoint: Path, guidance, seed: int = 0, **options) -> SampleResul
 
 def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_path):
     """``Sampler(path).sample(scene)`` returns metres, per-term final losses, per-step traces, JSON, PNG."""
-    guidance = Reconstruction() + 0.1 * Repeller(radius=0.5) + Goal(weight=0.2)
+    guidance = Reconstruction() + Repeller() + Goal()
     result = _sample(tiny_checkpoint, guidance, record_traces=True)
     scene = result.scene
     assert result.futures.shape == (SAMPLES, 4, 12, 2) and result.world.shape == (SAMPLES, 4, 20, 2)
@@ -54,7 +54,9 @@ def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_
     snr = Sampler(str(tiny_checkpoint), guidance).predictor.sampler.schedule.snr[1:]
     guided = int((snr >= DEFAULT_MIN_SNR).sum())  # steps 1..T-1 above the guidance floor
     assert 0 < guided < len(snr) + 1
-    assert {k: v.shape for k, v in result.traces.items()} == {k: (guided, SAMPLES) for k in ("rec", "rep", "goal")}
+    # energies (rep, goal) also guide the last step, which lands the sample (docs/guidance.md)
+    expected = {"rec": (guided, SAMPLES), "rep": (guided + 1, SAMPLES), "goal": (guided + 1, SAMPLES)}
+    assert {k: v.shape for k, v in result.traces.items()} == expected
     doc = json.loads(json.dumps(result.to_json()))
     assert doc["samples"] == SAMPLES and [a["id"] for a in doc["agents"]] == [1, 2, 3, 4]
     assert np.allclose(doc["agents"][2]["futures"], result.futures[:, 2], atol=1e-4)

@@ -67,40 +67,81 @@ def _history_error(result: SampleResult) -> float:
 # -- goal ------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "options,rec_weight,goal_weight,factor",
-    [
-        # constant λ (the default): measured 1.03 m -> 0.37 m (2.8x), history 0.08 m
-        ({}, 0.3, 0.1, 2.0),
-        # λ = β_t/√α_t: measured 1.04 m -> 0.19 m (5.4x), history 0.07 m
-        ({"step_size": "posterior"}, 10.0, 10.0, 4.0),
-    ],
-)
-def test_goal_guidance_moves_final_positions_to_the_goals(
-    gaussian_model, options, rec_weight, goal_weight, factor
-):
-    """With rec + goal the final positions approach the goals by ``factor`` and the history still fits.
+@pytest.fixture(scope="module")
+def gaussian_model_100(gaussian_model: TrajectoryModel) -> TrajectoryModel:
+    """The same PCA and exact prior over 100 cosine steps (for sampling at 25, 50 and 100)."""
+    schedule = NoiseSchedule.named("cosine", 100)
+    return TrajectoryModel(
+        GaussianDenoiser(torch.zeros(K_PCA), torch.eye(K_PCA), schedule), gaussian_model.pca, schedule
+    )
 
-    The goals are the true endpoints of unseen walks (paper Table II); the
-    baseline is rec alone. The bound 0.15 m on the history error is about
-    twice the measured 0.07-0.08 m; goal alone, without rec, gives 0.22 m.
-    """
+
+def _goal_scene() -> tuple[Scene, np.ndarray]:
+    """Three unseen curved walks with their true endpoints as goals (paper Table II)."""
     walks = curved_walks(np.random.default_rng(1), 3)
     goals = {i + 1: (float(w[-1, 0]), float(w[-1, 1])) for i, w in enumerate(walks)}
-    scene = Scene("goal", 0, np.arange(1, 4), walks[:, :8], np.ones((3, 8), bool), goals=goals)
+    return Scene("goal", 0, np.arange(1, 4), walks[:, :8], np.ones((3, 8), bool), goals=goals), walks
 
-    def final_distance(result: SampleResult) -> float:
-        return float(np.linalg.norm(result.futures[:, :, -1] - walks[None, :, -1], axis=-1).mean())
 
-    rec_only = _sample(gaussian_model, scene, Reconstruction(weight=rec_weight), **options)
-    guided = _sample(
-        gaussian_model, scene, Reconstruction(weight=rec_weight) + Goal(weight=goal_weight), **options
-    )
-    assert final_distance(guided) * factor < final_distance(rec_only)
-    assert _history_error(guided) < 0.15
-    assert guided.losses["goal"] == pytest.approx(
-        np.linalg.norm(guided.futures[:, :, -1] - walks[None, :, -1], axis=-1).sum(-1), rel=1e-4
-    )
+def _final_distance(result: SampleResult, walks: np.ndarray) -> float:
+    return float(np.linalg.norm(result.futures[:, :, -1] - walks[None, :, -1], axis=-1).mean())
+
+
+@pytest.mark.parametrize("steps", [25, 50, 100])
+def test_goal_at_its_defaults_reaches_the_goals_at_any_step_count(gaussian_model_100, steps):
+    """rec + goal at the defaults ends within the goal's 0.1 m tolerance at 25, 50 and 100 steps.
+
+    Measured (50 steps): 0.87 m with rec alone, 0.04 m with the goal; the history error stays at
+    0.05-0.06 m. Before the energy semantics (an unsquared norm stepped by a constant) the goal moved
+    the endpoints 2.8x closer at a tuned weight, and not at all at the default one.
+    """
+    scene, walks = _goal_scene()
+    rec_only = Sampler(gaussian_model_100, Reconstruction(), steps=steps).sample(scene, 16, seed=0)
+    guided = Sampler(gaussian_model_100, Reconstruction() + Goal(), steps=steps).sample(scene, 16, seed=0)
+    assert _final_distance(rec_only, walks) > 0.5
+    assert _final_distance(guided, walks) < 0.1
+    assert _history_error(guided) < 1.5 * _history_error(rec_only) + 0.02
+    distance = np.linalg.norm(guided.futures[:, :, -1] - walks[None, :, -1], axis=-1)
+    energy = (distance**2 / (2 * 0.1**2)).sum(-1)  # on the clean sample: ΠGDM's spread term is 0
+    assert guided.losses["goal"] == pytest.approx(energy, rel=1e-4)
+
+
+def test_the_goal_result_does_not_depend_on_the_step_count(gaussian_model_100):
+    """The same weights at 50 and 100 steps end as close to the goals, to within 3 cm (measured 0.4 cm)."""
+    scene, walks = _goal_scene()
+    finals = [
+        _final_distance(
+            Sampler(gaussian_model_100, Reconstruction() + Goal(), steps=s).sample(scene, 16, seed=0), walks
+        )
+        for s in (50, 100)
+    ]
+    assert abs(finals[0] - finals[1]) < 0.03
+
+
+@pytest.mark.parametrize("extra", [Repeller(), "speed"], ids=["rep", "speed"])
+def test_adding_a_term_keeps_the_goal_reached(gaussian_model, extra):
+    """rec + goal + rep (or + speed) at the defaults still ends within the goal's tolerance."""
+    from gftd_core.plugins import load_registries
+
+    term = load_registries().guidance.create(extra) if isinstance(extra, str) else extra
+    if isinstance(extra, str):
+        pytest.importorskip("gftd_speedlimit")
+    scene, walks = _goal_scene()
+    guided = Sampler(gaussian_model, Reconstruction() + Goal() + term).sample(scene, 16, seed=0)
+    assert _final_distance(guided, walks) < 0.1
+
+
+def test_a_weak_goal_still_helps_and_never_breaks_the_history(gaussian_model):
+    """goal:weight=0.1 (a tempered energy) moves the endpoints closer without disturbing the history.
+
+    Measured: 0.87 m -> 0.40 m, history error 0.05 m (without the line search's grid, its parabola
+    extrapolated rec's V-shaped norm and broke the history: 1.75 m, 0.47 m).
+    """
+    scene, walks = _goal_scene()
+    rec_only = _sample(gaussian_model, scene, Reconstruction(weight=0.3))
+    guided = _sample(gaussian_model, scene, Reconstruction(weight=0.3) + Goal(weight=0.1))
+    assert _final_distance(guided, walks) < 0.7 * _final_distance(rec_only, walks)
+    assert _history_error(guided) < 0.1
 
 
 def test_goal_needs_goals_and_ignores_agents_without_one():
@@ -113,7 +154,7 @@ def test_goal_needs_goals_and_ignores_agents_without_one():
     problem.goal_mask = torch.tensor([[True, False]])
     loss = Goal(weight=2.0).loss(_context(world, problem))
     (grad,) = torch.autograd.grad(loss.sum(), world)
-    assert loss.item() == pytest.approx(2 * 5.0)
+    assert loss.item() == pytest.approx(2 * 5.0**2 / (2 * 0.1**2))  # no frame covariance: plain Gaussian
     assert torch.count_nonzero(grad[0, 1]) == 0 and torch.count_nonzero(grad[0, 0, :-1]) == 0
 
 
@@ -153,7 +194,7 @@ def test_repeller_lowers_the_collision_rate_in_a_crowd(gaussian_model):
         return rate, float(dist.min((1, 2, 3)).mean())
 
     free_rate, free_closest = rate_and_closest(_sample(gaussian_model, scene, Reconstruction(weight=0.3), 32))
-    guided = _sample(gaussian_model, scene, Reconstruction(weight=0.3) + Repeller(radius=0.5, weight=0.3), 32)
+    guided = _sample(gaussian_model, scene, Reconstruction(weight=0.3) + Repeller(), 32)
     rate, closest = rate_and_closest(guided)
     assert free_rate > 0.5, "the scene must be crowded without the repeller"
     assert rate * 1.5 < free_rate
@@ -161,15 +202,15 @@ def test_repeller_lowers_the_collision_rate_in_a_crowd(gaussian_model):
 
 
 def test_repeller_value_radius_and_padding():
-    """Two agents 0.25 m apart with r = 0.5 m: each ordered pair and frame adds 0.5, divided by N_a = 2.
+    """Two agents 0.25 m apart with r = 0.5 m: the pair adds (r - d)²/(2s²) at each of the 12 future frames.
 
-    A padding agent on top of them and pairs beyond r add nothing.
+    The observed history is not repelled; a padding agent on top of them and pairs beyond r add nothing.
     """
     world = torch.zeros(1, 3, 20, 2)
     world[0, 1, :, 0] = 0.25
     mask = torch.tensor([[True, True, False]])
     problem = Problem(agent_mask=mask, decoder=lambda z, p: z)
-    assert Repeller(radius=0.5).loss(_context(world, problem)).item() == pytest.approx(0.5 * 2 * 20 / 2)
+    assert Repeller(radius=0.5).loss(_context(world, problem)).item() == pytest.approx(12 * 0.25**2 / (2 * 0.1**2))
     assert Repeller(radius=0.2).loss(_context(world, problem)).item() == 0.0
 
 
@@ -211,9 +252,7 @@ def test_masked_frames_have_no_influence(term):
     results = []
     for filler in (0.0, 1e6, math.nan):
         history = torch.where(observed.unsqueeze(-1), truth[:, :, :8] + 0.05, torch.tensor(filler))
-        world = (
-            truth + 0.1 * torch.randn(truth.shape, generator=torch.Generator().manual_seed(1))
-        ).requires_grad_()
+        world = (truth + 0.1 * torch.randn(truth.shape, generator=torch.Generator().manual_seed(1))).requires_grad_()
         loss = term.loss(_context(world, _masked_problem(history, observed)))
         (grad,) = torch.autograd.grad(loss.sum(), world)
         results.append((loss.detach(), grad))
@@ -253,9 +292,7 @@ def test_estimate_noise_std_tracks_the_true_sigma(sigma):
     """
     walks = curved_walks(np.random.default_rng(2), 80, frames=8).reshape(20, 4, 8, 2)
     clean = torch.from_numpy(walks)
-    noisy = clean + sigma * torch.randn(
-        clean.shape, generator=torch.Generator().manual_seed(3), dtype=clean.dtype
-    )
+    noisy = clean + sigma * torch.randn(clean.shape, generator=torch.Generator().manual_seed(3), dtype=clean.dtype)
     estimate = estimate_noise_std(noisy, torch.ones(20, 4, 8, dtype=torch.bool))
     assert estimate.shape == (20,)
     assert float(estimate.median()) == pytest.approx(sigma, rel=0.3)
@@ -266,9 +303,7 @@ def test_estimate_noise_std_tracks_the_true_sigma(sigma):
 def test_estimate_noise_std_honours_the_mask_and_the_floor():
     """Missing frames (any value) change nothing; windows without an agent of 4+ frames get the floor."""
     walks = torch.from_numpy(curved_walks(np.random.default_rng(4), 4, frames=8)).reshape(1, 4, 8, 2)
-    noisy = walks + 0.1 * torch.randn(
-        walks.shape, generator=torch.Generator().manual_seed(5), dtype=walks.dtype
-    )
+    noisy = walks + 0.1 * torch.randn(walks.shape, generator=torch.Generator().manual_seed(5), dtype=walks.dtype)
     mask = torch.ones(1, 4, 8, dtype=torch.bool)
     mask[0, :, [0, 3]] = False
     garbage = torch.where(mask.unsqueeze(-1), noisy, torch.tensor(math.nan, dtype=noisy.dtype))

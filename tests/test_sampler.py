@@ -176,7 +176,7 @@ def test_a_jacobian_free_step_is_the_x0_gradient_over_sqrt_alpha_bar():
     z = torch.randn(W, N, D, generator=torch.Generator().manual_seed(0))
     i = 30
     ctx = sampler._context(i, z, None, problem.expand(1), (W, 1), None)
-    delta, _, _ = sampler._guidance(ctx)
+    delta, _, _ = sampler._guidance(ctx, None)
     x0 = ctx.x0.detach()
     grad_x0 = (x0 - 3.0) / (x0 - 3.0).flatten(1).norm(dim=1).view(-1, 1, 1)
     expected = -float(schedule.stride[i]) * grad_x0 / schedule.alpha_bars[i].sqrt()

@@ -84,9 +84,7 @@ def _shape_tag(value: Any) -> str:
     return "circle" if "center" in keys or "radius" in keys else "polygon"
 
 
-Obstacle = Annotated[
-    Annotated[Circle, Tag("circle")] | Annotated[Polygon, Tag("polygon")], Discriminator(_shape_tag)
-]
+Obstacle = Annotated[Annotated[Circle, Tag("circle")] | Annotated[Polygon, Tag("polygon")], Discriminator(_shape_tag)]
 
 
 class ObstacleFile(BaseModel):
@@ -172,8 +170,8 @@ class Keepout(Term):
         prob = ctx.problem
         world, h = ctx.world, prob.history_steps
         future = world[:, :, h:]
-        frames = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
-        spread = ctx.spread(frames).unsqueeze(-1)  # (F, 1): one per frame, any obstacle
-        intrusion = torch.relu(self.margin - self.signed_distances(future))
-        energy = gaussian_energy(intrusion, self.tolerance, spread, ctx).sum((-2, -1))
+        rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
+        intrusion = torch.relu(self.margin - self.signed_distances(future)).movedim(-1, -2)  # (B, N, O, F)
+        active = (intrusion > 0) & prob.agent_mask[..., None, None]
+        energy = gaussian_energy(intrusion.unsqueeze(-1), self.tolerance, ctx, rows, active).sum(-1)
         return (energy * prob.agent_mask.to(future.dtype)).sum(-1)

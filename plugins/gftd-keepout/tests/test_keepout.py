@@ -45,10 +45,11 @@ def test_zero_outside_positive_inside_and_in_the_margin(shape):
     term = _keepout(obstacles=[shape], margin=0.2)
     loss = term.loss(_ctx([[3.0, 0.0], [0.0, 0.5], [1.1, 0.0]])).detach()
     assert loss[0] == 0
-    # inside: 4 future frames × (m - d)² with d = -0.5
-    assert float(loss[1]) == pytest.approx(4 * 0.7**2)
+    # inside: 4 future frames × (m - d)² / (2 s²) with d = -0.5 and the default tolerance s = 0.05 m
+    # (the problem has no frame covariance, so the energy is the plain Gaussian one)
+    assert float(loss[1]) == pytest.approx(4 * 0.7**2 / (2 * 0.05**2))
     # outside by 0.1 < margin
-    assert float(loss[2]) == pytest.approx(4 * 0.1**2, rel=1e-4)
+    assert float(loss[2]) == pytest.approx(4 * 0.1**2 / (2 * 0.05**2), rel=1e-4)
 
 
 @pytest.mark.parametrize(

@@ -1,13 +1,12 @@
 """``speed``: penalise future speeds above ``v_max`` and accelerations above ``a_max``.
 
-L_speed = Σ_i Σ_k [ relu(‖v_k^i‖ - v_max)² / (2(s_v² + (1-ᾱ_t) u_k))
-                   + relu(‖a_k^i‖ - a_max)² / (2(s_a² + (1-ᾱ_t) w_k)) ]
+L_speed = Σ_i [ E(relu(‖v^i‖ - v_max); s) + E(relu(‖a^i‖ - a_max); s/dt) ]
 
 with v_k = (p_{k} - p_{k-1}) / dt over the generated future (starting from
-the current frame) and a_k = (v_k - v_{k-1}) / dt, in m/s and m/s²: Gaussian
-energies of the excess (:func:`gftd_core.guidance.gaussian_energy`) with
-tolerances s_v, s_a and the prior spreads u_k, w_k of a velocity and an
-acceleration (:meth:`gftd_core.guidance.StepContext.spread`).
+the current frame) and a_k = (v_k - v_{k-1}) / dt, in m/s and m/s², and E
+the Gaussian energy of the excesses over all frames of an agent with
+tolerance s (:func:`gftd_core.guidance.gaussian_energy`, whose rows are the
+frame differences that make a velocity and an acceleration).
 """
 
 from __future__ import annotations
@@ -59,12 +58,11 @@ class SpeedLimit(Term):
         eye = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[first:]
         d1 = torch.diff(eye, dim=0) / prob.dt  # rows: the velocities as frame combinations
         d2 = torch.diff(d1, dim=0) / prob.dt
-        over_v = gaussian_energy(torch.relu(_norm(vel) - self.v_max), self.tolerance, ctx.spread(d1), ctx)
-        over_a = gaussian_energy(
-            torch.relu(_norm(acc) - self.a_max), self.tolerance / prob.dt, ctx.spread(d2), ctx
-        )
-        mask = prob.agent_mask.to(world.dtype)
-        return ((over_v.sum(-1) + over_a.sum(-1)) * mask).sum(-1)
+        real = prob.agent_mask[..., None]
+        excess_v, excess_a = torch.relu(_norm(vel) - self.v_max), torch.relu(_norm(acc) - self.a_max)
+        over_v = gaussian_energy(excess_v.unsqueeze(-1), self.tolerance, ctx, d1, (excess_v > 0) & real)
+        over_a = gaussian_energy(excess_a.unsqueeze(-1), self.tolerance / prob.dt, ctx, d2, (excess_a > 0) & real)
+        return (over_v + over_a).sum(-1)
 
 
 @hookimpl
