@@ -43,7 +43,9 @@ from gftd_core.sampler import LINE_SEARCH, SamplerOptions
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 SIDEWAYS = 1.0
 FAR = 30.0
-OBSTACLE_RADIUS = 0.4
+OBSTACLE_SIZE = (0.2, 0.1, 0.5)
+"""The obstacle's radius: this fraction of the straight path, clipped to [0.1, 0.5] m (so that it never
+covers the agent's current position or its goal, whatever the path's length)."""
 
 
 @dataclass(frozen=True)
@@ -104,7 +106,9 @@ def obstacle(batch: Batch, goals: torch.Tensor) -> dict:
     """A disc half-way along the first agent's straight path from its current position to its goal."""
     start = batch.world[0, 0, OBS_LEN - 1]
     centre = (start + goals[0, 0]) / 2
-    return {"center": [float(centre[0]), float(centre[1])], "radius": OBSTACLE_RADIUS}
+    fraction, low, high = OBSTACLE_SIZE
+    radius = min(max(fraction * float((goals[0, 0] - start).norm()), low), high)
+    return {"center": [float(centre[0]), float(centre[1])], "radius": radius}
 
 
 def percentile95(paths: torch.Tensor, mask: torch.Tensor, dt: float) -> tuple[float, float]:

@@ -81,7 +81,7 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
     ("I", ["pred", f"pred{KMEANS}", "pred@gauss:weight=0.1", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"],
      (0.385, 0.741)),
     ("I", ["repaint", f"repaint{KMEANS}", f"repaint@exact{OLD_FRAMES}"], (0.380, 0.735)),
-    ("II", ["goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
+    ("II", ["goal", "goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
     ("III", ["noise0.15", "noise0.15@rec", "noise0.15@T1@rec", f"noise0.15@T1@exact{OLD_FRAMES}@rec"], (0.560, 1.000)),
     ("IV", ["missing0.25", "missing0.25@rec", f"missing0.25@exact{OLD_FRAMES}@rec"], None),
@@ -544,6 +544,104 @@ def holdout_choices() -> list[str]:
     return [*out, ""]
 
 
+COMPOSITION_STEPS = (50, 25, 100)
+REACHABLE = ("true", "side", "one")
+"""Goal setups whose goals can be reached (``far`` is 30 m away)."""
+
+
+def _composition_average(rows: list[dict], scenario: str) -> dict[str, float]:
+    """The plain mean over the splits of one scenario's per-split means."""
+    mine = [r["metrics"] for r in rows if r["scenario"] == scenario]
+    keys = {k for m in mine for k in m}
+    return {k: sum(m[k] for m in mine if k in m) / sum(1 for m in mine if k in m) for k in keys}
+
+
+def _composition_checks(name: str, row: dict, ours: dict, base: dict) -> str:
+    """Issue 19's targets for one scenario against its baseline: ``yes`` or the criteria missed."""
+    if row["baseline"] == name:
+        return "baseline"
+    missed = []
+    if row["goals"] in REACHABLE and ours["goal_dist"] > 0.15:
+        missed.append("goal > 0.15 m")
+    if ours["hist_fit"] > 1.5 * base["hist_fit"]:
+        missed.append("history > 1.5 x")
+    if "others_minjade" in ours and ours["others_minjade"] > 1.05 * base["others_minjade"]:
+        missed.append("others > 1.05 x")
+    for key, label in (("col", "collisions"), ("speed_p95", "speed p95"), ("acc_p95", "acc. p95")):
+        if ours[key] > 1.1 * base[key] + (0.005 if key == "col" else 0):
+            missed.append(f"{label} > 1.1 x")
+    return "yes" if not missed else "no: " + ", ".join(missed)
+
+
+def composition_table(record: dict) -> list[str]:
+    """One row per scenario of one ``composition.py`` record, averaged over the five splits."""
+    rows, out = record["rows"], []
+    out += [
+        "| scenario | guidance | goals | history | goal distance (m) | history fit (m) | others' minJADE | "
+        "collisions | speed / acc. p95 (data) | s / window | targets met |",
+        "|---" * 11 + "|",
+    ]
+    for name in dict.fromkeys(r["scenario"] for r in rows):
+        row = next(r for r in rows if r["scenario"] == name)
+        ours, base = _composition_average(rows, name), _composition_average(rows, row["baseline"])
+        seconds = sum(r["seconds_per_window"] for r in rows if r["scenario"] == name) / len(SPLITS)
+        others = f"{ours['others_minjade']:.3f}" if "others_minjade" in ours else "-"
+        out.append(
+            f"| {name} | `{row['guidance']}` | {row['goals']} | {row['corruption'] or 'clean'} | "
+            f"{ours['goal_dist']:.3f} | {ours['hist_fit']:.3f} | {others} | {ours['col']:.3f} | "
+            f"{ours['speed_p95']:.2f} / {ours['acc_p95']:.2f} ({ours['data_speed_p95']:.2f} / "
+            f"{ours['data_acc_p95']:.2f}) | {seconds:.2f} | {_composition_checks(name, row, ours, base)} |"
+        )
+    return out
+
+
+def composition() -> list[str]:
+    """The composition benchmark (``composition.py``) at each step count, and before the energy semantics."""
+    records = {s: RESULTS / f"composition_val_{s}.json" for s in COMPOSITION_STEPS}
+    records = {s: json.loads(p.read_text()) for s, p in records.items() if p.exists()}
+    if not records:
+        return []
+    first = next(iter(records.values()))
+    out = [
+        "## Composition: guidance terms together at their defaults (val)",
+        "",
+        "`benchmarks/composition.py` (docs/guidance.md): val windows of all five splits "
+        f"({first['rows'][0]['windows']} a split), K = 20, each split's bundled model at the predictor's defaults; "
+        "goal setups from the ground truth: `true` (every agent, its true final position), `side` (every agent, "
+        "1 m sideways of it), `one` (the first agent only, 1 m sideways; the others are free), `far` (the first "
+        "agent, 30 m ahead: unreachable in 4.8 s). Each scenario is compared with the same history term without a "
+        "goal on the same windows, corruptions and seeds (`rec`, `missing`, `noisy`: marked `baseline`). Columns: "
+        "the goal agents' mean final distance to their goals; the samples' mean distance to the observed history; "
+        "minJADE of the agents without a goal; the collision rate (`col_mean`); 95th percentiles of speed (m/s) "
+        "and acceleration (m/s²) over the samples' futures, the ground truth's in brackets. Targets (issue 19): "
+        "reachable goals ≤ 0.15 m, history ≤ 1.5 x, others' minJADE ≤ 1.05 x, collisions and percentiles "
+        "≤ 1.1 x the baseline.",
+        "",
+    ]
+    for steps, record in records.items():
+        out += [
+            f"### {steps} steps",
+            "",
+            f"Command `{record['command']}` at commit {record['commit']} on {record['date']}.",
+            "",
+            *composition_table(record),
+            "",
+        ]
+    before = RESULTS / "composition_val_50_before.json"
+    if before.exists():
+        record = json.loads(before.read_text())
+        out += [
+            "### Before: the previous terms (an unsquared goal norm and a constant step), 50 steps",
+            "",
+            f"`{record['command']}` at commit {record['commit']} (the same script on the code before issue 19), "
+            f"{record['date']}.",
+            "",
+            *composition_table(record),
+            "",
+        ]
+    return out
+
+
 def main() -> None:
     lines = [
         "# gftd benchmarks",
@@ -557,6 +655,8 @@ def main() -> None:
     record = merged("test")
     if record is not None:
         lines += summary(record["rows"])
+    lines += composition()
+    if record is not None:
         lines += section("paper tables, test", record)
     lines += val_choices()
     lines += holdout_choices()

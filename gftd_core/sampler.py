@@ -130,6 +130,15 @@ class SampleOutput:
         return x.reshape(self.windows, self.samples, *x.shape[1:])
 
 
+def _attenuation_gain(response: Tensor, promised: Tensor, limit: float) -> Tensor:
+    """``(B, N, 1)``: 1 / (the share of each agent's ``promised`` x̂0 change that its ``response`` delivered),
+    clipped to [1, ``limit``]."""
+    norm2 = (promised * promised).sum(-1, keepdim=True)
+    share = (response * promised).sum(-1, keepdim=True) / norm2.clamp_min(1e-20)
+    share = torch.where(norm2 > 1e-20, share, torch.ones_like(share))
+    return 1 / share.clamp(1 / limit, 1.0)
+
+
 def step_rule(term: Any) -> StepRule:
     """A term's :data:`StepRule`: its ``step_rule``, else ``posterior`` for ``likelihood = True``, else ``constant``."""
     rule = getattr(term, "step_rule", None)
@@ -363,28 +372,31 @@ class GuidedSampler:
         return delta.detach(), detached, bad
 
     def _step_length(self, ctx: StepContext, cond: Any, delta: Tensor, weighted: list[tuple[Any, float]]) -> Tensor:
-        """Per-row length α of the guidance step ``delta``, from :data:`STEP_LENGTHS` up to ``options.line_search``.
+        """Per-row and per-agent factors ``(B, N, 1)`` of the guidance step ``delta``, at most ``options.line_search``.
 
         The denoiser's own response to the step is measured with one more call: x̂0 at z_t + δ√(ᾱ_t/ᾱ_{t-1})
-        (the change of z_t that moves x̂0 as δ moves z_{t-1}) gives the direction Δx̂0 that x̂0 actually
-        takes. Along it the guidance objective E(α) = Σ_k f_k L_k(x̂0 + αΔx̂0) (the sum whose gradient gave
-        δ) is evaluated on a grid of lengths and each row takes its minimiser: the step ΠGDM's
-        linearisation promised, rescaled to what the learned prior delivers, within a trust region of
-        ``line_search`` times it (docs/guidance.md). Returns ``(B, 1, 1)``.
+        (the change of z_t that moves x̂0 as δ moves z_{t-1}) gives the change Δx̂0 that x̂0 actually takes,
+        against δ/√ᾱ_{t-1} that ΠGDM's linearisation promised. Each agent's step is first divided by its
+        own attenuation (the share of the promised change it got, at least 1/``line_search``): the learned
+        prior resists moving a standing agent more than a walker. Along the corrected response, the
+        guidance objective E(α) = Σ_k f_k L_k(x̂0 + αΔx̂0) (the sum whose gradient gave δ) is evaluated at
+        :data:`STEP_LENGTHS` and each row takes its minimiser. docs/guidance.md.
         """
         s, i = self.schedule, ctx.i
         with torch.no_grad():
             moved = ctx.z_t.detach() + delta * float((s.alpha_bars[i] / s.alpha_bars_prev[i]).sqrt())
             t = torch.full((moved.shape[0],), ctx.t, dtype=torch.long)
-            direction = s.predict_x0(moved, i, self.denoiser(moved, t, cond)) - ctx.x0.detach()
+            response = s.predict_x0(moved, i, self.denoiser(moved, t, cond)) - ctx.x0.detach()
+            gain = _attenuation_gain(response, delta / float(s.alpha_bars_prev[i].sqrt()), self.options.line_search)
+            direction, x0 = response * gain, ctx.x0.detach()
             lengths = [a for a in STEP_LENGTHS if a < self.options.line_search] + [self.options.line_search]
-            x0 = ctx.x0.detach()
             values = torch.stack(
                 [sum(term.loss(replace(ctx, x0=x0 + a * direction)) * f for term, f in weighted) for a in lengths]
             )
-            values = torch.nan_to_num(values, nan=math.inf)
-            best = torch.tensor(lengths, dtype=delta.dtype, device=delta.device)[values.argmin(0)]
-        return best.view(-1, 1, 1)
+            best = torch.tensor(lengths, dtype=delta.dtype, device=delta.device)[
+                torch.nan_to_num(values, nan=math.inf).argmin(0)
+            ]
+        return (best.view(-1, 1, 1) * gain).clamp(max=self.options.line_search)
 
     def _check_finite(
         self, delta: Tensor, losses: dict[str, Tensor], ctx: StepContext, terms: dict[str, Any] | None = None
