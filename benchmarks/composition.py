@@ -14,7 +14,9 @@ for noisy histories) on the same windows, corruptions and seeds. Goal setups, fr
 Per scenario: the goal agents' mean final distance to their goals; the history fit (mean distance
 of the samples' observed frames to the observation); minJADE of the agents without a goal against
 the ground truth; the collision rate (``col_mean``); the 95th percentiles of speed and acceleration
-over the samples' futures (the data's own beside them); time per window. Results go to
+over the samples' futures (the data's own beside them); for the ``one`` setup, the share of the first agent's samples that enter a
+disc half-way along its straight path to the goal (the ``keepout`` scenario's obstacle); time per window.
+Results go to
 ``benchmarks/results/<name>.json``; ``benchmarks/report.py`` puts them in BENCHMARKS.md.
 
     python benchmarks/composition.py --limit 10 --steps 50 --name composition_val_50
@@ -165,13 +167,11 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
     start = time.perf_counter()
     for index, window in enumerate(windows):
         batch = collate([window], corruption, seeds=[args.seed * 100003 + index] if corruption else None)
-        obstacles, spec = None, scenario.guidance
         goals, goal_mask = make_goals(scenario.goals, batch)
+        obstacles = obstacle(batch, goals) if scenario.goals == "one" else None  # scored for every "one" scenario
+        spec = scenario.guidance.replace("keepout", "").strip(",") if scenario.keepout else scenario.guidance
+        terms, ops = build_guidance(with_params(spec, args.term_params), regs)
         if scenario.keepout:
-            obstacles = obstacle(batch, goals)
-            spec = spec.replace("keepout", "")
-        terms, ops = build_guidance(with_params(spec.strip(","), args.term_params), regs)
-        if obstacles is not None:
             terms.append(regs.guidance.create("keepout", obstacles=[obstacles]))
         predictor = DiffusionPredictor(model, terms, ops, args.steps, SamplerOptions(line_search=args.line_search))
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)

@@ -578,17 +578,18 @@ def composition_table(record: dict) -> list[str]:
     rows, out = record["rows"], []
     out += [
         "| scenario | guidance | goals | history | goal distance (m) | history fit (m) | others' minJADE | "
-        "collisions | speed / acc. p95 (data) | s / window | targets met |",
-        "|---" * 11 + "|",
+        "collisions | obstacle hits | speed / acc. p95 (data) | s / window | targets met |",
+        "|---" * 12 + "|",
     ]
     for name in dict.fromkeys(r["scenario"] for r in rows):
         row = next(r for r in rows if r["scenario"] == name)
         ours, base = _composition_average(rows, name), _composition_average(rows, row["baseline"])
         seconds = sum(r["seconds_per_window"] for r in rows if r["scenario"] == name) / len(SPLITS)
         others = f"{ours['others_minjade']:.3f}" if "others_minjade" in ours else "-"
+        hits = f"{ours['obstacle_hit']:.2f}" if "obstacle_hit" in ours else "-"
         out.append(
             f"| {name} | `{row['guidance']}` | {row['goals']} | {row['corruption'] or 'clean'} | "
-            f"{ours['goal_dist']:.3f} | {ours['hist_fit']:.3f} | {others} | {ours['col']:.3f} | "
+            f"{ours['goal_dist']:.3f} | {ours['hist_fit']:.3f} | {others} | {ours['col']:.3f} | {hits} | "
             f"{ours['speed_p95']:.2f} / {ours['acc_p95']:.2f} ({ours['data_speed_p95']:.2f} / "
             f"{ours['data_acc_p95']:.2f}) | {seconds:.2f} | {_composition_checks(name, row, ours, base)} |"
         )
@@ -613,7 +614,9 @@ def composition() -> list[str]:
         "goal on the same windows, corruptions and seeds (`rec`, `missing`, `noisy`: marked `baseline`). Columns: "
         "the goal agents' mean final distance to their goals; the samples' mean distance to the observed history; "
         "minJADE of the agents without a goal; the collision rate (`col_mean`); 95th percentiles of speed (m/s) "
-        "and acceleration (m/s²) over the samples' futures, the ground truth's in brackets. Targets (issue 19): "
+        "and acceleration (m/s²) over the samples' futures, the ground truth's in brackets; for the `one` setup, "
+        "the share of the first agent's samples entering a disc half-way along its straight path to the goal "
+        "(the `keepout_goal` scenario's obstacle: 0.2 x the path, within 0.1-0.5 m). Targets (issue 19): "
         "reachable goals ≤ 0.15 m, history ≤ 1.5 x, others' minJADE ≤ 1.05 x, collisions and percentiles "
         "≤ 1.1 x the baseline.",
         "",
