@@ -14,8 +14,9 @@ for noisy histories) on the same windows, corruptions and seeds. Goal setups, fr
 Per scenario: the goal agents' mean final distance to their goals; the history fit (mean distance
 of the samples' observed frames to the observation); minJADE of the agents without a goal against
 the ground truth; the collision rate (``col_mean``); the 95th percentiles of speed and acceleration
-over the samples' futures (the data's own beside them); for the ``one`` setup, the share of the first agent's samples that enter a
-disc half-way along its straight path to the goal (the ``keepout`` scenario's obstacle); time per window.
+over the samples' futures (the data's own beside them); for the ``one`` setup, the share of the first
+agent's samples that enter a disc half-way along its straight path to the goal (the ``keepout``
+scenario's obstacle); time per window.
 Results go to
 ``benchmarks/results/<name>.json``; ``benchmarks/report.py`` puts them in BENCHMARKS.md.
 
