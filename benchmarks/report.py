@@ -108,7 +108,8 @@ LABELS = (
 
 TITLES = {
     "I": "Table I: trajectory prediction",
-    "II": "Table II: controllable generation (goal = true final position)",
+    "II": "Table II: controllable generation (goal = true final position; `goal` the paper's soft attraction term, "
+    "`goalpin` a hard projection whose final error is zero by construction)",
     "III": "Table III: noisy history",
     "IV": "Table IV: missing history",
 }
@@ -245,7 +246,12 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   against 0.675 / 1.175; r = 0.4 would have given 0.627 / 1.053 (`diag_test_eth_ramp*`, not used for the
   choice). Every ETH cell below comes from the current model (`paper_test_eth_model3*`, the rows' own
   settings).
-- Goal (Table II): see the `val_goal*` rows; the configuration used is the table's guidance column.
+- Goal (Table II): `rec,goal` at the defaults, the soft goal energy of docs/guidance.md, whose settings
+  (tolerance 0.1 m, `max_speed` 3 m/s, line search up to 10 x) were chosen on val with
+  `benchmarks/composition.py` (docs/choices.md). Its test row ran once, from commit 68ca1dc
+  (`paper_test_goal_energy`); an earlier launch at 9213b10 was stopped after its ETH row (0.213 / 0.022)
+  because the method was still changing on val, and nothing was chosen from it. The `goal@rec,goal:weight=0.1`
+  rows are the previous term (an unsquared norm with a constant step); `goalpin` is a hard projection.
 - Rows tagged `@select=kmeans:candidates=60` (Table I) draw 60 joint samples per window and score the means of
   20 k-means clusters of them (`gftd_core/selection.py`; not the paper's Alg. 1, whose rows stay beside them).
   Chosen on val before any test row: 100 windows a split, the rows' other settings, average minJADE / minJFDE
@@ -325,6 +331,12 @@ def summary(rows: list[dict]) -> list[str]:
                 f"| {table} | `{condition}` | {ours[0]:.3f} / {ours[1]:.3f} | {paper[0]:.3f} / {paper[1]:.3f} | "
                 f"{near} | {goal} | {met} |"
             )
+    out += [
+        "",
+        "Table II: `goal` is the paper's method, the soft attraction term (an energy with a 0.1 m tolerance, "
+        "docs/guidance.md); `goalpin` projects the endpoint onto the goal after every step, so its final error is "
+        "zero by construction: a hard conditioner, not the paper's result.",
+    ]
     return [*out, ""]
 
 

@@ -6,10 +6,9 @@ should reach (3.5, 1.0) and agent 3 (1.0, 3.0). Prints the mean distance of
 the goal agents' final positions to their goals and the collision rate, and
 writes a PNG of the guided samples.
 
-Weights: with the default constant step, one guided step moves a position by
-about ``weight x (PCA spread of that frame)²``, a few metres per unit weight
-for the bundled models, so weights of 0.1-0.3 keep the steps well below a
-metre.
+Every term is at its defaults: ``goal`` and ``rep`` are energies with
+tolerances in metres (0.1 m around the goal, 0.1 m of intrusion inside the
+repeller's 0.5 m), which compose without weights (docs/guidance.md).
 
 Run: ``python examples/goal_and_repeller.py [--checkpoint eth] [--samples 20] [--steps N]``
 """
@@ -58,12 +57,8 @@ def collision_rate(result: SampleResult) -> float:
 
 def main() -> None:
     args = parse_args()
-    plain = Sampler(args.checkpoint, Reconstruction(weight=0.3), steps=args.steps)
-    guided = Sampler(
-        plain.model,
-        Reconstruction(weight=0.3) + Goal(weight=0.1) + Repeller(radius=0.5, weight=0.3),
-        steps=args.steps,
-    )
+    plain = Sampler(args.checkpoint, Reconstruction(), steps=args.steps)
+    guided = Sampler(plain.model, Reconstruction() + Goal() + Repeller(), steps=args.steps)
     for name, sampler in (("rec", plain), ("rec + goal + rep", guided)):
         result = sampler.sample(DEMO, samples=args.samples, seed=args.seed, goals=GOALS)
         distance, rate = goal_distance(result), collision_rate(result)

@@ -173,13 +173,13 @@ def sample_command(
         )
     if goals and not any(getattr(c, "uses_goals", False) for c in [*terms, *conditioners]):
         typer.echo("note: --goal has no effect without a goal term (e.g. --guidance rec,goal)", err=True)
-    for note in reach_notes(terms, the_scene, goals):
-        typer.echo(f"note: {note}", err=True)
     selector = build_selector(select, regs)
     sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame, selector)
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))
+    for note in reach_notes(terms, the_scene, goals):  # after sampling: goals beyond any reach were refused there
+        typer.echo(f"note: {note}", err=True)
     if result.output.skipped_rows:
         skipped = result.output.skipped_rows
         typer.echo(f"note: skipped {skipped} non-finite guidance steps of a sample (--on-nonfinite skip)", err=True)

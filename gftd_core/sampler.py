@@ -385,7 +385,7 @@ class GuidedSampler:
         s, i = self.schedule, ctx.i
         with torch.no_grad():
             moved = ctx.z_t.detach() + delta * float((s.alpha_bars[i] / s.alpha_bars_prev[i]).sqrt())
-            t = torch.full((moved.shape[0],), ctx.t, dtype=torch.long)
+            t = torch.full((moved.shape[0],), ctx.t, dtype=torch.long, device=moved.device)
             response = s.predict_x0(moved, i, self.denoiser(moved, t, cond)) - ctx.x0.detach()
             gain = _attenuation_gain(response, delta / float(s.alpha_bars_prev[i].sqrt()), self.options.line_search)
             direction, x0 = response * gain, ctx.x0.detach()

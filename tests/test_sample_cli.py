@@ -183,7 +183,25 @@ def test_goal_without_a_goal_term_is_noted(tiny_checkpoint, tmp_path, capsys, sg
     code, _, err = run_cli(
         [*_sample_args(tiny_checkpoint, tmp_path / "o.json", str(sgan_scene)), "--goal", "1:0,0"], capsys
     )
-    assert code == 0 and "--goal has no effect without a 'goal' term" in err
+    assert code == 0 and "--goal has no effect without a goal term" in err
+
+
+def test_goalpin_uses_the_goal_and_is_not_noted(tiny_checkpoint, tmp_path, capsys, sgan_scene):
+    args = [*_sample_args(tiny_checkpoint, tmp_path / "o.json", str(sgan_scene)), "--goal", "1:0,0"]
+    code, _, err = run_cli([*args, "--guidance", "rec,goalpin"], capsys)
+    assert code == 0 and "no effect" not in err
+
+
+def test_a_goal_beyond_reach_is_noted(tiny_checkpoint, tmp_path, capsys):
+    """A goal further than goal:max_speed covers in the horizon is named, with where the agent is aimed."""
+    scene = tmp_path / "far.json"
+    scene.write_text(json.dumps({"agents": [{"id": 1, "history": [[0.4 * f, 0.0] for f in range(8)]}]}))
+    args = [*_sample_args(tiny_checkpoint, tmp_path / "o.json", str(scene)), "--guidance", "rec,goal"]
+    code, _, err = run_cli([*args, "--goal", "1:22.8,0"], capsys)
+    assert code == 0, err
+    assert "goal of agent 1 is 20.0 m away, beyond 14.4 m" in err and "goal:max_speed=3" in err
+    code, _, err = run_cli([*args, "--goal", "1:5,0"], capsys)
+    assert code == 0 and "beyond" not in err
 
 
 # -- the pieces --------------------------------------------------------------------------------------

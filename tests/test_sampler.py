@@ -250,3 +250,28 @@ def test_exact_windows_take_the_exact_jacobian_beside_fast_ones():
         mixed = run(True, snr, exact=torch.tensor([True, False]))
         assert torch.allclose(mixed[:3], exact[:3], atol=1e-6) and torch.allclose(mixed[3:], other[3:], atol=1e-6)
     assert torch.equal(run(True, exact=torch.tensor([True, True])), exact)
+
+
+class _ProtocolTerm:
+    """A guidance term as docs/plugins.md describes the seam: name, loss(ctx) and active(progress), no base class."""
+
+    name = "protocol"
+
+    def loss(self, ctx):
+        return ((ctx.x0 - 3.0) ** 2).sum((1, 2))
+
+    def active(self, progress: float) -> bool:
+        return True
+
+
+def test_an_object_with_name_loss_and_active_is_a_term():
+    guided, free = _sample(_ProtocolTerm(), seed=4), _sample(seed=4)
+    assert (guided.z0 - 3.0).abs().mean() < 0.5 * (free.z0 - 3.0).abs().mean()
+
+
+def test_something_that_is_not_a_term_is_a_one_line_error():
+    from gftd_core.errors import ParameterError
+    from gftd_core.guidance import as_terms
+
+    with pytest.raises(ParameterError, match="not a guidance term"):
+        as_terms(42)

@@ -19,6 +19,9 @@ provider, the check and the fix:
 6. ``padding_ignored``: garbage in padded agents, missing history frames and
    absent goals changes neither the loss nor the real agents' gradient, and
    padded agents get zero gradient.
+7. ``energy_semantics``: a term with ``step_rule = "energy"`` (docs/guidance.md)
+   has a loss ≥ 0 at every step, whose value on the clean sample does not
+   depend on the schedule's step (ΠGDM's spread term vanishes there).
 
 Parameters come from the caller or, failing that, from the first entry of
 ``json_schema_extra={"examples": [...]}`` in the parameter model's config
@@ -268,6 +271,22 @@ def padding_ignored(case: Case) -> None:
 
 Check = Callable[[Case], None]
 
+def energy_semantics(case: Case) -> None:
+    """An energy term's loss is non-negative, and on a clean sample the same at any step index."""
+    term = case.term()
+    if getattr(term, "step_rule", None) != "energy":
+        return
+    for step in (SAMPLING_STEPS - 1, SAMPLING_STEPS // 2, 0):
+        loss = term.loss(case.context(step)).detach()
+        _require(bool((loss >= 0).all()), f"energy is negative at step {step}: {loss.tolist()}")
+    rescored = [term.loss(replace(case.context(0), clean=True, i=i)).detach() for i in (SAMPLING_STEPS // 2, 0)]
+    _require(
+        _close(rescored[0], rescored[1]),
+        "on a clean sample (ctx.clean) the energy depends on the step index: read the step's uncertainty "
+        "through ctx.uncertainty (gaussian_energy does) instead of the schedule",
+    )
+
+
 CHECKS: tuple[Check, ...] = (
     strict_parameters,
     documented,
@@ -275,6 +294,7 @@ CHECKS: tuple[Check, ...] = (
     weight_and_window,
     independent_rows,
     padding_ignored,
+    energy_semantics,
 )
 """The contract, in the order :func:`check_guidance_term` runs it."""
 
