@@ -40,6 +40,10 @@ STEP_LENGTHS = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 7.0)
 LINE_SEARCH = 10.0
 """Largest multiple of the guidance step the line search may take where an energy term is active
 (``SamplerOptions.line_search``; None: no line search). Chosen on val: docs/choices.md."""
+CORRECTIONS = 50
+"""The least number of guidance corrections a run makes where an energy is active
+(``SamplerOptions.corrections``; None: one per step): the default step count, so that fewer steps
+repeat their corrections instead of making fewer. docs/choices.md."""
 
 
 @dataclass
@@ -77,6 +81,9 @@ class SamplerOptions:
     ``line_search``: at steps where an energy term (``step_rule = "energy"``) is active, the step is
     rescaled by the minimiser along it of the guidance objective, measured through one more denoiser
     call and clipped to ``[0, line_search]`` (:meth:`GuidedSampler._step_length`); None: off.
+    ``corrections``: with fewer steps than this, steps where an energy is active repeat their guidance
+    correction so that the run makes at least this many (:meth:`GuidedSampler._extra_corrections`);
+    None: one correction per step.
     """
 
     step_size: StepSize = "constant"
@@ -90,12 +97,15 @@ class SamplerOptions:
     jacobian_snr: float | None = None
     fast_jacobian: bool | None = None
     line_search: float | None = LINE_SEARCH
+    corrections: int | None = CORRECTIONS
 
     def __post_init__(self) -> None:
         if self.temperature is not None and not (self.temperature > 0 and math.isfinite(self.temperature)):
             raise ValueError(f"temperature must be a positive number, got {self.temperature}")
         if self.line_search is not None and not (self.line_search > 0 and math.isfinite(self.line_search)):
             raise ValueError(f"line_search must be a positive number or None, got {self.line_search}")
+        if self.corrections is not None and not (isinstance(self.corrections, int) and self.corrections >= 1):
+            raise ValueError(f"corrections must be a positive integer or None, got {self.corrections}")
         if self.jacobian_snr is not None and not self.jacobian_snr > 0:
             raise ValueError(f"jacobian_snr must be a positive number or inf, got {self.jacobian_snr}")
 
@@ -212,6 +222,9 @@ class GuidedSampler:
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
+            for _ in range(self._extra_corrections(i)):
+                ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
+                z = self._corrected(ctx, cond)
             ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
             z_prev = self._ancestral_step(ctx, generator, tau)
             if self._guided(i):
@@ -285,6 +298,29 @@ class GuidedSampler:
         """Whether ``term`` guides step ``i``: every step, but the last only for energies (ΠGDM's last
         update lands the sample, with no denoiser call after it) or with ``guide_last_step``."""
         return i > 0 or self.options.guide_last_step or step_rule(term) == "energy"
+
+    def _extra_corrections(self, i: int) -> int:
+        """How many times step ``i`` repeats its guidance correction before its own step.
+
+        ``options.corrections`` C is the least number of corrections a run makes where an energy is
+        active: a schedule of S < C steps repeats each such step's ceil(C / S) - 1 more times (0 from
+        S = C on), so that a goal is corrected as often at 25 steps as at 50 (docs/guidance.md).
+        """
+        c = self.options.corrections
+        if c is None or self.schedule.steps >= c or not self._guided(i):
+            return 0
+        progress = int(self.schedule.timesteps[i]) / max(self.trained_steps - 1, 1)
+        if not any(step_rule(t) == "energy" and t.active(progress) for t in self.terms):
+            return 0
+        return math.ceil(c / self.schedule.steps) - 1
+
+    def _corrected(self, ctx: StepContext, cond: Any) -> Tensor:
+        """z_t moved by one guidance correction at its own level: the step δ meant for z_{t-1}, scaled by
+        √(ᾱ_t/ᾱ_{t-1}) so that it moves x̂0 as δ would have moved it."""
+        delta, _, _ = self._guidance(ctx, cond)
+        i = ctx.i
+        shift = float((self.schedule.alpha_bars[i] / self.schedule.alpha_bars_prev[i]).sqrt())
+        return (ctx.z_t + delta * shift).detach()
 
     def _jacobian_free(self, i: int) -> bool:
         """Whether step ``i``'s guidance gradient holds ε fixed (SNR(t) ≥ ``options.jacobian_snr``)."""
