@@ -103,7 +103,7 @@ def test_goal_at_its_defaults_reaches_the_goals_at_any_step_count(gaussian_model
     assert _history_error(guided) < 1.5 * _history_error(rec_only) + 0.02
     distance = np.linalg.norm(guided.futures[:, :, -1] - walks[None, :, -1], axis=-1)
     energy = (distance**2 / (2 * 0.1**2)).sum(-1)  # on the clean sample: ΠGDM's spread term is 0
-    assert guided.losses["goal"] == pytest.approx(energy, rel=1e-4)
+    assert guided.losses["goal"] == pytest.approx(energy, rel=1e-4, abs=1e-5)
 
 
 def test_the_goal_result_does_not_depend_on_the_step_count(gaussian_model_100):

@@ -275,3 +275,30 @@ def test_something_that_is_not_a_term_is_a_one_line_error():
 
     with pytest.raises(ParameterError, match="not a guidance term"):
         as_terms(42)
+
+
+class _Energy:
+    """A pull of x̂0 towards 3 stepped as an energy (``step_rule = "energy"``)."""
+
+    name = "energy"
+    step_rule = "energy"
+
+    def loss(self, ctx):
+        return 0.5 * ((ctx.x0 - 3.0) ** 2).sum((1, 2)) / 0.1**2
+
+    def active(self, progress: float) -> bool:
+        return True
+
+
+def test_corrections_leave_runs_of_enough_steps_alone_and_help_short_ones():
+    """At 50 steps (= corrections) the repeat rule changes nothing; at 10 steps it brings x̂0 closer."""
+    same = _sample(_Energy(), seed=4, steps=50), _sample(_Energy(), seed=4, steps=50, corrections=None)
+    assert torch.equal(same[0].z0, same[1].z0)
+    short, repeated = _sample(_Energy(), seed=4, steps=10, corrections=None), _sample(_Energy(), seed=4, steps=10)
+    assert (repeated.z0 - 3.0).abs().mean() < (short.z0 - 3.0).abs().mean()
+
+
+@pytest.mark.parametrize("value", [0, -3, 2.5])
+def test_corrections_must_be_a_positive_integer(value):
+    with pytest.raises(ValueError, match="corrections"):
+        SamplerOptions(corrections=value)
