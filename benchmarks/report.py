@@ -648,8 +648,9 @@ def composition() -> list[str]:
         out += [
             "### Before: the previous terms (an unsquared goal norm and a constant step), 50 steps",
             "",
-            f"`{record['command']}` at commit {record['commit']} (the same script on the code before issue 19), "
-            f"{record['date']}.",
+            f"`{record['command']}` at commit {record['commit']}, {record['date']}: `benchmarks/composition.py` "
+            "copied into a checkout of that commit (the code before issue 19) as `composition_before.py`, without "
+            "the `SamplerOptions(line_search=...)` argument that code lacks.",
             "",
             *composition_table(record),
             "",
