@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import _record
 import numpy as np
 import torch
+from paper import subset
 
 from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch, collate
@@ -114,14 +115,11 @@ def obstacle(batch: Batch, goals: torch.Tensor) -> dict:
     return {"center": [float(centre[0]), float(centre[1])], "radius": radius}
 
 
-def percentile95(paths: torch.Tensor, mask: torch.Tensor, dt: float) -> tuple[float, float]:
-    """95th percentiles of speed and acceleration over the futures ``(..., N, 13, 2)`` of real agents."""
+def percentile95(paths: torch.Tensor, dt: float) -> tuple[float, float]:
+    """95th percentiles of speed and acceleration over all trajectories ``(..., 13, 2)`` of the futures."""
     vel = torch.diff(paths, dim=-2) / dt
     acc = torch.diff(vel, dim=-2) / dt
-    m = mask.reshape(*mask.shape, 1).expand(*vel.shape[:-1])
-    speed = vel.norm(dim=-1)[m]
-    m_acc = mask.reshape(*mask.shape, 1).expand(*acc.shape[:-1])
-    accel = acc.norm(dim=-1)[m_acc]
+    speed, accel = vel.norm(dim=-1).flatten(), acc.norm(dim=-1).flatten()
     return float(torch.quantile(speed, 0.95)), float(torch.quantile(accel, 0.95))
 
 
@@ -137,10 +135,8 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
     scores["col"] = float(col.mean())
     future = samples[:, :, OBS_LEN - 1 :]
     dt = 0.4
-    scores["speed_p95"], scores["acc_p95"] = percentile95(future, torch.ones(future.shape[:2], dtype=torch.bool), dt)
-    scores["data_speed_p95"], scores["data_acc_p95"] = percentile95(
-        gt[None, :, OBS_LEN - 1 :], torch.ones(1, gt.shape[0], dtype=torch.bool), dt
-    )
+    scores["speed_p95"], scores["acc_p95"] = percentile95(future, dt)
+    scores["data_speed_p95"], scores["data_acc_p95"] = percentile95(gt[:, OBS_LEN - 1 :], dt)
     if goal_mask is not None:
         gm = goal_mask[0][mask]
         final = (samples[:, gm, -1] - goals[0][mask][gm]).norm(dim=-1)
@@ -195,14 +191,6 @@ def with_params(spec: str, extra: list[str]) -> str:
         name, _, params = item.partition(":")
         entries = [f"{e}:{params}" if e.split(":")[0] == name else e for e in entries]
     return ",".join(entries)
-
-
-def subset(windows: list, limit: int | None, seed: int = 0) -> list:
-    """A fixed random subset of ``limit`` windows, in the original order."""
-    if limit is None or limit >= len(windows):
-        return windows
-    keep = np.sort(np.random.default_rng(seed).choice(len(windows), limit, replace=False))
-    return [windows[i] for i in keep]
 
 
 def _line_search(text: str) -> float | None:

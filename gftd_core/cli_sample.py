@@ -64,8 +64,10 @@ def reach_notes(terms: list, scene: Any, goals: dict[int, tuple[float, float]]) 
     index = {int(a): i for i, a in enumerate(scene.agent_ids)}
     for term in terms:
         speed = getattr(term, "max_speed", None) if getattr(term, "uses_goals", False) else None
+        if speed is None:
+            continue
         for agent, (x, y) in {**scene.goals, **goals}.items():
-            if speed is None or agent not in index:
+            if agent not in index:
                 continue
             here = scene.history[index[agent], -1]
             distance = math.hypot(x - here[0], y - here[1])

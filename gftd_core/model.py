@@ -47,7 +47,12 @@ class TrajectoryModel:
         return to_world(local, problem.extras["origin"], problem.extras["angle"])
 
     def problem(self, batch: Batch, goals: Tensor | None = None, goal_mask: Tensor | None = None) -> Problem:
-        """The inverse problem of one batch: observed history, masks, transforms, goals."""
+        """The inverse problem of one batch: observed history, masks, transforms, goals.
+
+        ``extras["history_var"]`` (for ``gauss``) is the diagonal of :meth:`frame_covariance` over the
+        history frames, per agent ``(W, N, H)``.
+        """
+        cov = self.frame_covariance()
         return Problem(
             agent_mask=batch.agent_mask,
             decoder=self.decode,
@@ -59,9 +64,9 @@ class TrajectoryModel:
             extras={
                 "origin": batch.origin,
                 "angle": batch.angle,
-                "history_var": self.history_variance(batch),
+                "history_var": cov.diagonal()[:OBS_LEN].expand(*batch.agent_mask.shape, -1),
             },
-            frame_cov=self.frame_covariance(),
+            frame_cov=cov,
             meta={
                 "history_operator": tuple(x.float() for x in self.pca.history_operator()),
                 "goal_operator": tuple(x.float() for x in self.pca.frame_operator([self.pca.frames - 1])),
@@ -77,8 +82,3 @@ class TrajectoryModel:
         op, _ = self.pca.frame_operator(range(self.pca.frames))
         per_axis = op.float().view(self.pca.frames, 2, -1)
         return torch.einsum("fck,gck->fg", per_axis, per_axis) / 2
-
-    def history_variance(self, batch: Batch) -> Tensor:
-        """The diagonal of :meth:`frame_covariance` over the history frames, ``(W, N, H)`` (for ``gauss``)."""
-        per_frame = self.frame_covariance().diagonal()[:OBS_LEN]
-        return per_frame.expand(*batch.agent_mask.shape, -1)

@@ -192,6 +192,7 @@ class GuidedSampler:
         self.conditioners = list(conditioners)
         self.options = options or SamplerOptions()
         self.trained_steps = trained_steps or int(schedule.timesteps[-1]) + 1
+        self.has_energy = any(step_rule(t) == "energy" for t in self.terms)
 
     def sample(
         self,
@@ -269,8 +270,7 @@ class GuidedSampler:
             eps = self._epsilon(z, steps, cond, free, exact_rows) if graph else self.denoiser(z, steps, cond)
         with torch.set_grad_enabled(need_grad):
             x0 = self.schedule.predict_x0(z, i, eps)
-        progress = t / max(self.trained_steps - 1, 1)
-        return StepContext(i, t, progress, self.schedule, z, eps, x0, problem, *layout, generator)
+        return StepContext(i, t, self._progress(i), self.schedule, z, eps, x0, problem, *layout, generator)
 
     def _epsilon(self, z: Tensor, t: Tensor, cond: Any, free: bool, exact_rows: Tensor | None) -> Tensor:
         """ε with the graph a guided step differentiates (Alg. 1 line 6).
@@ -291,7 +291,7 @@ class GuidedSampler:
     def _guided(self, i: int) -> bool:
         """Whether step ``i`` takes a guidance step (terms, SNR high enough, not the last step unless
         ``guide_last_step`` or an energy term asks for it)."""
-        last_ok = i > 0 or self.options.guide_last_step or any(step_rule(t) == "energy" for t in self.terms)
+        last_ok = i > 0 or self.options.guide_last_step or self.has_energy
         return bool(self.terms) and last_ok and float(self.schedule.snr[i]) >= self.options.snr_floor
 
     def _steps_at(self, term: Any, i: int) -> bool:
@@ -309,18 +309,24 @@ class GuidedSampler:
         c = self.options.corrections
         if c is None or self.schedule.steps >= c or not self._guided(i):
             return 0
-        progress = int(self.schedule.timesteps[i]) / max(self.trained_steps - 1, 1)
+        progress = self._progress(i)
         if not any(step_rule(t) == "energy" and t.active(progress) for t in self.terms):
             return 0
         return math.ceil(c / self.schedule.steps) - 1
+
+    def _progress(self, i: int) -> float:
+        """``t / (T_train - 1)`` of step ``i``: 1 at pure noise, 0 at the last step."""
+        return int(self.schedule.timesteps[i]) / max(self.trained_steps - 1, 1)
+
+    def _level_shift(self, i: int) -> float:
+        """√(ᾱ_t/ᾱ_{t-1}): the factor that turns a change of z_{t-1} into the change of z_t moving x̂0 alike."""
+        return float((self.schedule.alpha_bars[i] / self.schedule.alpha_bars_prev[i]).sqrt())
 
     def _corrected(self, ctx: StepContext, cond: Any) -> Tensor:
         """z_t moved by one guidance correction at its own level: the step δ meant for z_{t-1}, scaled by
         √(ᾱ_t/ᾱ_{t-1}) so that it moves x̂0 as δ would have moved it."""
         delta, _, _ = self._guidance(ctx, cond)
-        i = ctx.i
-        shift = float((self.schedule.alpha_bars[i] / self.schedule.alpha_bars_prev[i]).sqrt())
-        return (ctx.z_t + delta * shift).detach()
+        return (ctx.z_t + delta * self._level_shift(ctx.i)).detach()
 
     def _jacobian_free(self, i: int) -> bool:
         """Whether step ``i``'s guidance gradient holds ε fixed (SNR(t) ≥ ``options.jacobian_snr``)."""
@@ -420,7 +426,7 @@ class GuidedSampler:
         """
         s, i = self.schedule, ctx.i
         with torch.no_grad():
-            moved = ctx.z_t.detach() + delta * float((s.alpha_bars[i] / s.alpha_bars_prev[i]).sqrt())
+            moved = ctx.z_t.detach() + delta * self._level_shift(i)
             t = torch.full((moved.shape[0],), ctx.t, dtype=torch.long, device=moved.device)
             response = s.predict_x0(moved, i, self.denoiser(moved, t, cond)) - ctx.x0.detach()
             gain = _attenuation_gain(response, delta / float(s.alpha_bars_prev[i].sqrt()), self.options.line_search)

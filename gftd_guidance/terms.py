@@ -86,20 +86,19 @@ def future_frame(step: int, history_steps: int, frames: int) -> int:
     return history_steps + step if step >= 0 else frames + step
 
 
-def reachable_goals(prob: Problem, frame: int, max_speed: float) -> tuple[Tensor, Tensor]:
-    """Goals ``(W, N, 2)`` moved onto the disc each agent can reach by ``frame`` at ``max_speed``, and a
-    ``(W, N)`` bool of the goals that were moved (further than that from the current position)."""
+def reachable_goals(prob: Problem, frame: int, max_speed: float) -> Tensor:
+    """Goals ``(W, N, 2)``, each moved onto the disc its agent can reach by ``frame`` at ``max_speed``."""
     if prob.goals is None or prob.goal_mask is None:
         raise ParameterError("goal guidance needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
     current = prob.extras.get("origin", None if prob.history is None else prob.history[:, :, -1])
     if current is None:  # nothing to measure the reach from: the goals as given
-        return prob.goals, torch.zeros_like(prob.goal_mask)
+        return prob.goals
     reach = max_speed * prob.dt * (frame - prob.history_steps + 1)
     offset = torch.where(prob.goal_mask.unsqueeze(-1), prob.goals - current, torch.zeros_like(prob.goals))
     dist = safe_norm(offset, (-1,))
     far = (dist > reach) & prob.goal_mask & prob.agent_mask
     scale = torch.where(far, reach / dist, torch.ones_like(dist))
-    return current + offset * scale.unsqueeze(-1), far
+    return current + offset * scale.unsqueeze(-1)
 
 
 class Goal(Term):
@@ -122,7 +121,7 @@ class Goal(Term):
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob, world = ctx.problem, ctx.world
         frame = future_frame(self.step, prob.history_steps, world.shape[2])
-        target, _ = reachable_goals(prob, frame, self.max_speed)
+        target = reachable_goals(prob, frame, self.max_speed)
         rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1]
         residual = (world[:, :, frame] - target).unsqueeze(-2)  # (B, N, 1, 2)
         energy = gaussian_energy(residual, self.tolerance, ctx, rows, (prob.goal_mask & prob.agent_mask)[..., None])
