@@ -42,7 +42,7 @@ from gftd_core.guidance_spec import build_guidance, parse_spec
 from gftd_core.metrics import collision_rates
 from gftd_core.plugins import load_registries
 from gftd_core.predictor import DiffusionPredictor
-from gftd_core.sampler import LINE_SEARCH, SamplerOptions
+from gftd_core.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 SIDEWAYS = 1.0
@@ -123,6 +123,20 @@ def percentile95(paths: torch.Tensor, dt: float) -> tuple[float, float]:
     return float(torch.quantile(speed, 0.95)), float(torch.quantile(accel, 0.95))
 
 
+def goal_implied_collisions(batch: Batch, goals: torch.Tensor, goal_mask: torch.Tensor) -> float:
+    """The collision rate of the ground truth with each goal agent's future shifted onto its goal.
+
+    The shift grows linearly over the future (zero at the current frame, the whole goal offset at the
+    last): what the data would have done had the agent walked to the goal. A goal next to another
+    agent's path asks for collisions, whatever the sampler does.
+    """
+    world = batch.world.clone()
+    ramp = torch.linspace(0, 1, world.shape[2] - OBS_LEN + 1, dtype=world.dtype)[1:, None]
+    offset = (goals - world[:, :, -1]) * goal_mask[..., None]
+    world[:, :, OBS_LEN:] += ramp * offset[:, :, None]
+    return float(collision_rates(world[:, None, :, OBS_LEN:], batch.agent_mask).mean())
+
+
 def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles) -> dict[str, float]:
     """Scores of one window's samples ``(1, K, N, 20, 2)``."""
     mask = batch.agent_mask[0]
@@ -138,6 +152,7 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
     scores["speed_p95"], scores["acc_p95"] = percentile95(future, dt)
     scores["data_speed_p95"], scores["data_acc_p95"] = percentile95(gt[:, OBS_LEN - 1 :], dt)
     if goal_mask is not None:
+        scores["goal_implied_col"] = goal_implied_collisions(batch, goals, goal_mask)
         gm = goal_mask[0][mask]
         final = (samples[:, gm, -1] - goals[0][mask][gm]).norm(dim=-1)
         scores["goal_dist"] = float(final.mean())
@@ -170,7 +185,8 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
         terms, ops = build_guidance(with_params(spec, args.term_params), regs)
         if scenario.keepout:
             terms.append(regs.guidance.create("keepout", obstacles=[obstacles]))
-        predictor = DiffusionPredictor(model, terms, ops, args.steps, SamplerOptions(line_search=args.line_search))
+        options = SamplerOptions(line_search=args.line_search, corrections=args.corrections)
+        predictor = DiffusionPredictor(model, terms, ops, args.steps, options)
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)
         world, _ = predictor.sample(batch, args.samples, generator, goals, goal_mask)
         if not bool(torch.isfinite(world).all()):
@@ -209,6 +225,7 @@ def main() -> None:
     parser.add_argument("--checkpoint", default="{split}", help="model per split ({split} is replaced)")
     parser.add_argument("--name", default="composition_val")
     parser.add_argument("--line-search", type=_line_search, default=LINE_SEARCH, help="largest step multiple, or off")
+    parser.add_argument("--corrections", type=int, default=CORRECTIONS, help="least guidance corrections a run makes")
     parser.add_argument(
         "--term-params", nargs="*", default=[], help="NAME:k=v appended to every entry NAME, e.g. goal:tolerance=0.05"
     )
@@ -225,7 +242,8 @@ def main() -> None:
             shown = ", ".join(f"{k} {v:.3f}" for k, v in row["metrics"].items() if not k.startswith("data"))
             print(f"{split:6s} {name:13s} {shown}  ({row['seconds_per_window']:.2f} s/window)", flush=True)
     out = _record.RESULTS / f"{args.name}.json"
-    header = {**_record.header(), "steps": args.steps, "term_params": args.term_params, "line_search": args.line_search}
+    header = {**_record.header(), "steps": args.steps, "term_params": args.term_params, "line_search": args.line_search,
+              "corrections": args.corrections}  # fmt: skip
     out.write_text(json.dumps({**header, "rows": rows}, indent=1))
     print(f"wrote {out}")
 
