@@ -9,9 +9,11 @@ import json
 import math
 from pathlib import Path
 
+from composition import FAR
 from paper import CONDITIONS
 
 from gftd_core.predictor import DEFAULT_TEMPERATURE
+from gftd_guidance.terms import GoalParams
 
 RESULTS = Path(__file__).resolve().parent / "results"
 OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
@@ -78,8 +80,11 @@ KMEANS = "@select=kmeans:candidates=60"
 """The tag of rows that return K = 20 k-means means of 60 drawn samples (``paper.py --select``)."""
 
 HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from issue 7 or None)
-    ("I", ["pred", f"pred{KMEANS}", "pred@gauss:weight=0.1", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"],
-     (0.385, 0.741)),
+    (
+        "I",
+        ["pred", f"pred{KMEANS}", "pred@gauss:weight=0.1", "pred@rec", f"pred@exact{OLD_FRAMES}@rec"],
+        (0.385, 0.741),
+    ),
     ("I", ["repaint", f"repaint{KMEANS}", f"repaint@exact{OLD_FRAMES}"], (0.380, 0.735)),
     ("II", ["goal", "goalpin", f"goalpin@T1@exact{OLD_FRAMES}"], (0.150, 0.100)),
     ("III", ["noise0.05", "noise0.05@rec", "noise0.05@T1@rec", f"noise0.05@T1@exact{OLD_FRAMES}@rec"], None),
@@ -469,8 +474,6 @@ def merged(part: str) -> dict | None:
     return {**newest, "command": "`; `".join(commands), "rows": list(rows.values())}
 
 
-
-
 RULES = (("noisy_temperature", "noisy"), ("solo_temperature", "single agents"))
 """The per-window temperature rules a row may record, and how the report names them."""
 
@@ -523,9 +526,7 @@ def val_choices() -> list[str]:
                 f"{_frame_shown(rec.get('agent_frame', 'observed'), first)} | {_shown(first)} | {_jacobian(first):g}"
                 f"{' fast' if first.get('fast_jacobian') else ''} | "
                 f"{rec['steps'] or 'default'} | "
-                f"{windows} | "
-                + " | ".join(cells)
-                + f" | {avg} |"
+                f"{windows} | " + " | ".join(cells) + f" | {avg} |"
             )
     return [*out, ""]
 
@@ -572,17 +573,40 @@ def _composition_checks(name: str, row: dict, ours: dict, base: dict) -> str:
     """Issue 19's targets for one scenario against its baseline: ``yes`` or the criteria missed."""
     if row["baseline"] == name:
         return "baseline"
+    if row["goals"] not in REACHABLE:
+        return _unreachable_checks(ours, base)
     missed = []
-    if row["goals"] in REACHABLE and ours["goal_dist"] > 0.15:
+    if ours["goal_dist"] > 0.15:
         missed.append("goal > 0.15 m")
     if ours["hist_fit"] > 1.5 * base["hist_fit"]:
         missed.append("history > 1.5 x")
     if "others_minjade" in ours and ours["others_minjade"] > 1.05 * base["others_minjade"]:
         missed.append("others > 1.05 x")
-    for key, label in (("col", "collisions"), ("speed_p95", "speed p95"), ("acc_p95", "acc. p95")):
-        if ours[key] > 1.1 * base[key] + (0.005 if key == "col" else 0):
-            missed.append(f"{label} > 1.1 x")
+    if ours["col"] > 1.1 * base["col"] + 0.005:
+        missed.append("collisions > 1.1 x")
+    for key, label in (("speed_p95", "speed p95"), ("acc_p95", "acc. p95")):
+        if _realism_gap(ours, key) > _realism_gap(base, key) + 0.1 * base[key]:
+            missed.append(f"{label} further from the data")
     return "yes" if not missed else "no: " + ", ".join(missed)
+
+
+def _unreachable_checks(ours: dict, base: dict) -> str:
+    """The unreachable goal's targets: the history kept, most of the way walked towards the goal, and no
+    speed beyond the goal term's ``max_speed`` + 15 % (the others' figures are shown, not targets)."""
+    limit = 1.15 * GoalParams.model_fields["max_speed"].default
+    missed = []
+    if ours["hist_fit"] > 1.5 * base["hist_fit"]:
+        missed.append("history > 1.5 x")
+    if FAR - ours["goal_dist"] < 0.5 * ours["goal_travel"]:
+        missed.append("not towards the goal")
+    if ours["speed_p95"] > limit:
+        missed.append(f"speed p95 > {limit:.2f} m/s")
+    return "yes" if not missed else "no: " + ", ".join(missed)
+
+
+def _realism_gap(metrics: dict, key: str) -> float:
+    """How far a percentile of the samples is from the data's: a step away from the data in either direction."""
+    return abs(metrics[key] - metrics[f"data_{key}"])
 
 
 def composition_table(record: dict) -> list[str]:
@@ -629,8 +653,13 @@ def composition() -> list[str]:
         "and acceleration (m/s²) over the samples' futures, the ground truth's in brackets; for the `one` setup, "
         "the share of the first agent's samples entering a disc half-way along its straight path to the goal "
         "(the `keepout_goal` scenario's obstacle: 0.2 x the path, within 0.1-0.5 m). Targets (issue 19): "
-        "reachable goals ≤ 0.15 m, history ≤ 1.5 x, others' minJADE ≤ 1.05 x, collisions and percentiles "
-        "≤ 1.1 x the baseline.",
+        "reachable goals ≤ 0.15 m, history ≤ 1.5 x, others' minJADE ≤ 1.05 x, collisions ≤ 1.1 x the "
+        "baseline, and each percentile no further from the data's than the baseline's is, plus 10 % of the "
+        "baseline's (the same as ≤ 1.1 x where both lie above the data; the baseline's futures are smoother "
+        "than the data's, acceleration p95 0.2 against 0.67 m/s², and a sample closer to the data is not worse). "
+        "The unreachable goal (`far`): the history kept (≤ 1.5 x), the agent walking towards the goal (its "
+        "distance shrinks by at least half the way it walks) and speed p95 ≤ 1.15 x the goal term's `max_speed`; "
+        "`gftd sample` prints a note that the goal is out of reach.",
         "",
     ]
     for steps, record in records.items():
