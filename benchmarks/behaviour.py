@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -25,7 +26,9 @@ TRAIN_SETTINGS = ["--set", "threads=1", "--set", "seed=0", "--set", "max_agents_
 
 
 def _run(command: list[str]) -> str:
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
+    root = _record.data_root()
+    env = {**os.environ, **({"GFTD_DATA_ROOT": root} if root else {})}
+    done = subprocess.run(command, capture_output=True, text=True, check=False, env=env)
     if done.returncode != 0:
         raise SystemExit(f"{' '.join(command)} failed ({done.returncode}): {done.stderr.strip()[-400:]}")
     return done.stdout
