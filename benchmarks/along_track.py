@@ -22,8 +22,8 @@ import torch
 from paper import CONDITIONS, make_predictor, parse_args, split_windows
 
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.evaluation import evaluate
-from gftd_core.plugins import load_registries
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.host.loading import load_registries
 
 FIELDS = {
     "along": "mean along-heading final error of the best sample (m, + overshoot)",

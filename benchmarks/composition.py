@@ -35,14 +35,14 @@ import numpy as np
 import torch
 from paper import subset
 
-from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch, collate
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.guidance_spec import build_guidance, parse_spec
-from gftd_core.metrics import collision_rates
-from gftd_core.plugins import load_registries
-from gftd_core.predictor import DiffusionPredictor
-from gftd_core.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
+from gftd_core.eval.metrics import collision_rates
+from gftd_core.host.loading import load_registries
+from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
+from gftd_core.host.spec import build_guidance, parse_spec
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.predictor import DiffusionPredictor
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 SIDEWAYS = 1.0

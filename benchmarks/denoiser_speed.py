@@ -1,4 +1,4 @@
-"""Micro-benchmark of the GAT denoiser (``gftd_core/gat.py``), run by hand, not in CI.
+"""Micro-benchmark of the GAT denoiser (``gftd_core/model/gat.py``), run by hand, not in CI.
 
 Times one denoiser call as the guided sampler makes it (paper Alg. 1: K samples of one window
 per call, ``prepare`` once per run): the forward pass alone (no grad) and forward + backward to
@@ -23,8 +23,8 @@ from pathlib import Path
 
 import torch
 
-from gftd_core.denoiser import SceneContext
-from gftd_core.gat import GATDenoiser, GATParams
+from gftd_core.host.denoiser import SceneContext
+from gftd_core.model.gat import GATDenoiser, GATParams
 
 AGENTS = (1, 6, 26, 60)
 WINDOWS, SAMPLES, THREADS = 1, 20, 2
@@ -80,9 +80,7 @@ def machine() -> dict[str, object]:
     cpuinfo = Path("/proc/cpuinfo")
     if cpuinfo.exists():
         names = [
-            line.split(":", 1)[1].strip()
-            for line in cpuinfo.read_text().splitlines()
-            if line.startswith("model name")
+            line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines() if line.startswith("model name")
         ]
         cpu = names[0] if names else cpu
     return {
@@ -115,9 +113,7 @@ def main() -> None:
     print(f"{'N':>4} {'prepare ms':>16} {'fwd ms':>16} {'fwd+bwd ms':>16} {'guided run s':>13}")
     for r in rows:
         r["guided_run_s"] = args.steps * r["forward_backward_ms"] / 1e3
-        cells = [
-            f"{r[f'{k}_ms']:.2f} ({r[f'{k}_min_ms']:.2f})" for k in ("prepare", "forward", "forward_backward")
-        ]
+        cells = [f"{r[f'{k}_ms']:.2f} ({r[f'{k}_min_ms']:.2f})" for k in ("prepare", "forward", "forward_backward")]
         print(f"{r['agents']:>4} " + " ".join(f"{c:>16}" for c in cells) + f" {r['guided_run_s']:>13.2f}")
     report = {
         "command": " ".join([Path(sys.executable).name, *sys.argv]),

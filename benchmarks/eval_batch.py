@@ -1,6 +1,6 @@
 """Evaluation speed against batch size in padded agent slots, written to results/eval_batch.{json,md}.
 
-Times :func:`gftd_core.evaluation.evaluate` (K=20, ``rec``, default steps, one process) on a
+Times :func:`gftd_core.eval.evaluation.evaluate` (K=20, ``rec``, default steps, one process) on a
 fixed subset of a split's test windows for several ``max_agents`` values; the default
 ``EVAL_MAX_AGENTS`` is chosen from this table.
 
@@ -21,10 +21,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _record  # noqa: E402
 from paper import subset  # noqa: E402
 
-from gftd_core.checkpoint import load_model  # noqa: E402
-from gftd_core.evaluation import evaluate  # noqa: E402
-from gftd_core.plugins import load_registries  # noqa: E402
-from gftd_core.predictor import DiffusionPredictor  # noqa: E402
+from gftd_core.eval.evaluation import evaluate  # noqa: E402
+from gftd_core.host.loading import load_registries  # noqa: E402
+from gftd_core.model.checkpoint import load_model  # noqa: E402
+from gftd_core.predict.predictor import DiffusionPredictor  # noqa: E402
 
 
 def time_split(split: str, limit: int, slots: list[int], regs) -> list[dict]:

@@ -15,13 +15,13 @@ import numpy as np
 import torch
 from paper import CONDITIONS, OracleGoals
 
-from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import collate
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.guidance_spec import build_guidance
-from gftd_core.plotting import plot_scene
-from gftd_core.plugins import load_registries
-from gftd_core.predictor import DiffusionPredictor
+from gftd_core.host.loading import load_registries
+from gftd_core.host.spec import build_guidance
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.plotting import plot_scene
+from gftd_core.predict.predictor import DiffusionPredictor
 
 SCENES = ("eth", "zara1", "zara2")
 

@@ -32,16 +32,17 @@ import numpy as np
 import torch
 import torch.distributed as dist
 
-from gftd_core.baselines import ConstantVelocity
-from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import Batch
 from gftd_core.data.frames import CURVE_STD, NOISY_STD
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.errors import GftdError
-from gftd_core.evaluation import evaluate
-from gftd_core.guidance_spec import build_guidance, build_selector
-from gftd_core.plugins import load_registries
-from gftd_core.predictor import (
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.host.errors import GftdError
+from gftd_core.host.loading import load_registries
+from gftd_core.host.sampler import MIN_SNR, SamplerOptions
+from gftd_core.host.spec import build_guidance, build_selector
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.baselines import ConstantVelocity
+from gftd_core.predict.predictor import (
     DEFAULT_FAST_JACOBIAN,
     DEFAULT_JACOBIAN_SNR,
     DEFAULT_MIN_SNR,
@@ -50,8 +51,7 @@ from gftd_core.predictor import (
     SOLO_TEMPERATURE,
     DiffusionPredictor,
 )
-from gftd_core.sampler import MIN_SNR, SamplerOptions
-from gftd_core.training import setup_distributed
+from gftd_core.train.trainer import setup_distributed
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
@@ -191,7 +191,7 @@ def _frame_tag(args) -> str:
 
 
 def _corruption(spec: str, regs) -> tuple[str, dict]:
-    from gftd_core.guidance_spec import parse_spec
+    from gftd_core.host.spec import parse_spec
 
     [(name, params)] = parse_spec(spec)
     return name, params

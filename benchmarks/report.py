@@ -12,7 +12,7 @@ from pathlib import Path
 from composition import FAR
 from paper import CONDITIONS
 
-from gftd_core.predictor import DEFAULT_TEMPERATURE
+from gftd_core.predict.predictor import DEFAULT_TEMPERATURE
 from gftd_guidance.terms import GoalParams
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -258,7 +258,7 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   because the method was still changing on val, and nothing was chosen from it. The `goal@rec,goal:weight=0.1`
   rows are the previous term (an unsquared norm with a constant step); `goalpin` is a hard projection.
 - Rows tagged `@select=kmeans:candidates=60` (Table I) draw 60 joint samples per window and score the means of
-  20 k-means clusters of them (`gftd_core/selection.py`; not the paper's Alg. 1, whose rows stay beside them).
+  20 k-means clusters of them (`gftd_core/predict/selection.py`; not the paper's Alg. 1, whose rows stay beside them).
   Chosen on val before any test row: 100 windows a split, the rows' other settings, average minJADE / minJFDE
   0.3652 / 0.7321 against 0.3818 / 0.7623 (`val_select_pred`), RePaint 0.3531 / 0.7190 against 0.3679 /
   0.7445 (`val_select_repaint`, `val_repaint_gauss`), lower on every split. 60 candidates: from one set of 100

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from paper import CONDITIONS, parse_args, run_condition
 
-from gftd_core.plugins import load_registries
+from gftd_core.host.loading import load_registries
 
 
 def main() -> None:

@@ -20,10 +20,10 @@ import torch
 from paper import CONDITIONS, make_predictor, parse_args, split_windows
 
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.evaluation import evaluate
-from gftd_core.metrics import joint_errors
-from gftd_core.plugins import load_registries
-from gftd_core.selection import KMeansModes, farthest_points
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.eval.metrics import joint_errors
+from gftd_core.host.loading import load_registries
+from gftd_core.predict.selection import KMeansModes, farthest_points
 
 K = 20
 

@@ -31,7 +31,7 @@ from gftd_core.data.batching import Corruption, collate
 from gftd_core.data.frames import MOTION_STD, estimate_noise_std
 from gftd_core.data.root import SPLITS, resolve_data_root
 from gftd_core.data.windows import Window, load_part
-from gftd_core.plugins import load_registries
+from gftd_core.host.loading import load_registries
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_ROOT = HERE.parent.parent / "shared" / "data" / "eth_ucy"

@@ -34,14 +34,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import _record  # noqa: E402
 
-from gftd_core.checkpoint import load_model  # noqa: E402
 from gftd_core.data.batching import collate  # noqa: E402
 from gftd_core.data.windows import Window  # noqa: E402
-from gftd_core.edge_kernels import COMPILE_ENV  # noqa: E402
-from gftd_core.evaluation import EVAL_MAX_AGENTS  # noqa: E402
-from gftd_core.plugins import load_registries  # noqa: E402
-from gftd_core.predictor import DEFAULT_STEPS, DiffusionPredictor  # noqa: E402
-from gftd_core.sampler import SamplerOptions  # noqa: E402
+from gftd_core.eval.evaluation import EVAL_MAX_AGENTS  # noqa: E402
+from gftd_core.host.loading import load_registries  # noqa: E402
+from gftd_core.host.sampler import SamplerOptions  # noqa: E402
+from gftd_core.model.checkpoint import load_model  # noqa: E402
+from gftd_core.model.edge_kernels import COMPILE_ENV  # noqa: E402
+from gftd_core.predict.predictor import DEFAULT_STEPS, DiffusionPredictor  # noqa: E402
 
 
 def synthetic_window(n: int, seed: int = 0) -> Window:
@@ -84,7 +84,7 @@ def time_window(
 def guided_step_flops(predictor: DiffusionPredictor, n: int, k: int) -> float:
     """FLOPs of one guided step: 2 x the forward's matmul FLOPs (counted by torch).
 
-    The backward to z_t costs about the forward's matmul FLOPs again (gftd_core/gat.py
+    The backward to z_t costs about the forward's matmul FLOPs again (gftd_core/model/gat.py
     docstring; the fast Jacobian's a little less, no edge read-outs); torch's counter cannot follow
     the custom backward, so it counts the forward.
     """
@@ -101,7 +101,7 @@ def dense_predictor(model, terms) -> DiffusionPredictor:
     """The same weights evaluated by the plain per-edge dense reference under Alg. 1, all trained steps ("before")."""
     from test_gat import dense_reference
 
-    from gftd_core.denoiser import Denoiser
+    from gftd_core.host.denoiser import Denoiser
 
     class Dense(Denoiser):
         latent_dim = model.denoiser.latent_dim
@@ -110,9 +110,7 @@ def dense_predictor(model, terms) -> DiffusionPredictor:
             return context.edges.repeat_interleave(samples, 0)
 
         def forward(self, z, t, edges):
-            return torch.stack(
-                [dense_reference(model.denoiser, z[b], t[b], edges[b]) for b in range(z.shape[0])]
-            )
+            return torch.stack([dense_reference(model.denoiser, z[b], t[b], edges[b]) for b in range(z.shape[0])])
 
     dense = type(model)(Dense(), model.pca, model.schedule)
     return DiffusionPredictor(dense, terms, steps=model.schedule.steps, options=ALGORITHM_1)

@@ -25,11 +25,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import _record  # noqa: E402
 
-from gftd_core.checkpoint import load_model  # noqa: E402
-from gftd_core.evaluation import evaluate  # noqa: E402
-from gftd_core.plugins import load_registries  # noqa: E402
-from gftd_core.predictor import DiffusionPredictor  # noqa: E402
-from gftd_core.sampler import SamplerOptions  # noqa: E402
+from gftd_core.eval.evaluation import evaluate  # noqa: E402
+from gftd_core.host.loading import load_registries  # noqa: E402
+from gftd_core.host.sampler import SamplerOptions  # noqa: E402
+from gftd_core.model.checkpoint import load_model  # noqa: E402
+from gftd_core.predict.predictor import DiffusionPredictor  # noqa: E402
 
 BUCKETS = ((1, 1), (2, 3), (4, 6), (7, 14), (15, 10_000))
 """Agent-count buckets, inclusive bounds."""

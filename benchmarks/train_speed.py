@@ -19,10 +19,10 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _record  # noqa: E402
 
-from gftd_core.config import load_config  # noqa: E402
 from gftd_core.data.batching import collate  # noqa: E402
-from gftd_core.plugins import load_registries  # noqa: E402
-from gftd_core.training import Trainer  # noqa: E402
+from gftd_core.host.loading import load_registries  # noqa: E402
+from gftd_core.train.config import load_config  # noqa: E402
+from gftd_core.train.trainer import Trainer  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "bundled.toml"
 

@@ -19,10 +19,10 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _record  # noqa: E402
 
-from gftd_core.checkpoint import load_model  # noqa: E402
 from gftd_core.data.batching import collate  # noqa: E402
-from gftd_core.plugins import load_registries  # noqa: E402
-from gftd_core.predictor import DiffusionPredictor  # noqa: E402
+from gftd_core.host.loading import load_registries  # noqa: E402
+from gftd_core.model.checkpoint import load_model  # noqa: E402
+from gftd_core.predict.predictor import DiffusionPredictor  # noqa: E402
 
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 DT = 0.4

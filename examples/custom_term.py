@@ -1,6 +1,6 @@
 """A custom guidance term written inline: keep everyone inside a corridor (no plugin needed).
 
-A guidance term is any :class:`gftd_core.guidance.Term` subclass whose
+A guidance term is any :class:`gftd_core.host.guidance.Term` subclass whose
 ``raw_loss(ctx)`` returns one loss per (window, sample) row, computed from
 ``ctx.world``: the predicted clean trajectories in world metres ``(B, N, 20, 2)``,
 differentiable back to the latent. Here the loss is the distance by which
@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from gftd_core.api import Sampler, SampleResult
-from gftd_core.guidance import StepContext, Term
+from gftd_core.plugin import StepContext, Term
 from gftd_guidance.terms import Reconstruction
 
 DEMO = Path(str(resources.files("gftd_core") / "assets" / "demo_scene.json"))

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from gftd_core.api import Sampler, SampleResult
-from gftd_core.metrics import collision_rates
+from gftd_core.eval.metrics import collision_rates
 from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
 DEMO = Path(str(resources.files("gftd_core") / "assets" / "demo_scene.json"))
@@ -49,7 +49,7 @@ def goal_distance(result: SampleResult) -> float:
 
 
 def collision_rate(result: SampleResult) -> float:
-    """Mean over samples of the fraction of agents that collide (gftd_core.metrics definition)."""
+    """Mean over samples of the fraction of agents that collide (gftd_core.eval.metrics definition)."""
     futures = torch.from_numpy(result.futures)[None]
     agents = torch.ones(1, futures.shape[2], dtype=torch.bool)
     return float(collision_rates(futures, agents, COLLISION_RADIUS).mean())

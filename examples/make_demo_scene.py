@@ -37,9 +37,7 @@ def main() -> None:
     agents = [{"id": i, "history": history(*spec)} for i, spec in WALKERS.items()]
     agents[0]["goal"] = [3.5, 1.0]
     out = Path(__file__).resolve().parents[1] / "gftd_core" / "assets" / "demo_scene.json"
-    out.write_text(
-        json.dumps({"description": "synthetic crossing scene made by gftd", "agents": agents}, indent=1)
-    )
+    out.write_text(json.dumps({"description": "synthetic crossing scene made by gftd", "agents": agents}, indent=1))
     print(f"wrote {out}")
 
 

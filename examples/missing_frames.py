@@ -22,8 +22,8 @@ import numpy as np
 import torch
 
 from gftd_core.api import Sampler, SampleResult
-from gftd_core.plugins import load_registries
-from gftd_core.scene import Scene, load_scene
+from gftd_core.data.scene import Scene, load_scene
+from gftd_core.host.loading import load_registries
 from gftd_guidance.repaint import Repaint
 from gftd_guidance.terms import Reconstruction
 

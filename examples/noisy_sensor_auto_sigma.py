@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from gftd_core.api import Sampler, SampleResult
-from gftd_core.scene import Scene, load_scene
+from gftd_core.data.scene import Scene, load_scene
 from gftd_guidance.noise import GaussianLikelihood, estimate_noise_std
 from gftd_guidance.terms import Reconstruction
 
@@ -45,9 +45,7 @@ def parse_args() -> argparse.Namespace:
 def noisy_copy(scene: Scene, sigma: float, seed: int) -> Scene:
     """The scene with i.i.d. N(0, σ²) noise on every observed coordinate."""
     noise = np.random.default_rng(seed).normal(0.0, sigma, scene.history.shape) * scene.mask[..., None]
-    return Scene(
-        f"{scene.name} + noise {sigma:g} m", scene.frame, scene.agent_ids, scene.history + noise, scene.mask
-    )
+    return Scene(f"{scene.name} + noise {sigma:g} m", scene.frame, scene.agent_ids, scene.history + noise, scene.mask)
 
 
 def history_error(result: SampleResult, clean: Scene) -> float:

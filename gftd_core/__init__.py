@@ -6,3 +6,7 @@ try:
     __version__ = version("gftd")
 except PackageNotFoundError:  # running from a source tree without install
     __version__ = "0.0.0+unknown"
+
+from gftd_core import _compat
+
+_compat.install()

@@ -24,16 +24,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from gftd_core.checkpoint import load_model
-from gftd_core.errors import ParameterError, ResourceError, SamplingError
-from gftd_core.guidance import ConditionOperator, Term, as_terms
-from gftd_core.model import TrajectoryModel
-from gftd_core.plotting import plot_scene
-from gftd_core.plugins import Registries, load_registries
-from gftd_core.predictor import AgentFrame, DiffusionPredictor
-from gftd_core.sampler import SampleOutput, SamplerOptions
-from gftd_core.scene import Scene, load_scene
-from gftd_core.selection import Selector
+from gftd_core.data.scene import Scene, load_scene
+from gftd_core.host.errors import ParameterError, ResourceError, SamplingError
+from gftd_core.host.guidance import ConditionOperator, Term, as_terms
+from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.sampler import SampleOutput, SamplerOptions
+from gftd_core.model.checkpoint import load_model
+from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.predict.plotting import plot_scene
+from gftd_core.predict.predictor import AgentFrame, DiffusionPredictor
+from gftd_core.predict.selection import Selector
 
 DEFAULT_MAX_MEMORY_GIB = 4.0
 """Bound on the estimated memory of one guided step (:func:`sampling_memory_bytes`); see docs/reliability.md."""
@@ -130,7 +130,7 @@ class Sampler:
     """A checkpoint plus guidance, ready to sample scenes.
 
     ``agent_frame``: the agent frames sampled in, and ``selector`` the K made of more drawn samples (None:
-    the samples themselves), see :class:`~gftd_core.predictor.DiffusionPredictor`.
+    the samples themselves), see :class:`~gftd_core.predict.predictor.DiffusionPredictor`.
     """
 
     def __init__(

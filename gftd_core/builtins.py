@@ -6,8 +6,8 @@ Registered through the ``gftd`` entry-point group like any third-party plugin
 
 from __future__ import annotations
 
-from gftd_core.hookspecs import hookimpl
-from gftd_core.registry import Registrar
+from gftd_core.host.hookspecs import hookimpl
+from gftd_core.host.registry import Registrar
 
 
 @hookimpl
@@ -19,13 +19,13 @@ def register_datasets(register: Registrar) -> None:
 
 @hookimpl
 def register_denoisers(register: Registrar) -> None:
-    from gftd_core.gat import GATDenoiser, GATParams
+    from gftd_core.model.gat import GATDenoiser, GATParams
 
     register("gat", GATDenoiser, GATParams)
 
 
 @hookimpl
 def register_selectors(register: Registrar) -> None:
-    from gftd_core.selection import KMeansModes, KMeansParams
+    from gftd_core.predict.selection import KMeansModes, KMeansParams
 
     register("kmeans", KMeansModes, KMeansParams)

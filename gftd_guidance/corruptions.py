@@ -44,9 +44,7 @@ class MissingParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    ratio: float = Field(
-        default=0.25, ge=0.0, le=0.875, description="fraction of 8 frames removed; at most 7/8"
-    )
+    ratio: float = Field(default=0.25, ge=0.0, le=0.875, description="fraction of 8 frames removed; at most 7/8")
 
 
 def _draw(shape: torch.Size, generator: torch.Generator, kind: str, device: torch.device) -> Tensor:

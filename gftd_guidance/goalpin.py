@@ -13,9 +13,7 @@ import torch
 from pydantic import Field
 from torch import Tensor
 
-from gftd_core.data.transforms import to_local
-from gftd_core.errors import ParameterError
-from gftd_core.guidance import Problem
+from gftd_core.plugin import ParameterError, Problem, to_local
 from gftd_guidance.repaint import Repaint, RepaintParams
 
 

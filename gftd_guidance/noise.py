@@ -27,8 +27,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.data.frames import estimate_noise_std
-from gftd_core.guidance import StepContext, Term, TermParams
+from gftd_core.plugin import StepContext, Term, TermParams, estimate_noise_std
 from gftd_guidance.terms import history_residual
 
 

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from gftd_core.hookspecs import hookimpl
-from gftd_core.registry import Registrar
+from gftd_core.plugin import Registrar, hookimpl
 
 
 @hookimpl

@@ -30,9 +30,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.data.transforms import to_local
-from gftd_core.errors import ParameterError
-from gftd_core.guidance import Problem, StepContext
+from gftd_core.plugin import ParameterError, Problem, StepContext, to_local
 
 
 class RepaintParams(BaseModel):

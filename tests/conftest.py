@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
-from gftd_core.cli import main
-from gftd_core.config import load_config
-from gftd_core.plugins import load_registries
-from gftd_core.training import Trainer
+from gftd_core.cli.app import main
+from gftd_core.host.loading import load_registries
+from gftd_core.train.config import load_config
+from gftd_core.train.trainer import Trainer
 
 
 @pytest.fixture

@@ -11,10 +11,10 @@ import pytest
 import torch
 
 from gftd_core.api import Sampler, SampleResult
-from gftd_core.guidance import StepContext, Term, TermSum, as_terms
-from gftd_core.predictor import DEFAULT_MIN_SNR
-from gftd_core.sampler import MIN_SNR, SamplerOptions
-from gftd_core.scene import load_scene
+from gftd_core.data.scene import load_scene
+from gftd_core.host.guidance import StepContext, Term, TermSum, as_terms
+from gftd_core.host.sampler import MIN_SNR, SamplerOptions
+from gftd_core.predict.predictor import DEFAULT_MIN_SNR
 from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
 DEMO = Path(str(resources.files("gftd_core") / "assets" / "demo_scene.json"))

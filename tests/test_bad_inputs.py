@@ -1,10 +1,10 @@
 """Bad input across the CLI and the Python API: each case is answered by one line naming what is wrong.
 
 :data:`CASES` is the table. A CLI case is ``gftd ARGS`` run in-process through
-:func:`gftd_core.cli.main`: exit code 2, nothing on stdout, exactly one stderr line
+:func:`gftd_core.cli.app.main`: exit code 2, nothing on stdout, exactly one stderr line
 ``error: ...`` matching the case's pattern, no traceback. An API case is a call that must
-raise the case's :class:`~gftd_core.errors.GftdError` subclass with a one-line message
-matching the pattern. A few CLI cases also run through ``python -m gftd_core.cli``.
+raise the case's :class:`~gftd_core.host.errors.GftdError` subclass with a one-line message
+matching the pattern. A few CLI cases also run through ``python -m gftd_core.cli.app``.
 
 ``docs/reliability.md`` lists every case with the message it gets; refresh that table with
 ``GFTD_UPDATE_DOCS=1 python -m pytest tests/test_bad_inputs.py`` after changing a case or a message.
@@ -31,11 +31,10 @@ from conftest import TINY_CONFIG, run_cli
 from safetensors.torch import load_file, save_file
 
 from gftd_core.api import Sampler
-from gftd_core.checkpoint import CheckpointError, load_model, sha256_file
-from gftd_core.cli import main
-from gftd_core.config import ConfigError, load_config
+from gftd_core.cli.app import main
+from gftd_core.data.scene import Scene, load_scene
 from gftd_core.data.sgan import read_sgan_file
-from gftd_core.errors import (
+from gftd_core.host.errors import (
     DataError,
     GftdError,
     ParameterError,
@@ -44,9 +43,10 @@ from gftd_core.errors import (
     SamplingError,
     UnknownComponentError,
 )
-from gftd_core.guidance import FunctionTerm
-from gftd_core.plugins import load_registries
-from gftd_core.scene import Scene, load_scene
+from gftd_core.host.guidance import FunctionTerm
+from gftd_core.host.loading import load_registries
+from gftd_core.model.checkpoint import CheckpointError, load_model, sha256_file
+from gftd_core.train.config import ConfigError, load_config
 from gftd_guidance.terms import Goal, Reconstruction
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -72,8 +72,8 @@ GOOD_ROWS = [(f, p, 0.04 * f, float(p)) for f in range(0, 200, 10) for p in (1, 
 """Two agents walking along x for frames 0, 10, ..., 190: a good Social-GAN scene."""
 
 NAN_TERM = """
-from gftd_core.guidance import Term, TermParams
-from gftd_core.hookspecs import hookimpl
+from gftd_core.host.guidance import Term, TermParams
+from gftd_core.host.hookspecs import hookimpl
 
 
 class NanTerm(Term):
@@ -833,7 +833,7 @@ CASES = [
             "--plugins-dir",
             str(
                 e.plugin_dir(
-                    "from gftd_core.hookspecs import hookimpl\n@hookimpl\n"
+                    "from gftd_core.plugin import hookimpl\n@hookimpl\n"
                     "def register_guidance(register):\n    raise KeyError('x')\n",
                     "raiser",
                 )
@@ -850,7 +850,7 @@ CASES = [
             "--plugins-dir",
             str(
                 e.plugin_dir(
-                    "from gftd_core.hookspecs import hookimpl\n@hookimpl\ndef register_guidence(register):\n    pass\n",
+                    "from gftd_core.plugin import hookimpl\n@hookimpl\ndef register_guidence(register):\n    pass\n",
                     "typo",
                 )
             ),
@@ -1341,7 +1341,7 @@ def test_bad_input_gets_one_line(case: Case, env: Env, capsys):
 def test_cli_cases_raise_the_expected_error_class(case: Case, env: Env, monkeypatch):
     """The CLI cases that name an error class raise it (seen through the exception ``main`` catches)."""
     seen: list[BaseException] = []
-    import gftd_core.cli as cli
+    import gftd_core.cli.app as cli
 
     original = cli.app
 
@@ -1360,9 +1360,9 @@ def test_cli_cases_raise_the_expected_error_class(case: Case, env: Env, monkeypa
 
 @pytest.mark.parametrize("case_id", SUBPROCESS_CASES)
 def test_the_real_entry_point_prints_one_line(case_id: str, env: Env):
-    """``python -m gftd_core.cli`` (what the ``gftd`` script runs): exit code 2, one line, no traceback."""
+    """``python -m gftd_core.cli.app`` (what the ``gftd`` script runs): exit code 2, one line, no traceback."""
     case = CASES[CASE_IDS.index(case_id)]
-    cmd = [sys.executable, "-m", "gftd_core.cli", *case.build(env)]
+    cmd = [sys.executable, "-m", "gftd_core.cli.app", *case.build(env)]
     proc = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from gftd_core.api import Sampler
-from gftd_core.guidance_spec import build_guidance
-from gftd_core.plugins import load_registries
-from gftd_core.scene import load_scene
+from gftd_core.data.scene import load_scene
+from gftd_core.host.loading import load_registries
+from gftd_core.host.spec import build_guidance
 
 ROOT = Path(__file__).resolve().parents[1]
 GOAL_TOLERANCE = 0.15

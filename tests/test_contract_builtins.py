@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from gftd_core.plugins import load_registries
+from gftd_core.host.loading import load_registries
 from gftd_core.testing import check_guidance_term, guidance_cases
 
 REGISTRY = load_registries().guidance

@@ -6,8 +6,8 @@ import pytest
 import torch
 from pydantic import BaseModel, ConfigDict
 
-from gftd_core.guidance import StepContext, Term, TermParams
-from gftd_core.registry import Component, Provider, Registrar, Registry
+from gftd_core.host.guidance import StepContext, Term, TermParams
+from gftd_core.host.registry import Component, Provider, Registrar, Registry
 from gftd_core.testing import check_guidance_term, example_params, make_step_context
 
 

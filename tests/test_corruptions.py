@@ -9,7 +9,7 @@ from pydantic import ValidationError
 
 from gftd_core.data.batching import collate
 from gftd_core.data.windows import Window
-from gftd_core.registry import Provider, Registrar, Registry
+from gftd_core.host.registry import Provider, Registrar, Registry
 from gftd_guidance.corruptions import MissingFrames, MissingParams, Noise, NoiseParams
 from gftd_guidance.plugin import register_corruptions
 

@@ -15,9 +15,9 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from gftd_core.cli_data import data_app
+from gftd_core.cli.data import data_app
 from gftd_core.data.fetch import fetch, read_sums, verify
-from gftd_core.errors import DataError, ParameterError
+from gftd_core.host.errors import DataError, ParameterError
 
 FILES = {"eth/test/a.txt": "0 1 0 0\n", "eth/train/b.txt": "10 2 1 1\n"}
 

@@ -10,7 +10,7 @@ import torch
 
 from gftd_core.data.pca import TrajectoryPCA, local_trajectories
 from gftd_core.data.windows import Window
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 
 def low_rank(count: int, rank: int, seed: int = 0) -> torch.Tensor:

@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gftd_core.baselines import ConstantVelocity
 from gftd_core.data.fetch import verify
 from gftd_core.data.windows import load_part
-from gftd_core.evaluation import evaluate
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.predict.baselines import ConstantVelocity
 
 
 def data_root() -> Path:
@@ -48,9 +48,7 @@ def test_test_part_counts_and_mean_agents(split: str) -> None:
 
 def test_univ_test_files_split_as_in_the_harness() -> None:
     windows = load_part(data_root(), "univ", "test")
-    per_file = {
-        name: sum(w.scene == name for w in windows) for name in ("students001.txt", "students003.txt")
-    }
+    per_file = {name: sum(w.scene == name for w in windows) for name in ("students001.txt", "students003.txt")}
     assert per_file == {"students001.txt": 425, "students003.txt": 522}
 
 

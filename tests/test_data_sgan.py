@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gftd_core.data.sgan import parse_sgan_text, read_sgan_file
-from gftd_core.errors import DataError, GftdError
+from gftd_core.host.errors import DataError, GftdError
 
 
 def write(tmp_path: Path, text: str, name: str = "scene.txt") -> Path:

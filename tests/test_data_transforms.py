@@ -26,9 +26,7 @@ def test_local_world_are_exact_inverses_and_broadcast() -> None:
     angle = torch.rand(3, 4, generator=gen, dtype=torch.float64) * 10 - 5
     local = to_local(world, origin, angle)
     torch.testing.assert_close(to_world(local, origin, angle), world, rtol=0, atol=1e-12)
-    torch.testing.assert_close(
-        to_local(to_world(world, origin, angle), origin, angle), world, rtol=0, atol=1e-12
-    )
+    torch.testing.assert_close(to_local(to_world(world, origin, angle), origin, angle), world, rtol=0, atol=1e-12)
     # distances are preserved (rotation + translation)
     torch.testing.assert_close(local.diff(dim=-2).norm(dim=-1), world.diff(dim=-2).norm(dim=-1))
     # a single (T, 2) trajectory with scalar angle works too

@@ -12,7 +12,7 @@ from gftd_core.data.batching import bucket_batches, collate
 from gftd_core.data.ethucy import EthUcyDataset, EthUcyParams
 from gftd_core.data.root import ENV_VAR, default_data_root, resolve_data_root
 from gftd_core.data.windows import Window, frame_step, load_part, windows_from_array
-from gftd_core.errors import DataError, ParameterError
+from gftd_core.host.errors import DataError, ParameterError
 
 
 def track(ped: int, frames: list[int], x0: float = 0.0, y0: float = 0.0) -> list[tuple[float, ...]]:
@@ -28,9 +28,7 @@ def scene_rows() -> np.ndarray:
     """
     first = list(range(0, 300, 10))
     rows = track(1, first) + track(2, list(range(50, 260, 10)))
-    rows += track(3, list(range(1000, 1200, 10))) + track(
-        4, list(range(200, 300, 10)) + list(range(1000, 1100, 10))
-    )
+    rows += track(3, list(range(1000, 1200, 10))) + track(4, list(range(200, 300, 10)) + list(range(1000, 1100, 10)))
     rows += track(5, list(range(0, 100, 10)))
     rng = np.random.default_rng(0)
     data = np.array(rows, dtype=np.float64)

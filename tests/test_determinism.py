@@ -18,8 +18,8 @@ import torch
 from conftest import run_cli
 
 from gftd_core.api import Sampler
-from gftd_core.sampler import SamplerOptions
-from gftd_core.scene import Scene
+from gftd_core.data.scene import Scene
+from gftd_core.host.sampler import SamplerOptions
 from gftd_guidance.noise import GaussianLikelihood
 from gftd_guidance.terms import Reconstruction, Repeller
 
@@ -49,7 +49,7 @@ def test_a_fresh_process_gives_the_same_json(tiny_checkpoint, tmp_path, capsys):
     torch.rand(10)
     code, _, err = run_cli(_sample_args(tiny_checkpoint, tmp_path / "here.json", 3), capsys)
     assert code == 0, err
-    cmd = [sys.executable, "-m", "gftd_core.cli", *_sample_args(tiny_checkpoint, tmp_path / "there.json", 3)]
+    cmd = [sys.executable, "-m", "gftd_core.cli.app", *_sample_args(tiny_checkpoint, tmp_path / "there.json", 3)]
     env = {**os.environ, "OMP_NUM_THREADS": str(torch.get_num_threads())}
     proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr

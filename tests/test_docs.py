@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from gftd_core.guidance import Problem, StepContext
+from gftd_core.host.guidance import Problem, StepContext
 from gftd_core.testing import CHECKS
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,7 +8,7 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from gftd_core import edge_kernels
+from gftd_core.model import edge_kernels
 
 
 def operands(windows: int = 2, samples: int = 3, n: int = 5, hid: int = 16) -> tuple[torch.Tensor, torch.Tensor]:

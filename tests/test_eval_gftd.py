@@ -11,10 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from gftd_core.checkpoint import load_model
-from gftd_core.cli_eval import make_predictor
-from gftd_core.evaluation import evaluate
-from gftd_core.plugins import load_registries
+from gftd_core.cli.eval import make_predictor
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.host.loading import load_registries
+from gftd_core.model.checkpoint import load_model
 
 
 @pytest.fixture(scope="module")
@@ -48,13 +48,34 @@ def test_torchrun_evaluation_prints_the_single_process_metrics(tiny_checkpoint, 
     if torchrun is None:
         pytest.skip("torchrun is not on PATH")
     _, root, _ = setup
-    args = ["-m", "gftd_core.cli", "eval", "--method", "gftd", "--checkpoint", str(tiny_checkpoint), "--steps", "5",
-            "--samples", "3", "--batch-size", "2", "--data-root", str(root), "--json"]
+    args = [
+        "-m",
+        "gftd_core.cli.app",
+        "eval",
+        "--method",
+        "gftd",
+        "--checkpoint",
+        str(tiny_checkpoint),
+        "--steps",
+        "5",
+        "--samples",
+        "3",
+        "--batch-size",
+        "2",
+        "--data-root",
+        str(root),
+        "--json",
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     single = subprocess.run([sys.executable, *args], env=env, capture_output=True, text=True, timeout=120)
     assert single.returncode == 0, single.stderr[-1500:]
-    multi = subprocess.run([torchrun, "--nproc-per-node", "2", "--master-port", "29523", *args], env=env,
-                           capture_output=True, text=True, timeout=180)
+    multi = subprocess.run(
+        [torchrun, "--nproc-per-node", "2", "--master-port", "29523", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert multi.returncode == 0, multi.stderr[-1500:]
     one, two = json.loads(single.stdout.strip().splitlines()[-1]), json.loads(multi.stdout.strip().splitlines()[-1])
     assert one == two

@@ -11,13 +11,13 @@ import torch
 import typer
 from typer.testing import CliRunner
 
-from gftd_core.baselines import ConstantVelocity, constant_velocity
-from gftd_core.cli_data import data_app, parse_corruption
-from gftd_core.cli_eval import eval_command
+from gftd_core.cli.data import data_app, parse_corruption
+from gftd_core.cli.eval import eval_command
 from gftd_core.data.batching import Batch, collate
 from gftd_core.data.windows import Window
-from gftd_core.errors import DataError, SamplingError, UnknownComponentError
-from gftd_core.evaluation import evaluate, export_harness, save_predictions
+from gftd_core.eval.evaluation import evaluate, export_harness, save_predictions
+from gftd_core.host.errors import DataError, SamplingError, UnknownComponentError
+from gftd_core.predict.baselines import ConstantVelocity, constant_velocity
 from gftd_guidance.corruptions import MissingFrames, Noise
 
 
@@ -91,9 +91,9 @@ class Jitter:
 
     def predict(self, batch: Batch, samples: int, generator: torch.Generator) -> torch.Tensor:
         base = ConstantVelocity().predict(batch, samples, generator)
-        return base + 0.01 * torch.arange(samples, dtype=base.dtype)[
-            None, :, None, None, None
-        ] * torch.tensor([1.0, 0.0], dtype=base.dtype)
+        return base + 0.01 * torch.arange(samples, dtype=base.dtype)[None, :, None, None, None] * torch.tensor(
+            [1.0, 0.0], dtype=base.dtype
+        )
 
 
 def test_save_predictions_layout(tmp_path: Path) -> None:
@@ -109,9 +109,7 @@ def test_save_predictions_layout(tmp_path: Path) -> None:
         np.testing.assert_allclose(data["future_gt"][:3], windows[0].future)
         np.testing.assert_allclose(data["history_gt"][3], windows[1].history[0])
         assert data["history_mask"].sum(axis=1).tolist() == [6, 6, 6, 6]
-        np.testing.assert_allclose(
-            data["pred"][0, 2] - data["pred"][0, 0], np.tile([0.02, 0.0], (12, 1)), atol=1e-6
-        )
+        np.testing.assert_allclose(data["pred"][0, 2] - data["pred"][0, 0], np.tile([0.02, 0.0], (12, 1)), atol=1e-6)
         assert data["frame_ids"][1, 7] == 200
         assert '"samples": 3' in str(data["meta"])
 

@@ -23,15 +23,15 @@ import torch
 from conftest import TINY_CONFIG, run_cli, write_synthetic_scene
 
 from gftd_core.api import DEFAULT_MAX_MEMORY_GIB, Sampler, sampling_memory_bytes
-from gftd_core.checkpoint import load_model, read_json, read_tensors, recover, write_checkpoint
-from gftd_core.cli_sample import sample_command, sampler_options
-from gftd_core.config import load_config
-from gftd_core.errors import ResourceError, SamplingError
-from gftd_core.guidance import FunctionTerm
-from gftd_core.plugins import load_registries
-from gftd_core.sampler import SamplerOptions
-from gftd_core.scene import Scene
-from gftd_core.training import Trainer
+from gftd_core.cli.sample import sample_command, sampler_options
+from gftd_core.data.scene import Scene
+from gftd_core.host.errors import ResourceError, SamplingError
+from gftd_core.host.guidance import FunctionTerm
+from gftd_core.host.loading import load_registries
+from gftd_core.host.sampler import SamplerOptions
+from gftd_core.model.checkpoint import load_model, read_json, read_tensors, recover, write_checkpoint
+from gftd_core.train.config import load_config
+from gftd_core.train.trainer import Trainer
 from gftd_guidance.terms import Reconstruction
 
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -63,8 +63,8 @@ def _futures(path: Path) -> np.ndarray:
 # -- non-finite guidance --------------------------------------------------------------------------
 
 NAN_GRADIENT_PLUGIN = """
-from gftd_core.guidance import Term, TermParams
-from gftd_core.hookspecs import hookimpl
+from gftd_core.host.guidance import Term, TermParams
+from gftd_core.host.hookspecs import hookimpl
 
 
 class NanGradient(Term):
@@ -211,7 +211,7 @@ def _training_setup(tmp_path: Path) -> tuple[Path, Path]:
 
 def _train_cmd(root: Path, config: Path, out: Path, *extra: str) -> list[str]:
     args = ["--config", str(config), "--data-root", str(root), "--out", str(out), "--epochs", str(EPOCHS)]
-    return [sys.executable, "-m", "gftd_core.cli", "train", *args, "--no-progress", *extra]
+    return [sys.executable, "-m", "gftd_core.cli.app", "train", *args, "--no-progress", *extra]
 
 
 def _saved_epoch(folder: Path) -> tuple[int, float]:

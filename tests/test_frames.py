@@ -8,15 +8,16 @@ import numpy as np
 import pytest
 import torch
 
-from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import collate
 from gftd_core.data.edges import edge_features
 from gftd_core.data.frames import NOISY_STD, estimate_noise_std, fitted_frame
 from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import Window
-from gftd_core.errors import ParameterError
-from gftd_core.plugins import load_registries
-from gftd_core.predictor import (
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.loading import load_registries
+from gftd_core.host.sampler import SamplerOptions
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.predictor import (
     DEFAULT_FAST_JACOBIAN,
     DEFAULT_JACOBIAN_SNR,
     DEFAULT_TEMPERATURE,
@@ -26,7 +27,6 @@ from gftd_core.predictor import (
     DiffusionPredictor,
     check_agent_frame,
 )
-from gftd_core.sampler import SamplerOptions
 
 
 def walkers(count: int, seed: int = 0) -> torch.Tensor:

@@ -8,9 +8,9 @@ import torch.nn.functional as F
 from pydantic import ValidationError
 from torch import Tensor
 
-from gftd_core import edge_kernels
-from gftd_core.denoiser import SceneContext
-from gftd_core.gat import GATDenoiser, GATParams, Mish, sinusoidal_embedding
+from gftd_core.host.denoiser import SceneContext
+from gftd_core.model import edge_kernels
+from gftd_core.model.gat import GATDenoiser, GATParams, Mish, sinusoidal_embedding
 
 D, F_EDGE = 3, 6
 
@@ -66,9 +66,7 @@ BLOCKS = [(1, edge_kernels.EDGE_BLOCK), (2, edge_kernels.EDGE_BLOCK), (1, 1), (2
 
 
 @pytest.mark.parametrize(("heads", "block"), BLOCKS)
-def test_matches_dense_reference_values_and_gradients(
-    heads: int, block: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_matches_dense_reference_values_and_gradients(heads: int, block: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """Folds and slope-based backward are exact: outputs, ∇z and every parameter gradient.
 
     Blocks of the edge hidden layer (N·N·H = 400 elements a row here): 1 and 800 split the

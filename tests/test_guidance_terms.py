@@ -15,17 +15,17 @@ import numpy as np
 import pytest
 import torch
 
-from gftd_core.analytic import GaussianDenoiser
 from gftd_core.api import Sampler, SampleResult
 from gftd_core.data.pca import TrajectoryPCA, local_trajectories
+from gftd_core.data.scene import Scene
 from gftd_core.data.windows import Window
-from gftd_core.errors import ParameterError
-from gftd_core.guidance import Problem, StepContext
-from gftd_core.metrics import collision_rates
-from gftd_core.model import TrajectoryModel
-from gftd_core.sampler import SamplerOptions
-from gftd_core.scene import Scene
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.eval.metrics import collision_rates
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.guidance import Problem, StepContext
+from gftd_core.host.sampler import SamplerOptions
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.testing.analytic import GaussianDenoiser
 from gftd_guidance.noise import GaussianLikelihood, estimate_noise_std
 from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
@@ -121,7 +121,7 @@ def test_the_goal_result_does_not_depend_on_the_step_count(gaussian_model_100):
 @pytest.mark.parametrize("extra", [Repeller(), "speed"], ids=["rep", "speed"])
 def test_adding_a_term_keeps_the_goal_reached(gaussian_model, extra):
     """rec + goal + rep (or + speed) at the defaults still ends within the goal's tolerance."""
-    from gftd_core.plugins import load_registries
+    from gftd_core.host.loading import load_registries
 
     term = load_registries().guidance.create(extra) if isinstance(extra, str) else extra
     if isinstance(extra, str):
@@ -170,7 +170,7 @@ def _line(current: tuple[float, float], velocity: tuple[float, float]) -> np.nda
 def test_repeller_lowers_the_collision_rate_in_a_crowd(gaussian_model):
     """Two pairs walking head-on 0.15 m apart plus two crossers: rep cuts collisions by more than 1.5x.
 
-    Collisions as in :func:`gftd_core.metrics.collision_rates` (radius 0.1 m,
+    Collisions as in :func:`gftd_core.eval.metrics.collision_rates` (radius 0.1 m,
     i.e. closer than 0.2 m). Measured: 0.87 without the repeller, 0.38 with
     ``rep:radius=0.5:weight=0.3``; the closest approach grows from 0.08 to 0.25 m.
     """

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from gftd_core import hookspecs
-from gftd_core.plugins import load_registries
+from gftd_core.host import hookspecs
+from gftd_core.host.loading import load_registries
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "plugins.md"
 
 PLUGIN = """
-from gftd_core.hookspecs import hookimpl
+from gftd_core.host.hookspecs import hookimpl
 
 def make():
     '''A component for the hook test.'''

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gftd_core.metrics import MetricAccumulator, collision_rates, joint_errors, marginal_errors
+from gftd_core.eval.metrics import MetricAccumulator, collision_rates, joint_errors, marginal_errors
 
 
 def offsets(errors: list[list[list[float]]]) -> torch.Tensor:

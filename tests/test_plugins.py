@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from gftd_core.errors import DuplicateComponentError, PluginError
-from gftd_core.plugins import load_registries
+from gftd_core.host.errors import DuplicateComponentError, PluginError
+from gftd_core.host.loading import load_registries
 
 GOOD = """
 from pydantic import BaseModel, ConfigDict
-from gftd_core.hookspecs import hookimpl
+from gftd_core.host.hookspecs import hookimpl
 
 class P(BaseModel):
     model_config = ConfigDict(extra="forbid")
@@ -60,7 +60,7 @@ def test_a_plugin_that_fails_to_import_is_named(install_fake_plugin):
 
 def test_a_plugin_raising_in_its_hook_is_named(install_fake_plugin):
     src = (
-        "from gftd_core.hookspecs import hookimpl\n"
+        "from gftd_core.host.hookspecs import hookimpl\n"
         "@hookimpl\ndef register_guidance(register):\n    raise KeyError('x')\n"
     )
     install_fake_plugin("raiser", "raiser_mod", src)
@@ -69,16 +69,14 @@ def test_a_plugin_raising_in_its_hook_is_named(install_fake_plugin):
 
 
 def test_misspelt_hooks_are_caught(install_fake_plugin):
-    src = "from gftd_core.hookspecs import hookimpl\n@hookimpl\ndef register_guidence(register):\n    pass\n"
+    src = "from gftd_core.host.hookspecs import hookimpl\n@hookimpl\ndef register_guidence(register):\n    pass\n"
     install_fake_plugin("typo", "typo_mod", src)
     with pytest.raises(PluginError, match="register_guidence"):
         load_registries()
 
 
 def test_a_clash_with_a_builtin_names_both(install_fake_plugin):
-    src = GOOD.replace('register("fast"', 'register("noise"').replace(
-        "register_guidance", "register_corruptions"
-    )
+    src = GOOD.replace('register("fast"', 'register("noise"').replace("register_guidance", "register_corruptions")
     install_fake_plugin("clash", "clash_mod", src, dist="gftd-clash")
     with pytest.raises(DuplicateComponentError, match="gftd-clash.*|.*gftd-clash"):
         load_registries()

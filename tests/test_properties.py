@@ -14,9 +14,9 @@ from hypothesis.extra.numpy import arrays
 
 from gftd_core.data.edges import edge_features
 from gftd_core.data.transforms import rotate, to_local, to_world
-from gftd_core.denoiser import SceneContext
-from gftd_core.gat import GATDenoiser
-from gftd_core.metrics import joint_errors, marginal_errors
+from gftd_core.eval.metrics import joint_errors, marginal_errors
+from gftd_core.host.denoiser import SceneContext
+from gftd_core.model.gat import GATDenoiser
 from gftd_core.testing.synthetic import HISTORY_STEPS, context_at, make_step_context
 from gftd_guidance.noise import GaussianLikelihood
 from gftd_guidance.terms import Reconstruction

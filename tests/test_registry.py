@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from pydantic import BaseModel, ConfigDict
 
-from gftd_core.errors import DuplicateComponentError, ParameterError, PluginError, UnknownComponentError
-from gftd_core.registry import Provider, Registrar, Registry
+from gftd_core.host.errors import DuplicateComponentError, ParameterError, PluginError, UnknownComponentError
+from gftd_core.host.registry import Provider, Registrar, Registry
 
 
 class Params(BaseModel):

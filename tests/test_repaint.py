@@ -15,17 +15,17 @@ import numpy as np
 import pytest
 import torch
 
-from gftd_core.analytic import GaussianDenoiser
 from gftd_core.data.batching import Batch
 from gftd_core.data.edges import edge_features
 from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.windows import Window
-from gftd_core.errors import ParameterError
-from gftd_core.guidance import Problem
-from gftd_core.model import TrajectoryModel
-from gftd_core.plugins import load_registries
-from gftd_core.predictor import DiffusionPredictor
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.guidance import Problem
+from gftd_core.host.loading import load_registries
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.predict.predictor import DiffusionPredictor
+from gftd_core.testing.analytic import GaussianDenoiser
 from gftd_guidance.repaint import Repaint
 
 K, N, SAMPLES = 6, 3, 4
@@ -47,18 +47,14 @@ def _truth(model: TrajectoryModel) -> tuple[torch.Tensor, torch.Tensor, torch.Te
     origin = 4 * torch.randn(1, N, 2, generator=gen)
     angle = math.pi * (2 * torch.rand(1, N, generator=gen) - 1)
     latent = torch.randn(1, N, K, generator=gen)
-    problem = Problem(
-        agent_mask=torch.ones(1, N, dtype=torch.bool), extras={"origin": origin, "angle": angle}
-    )
+    problem = Problem(agent_mask=torch.ones(1, N, dtype=torch.bool), extras={"origin": origin, "angle": angle})
     return model.decode(latent, problem).float(), origin, angle
 
 
 def _batch(world: torch.Tensor, history: torch.Tensor, observed: torch.Tensor, origin, angle) -> Batch:
     agents = torch.ones(1, N, dtype=torch.bool)
     window = Window("decoded", 0, np.arange(N), world[0].numpy(), np.arange(20))
-    return Batch(
-        world, history, observed, agents, origin, angle, edge_features(origin, angle, agents), [window]
-    )
+    return Batch(world, history, observed, agents, origin, angle, edge_features(origin, angle, agents), [window])
 
 
 def _sample(model: TrajectoryModel, batch: Batch, conditioners, seed: int = 0) -> torch.Tensor:

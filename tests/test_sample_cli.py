@@ -1,8 +1,8 @@
 """``gftd sample`` end to end on a tiny trained checkpoint, and its one-line errors (exit code 2).
 
-Commands go through :func:`gftd_core.cli.main`, which turns user errors into
+Commands go through :func:`gftd_core.cli.app.main`, which turns user errors into
 ``error: ...`` and exit code 2; most run in-process (fast), one through
-``python -m gftd_core.cli`` to check the real entry point.
+``python -m gftd_core.cli.app`` to check the real entry point.
 
 ``tiny_checkpoint`` is the session fixture of ``conftest.py``.
 """
@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 from conftest import run_cli, write_synthetic_scene
 
-from gftd_core.cli_sample import _with_noise_std, parse_goal
-from gftd_core.errors import ParameterError
-from gftd_core.guidance_spec import build_guidance, parse_spec
-from gftd_core.plugins import load_registries
+from gftd_core.cli.sample import _with_noise_std, parse_goal
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.loading import load_registries
+from gftd_core.host.spec import build_guidance, parse_spec
 from gftd_guidance.noise import GaussianLikelihood
 
 
@@ -63,9 +63,9 @@ def test_bad_guidance_is_a_one_line_error(tiny_checkpoint, tmp_path, capsys, spe
 
 
 def test_the_real_entry_point_exits_2_with_one_line(tiny_checkpoint, tmp_path):
-    """``python -m gftd_core.cli`` (what the ``gftd`` script runs): no traceback, exit code 2."""
+    """``python -m gftd_core.cli.app`` (what the ``gftd`` script runs): no traceback, exit code 2."""
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "gftd_core.cli", *_sample_args(tiny_checkpoint, tmp_path / "o.json")]
+    cmd = [sys.executable, "-m", "gftd_core.cli.app", *_sample_args(tiny_checkpoint, tmp_path / "o.json")]
     proc = subprocess.run([*cmd, "--guidance", "rec,nope"], capture_output=True, text=True, env=env, timeout=60)
     assert proc.returncode == 2
     assert proc.stderr.startswith("error: unknown guidance 'nope'") and proc.stderr.count("\n") == 1

@@ -5,12 +5,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gftd_core.analytic import GaussianDenoiser
-from gftd_core.denoiser import SceneContext
-from gftd_core.errors import SamplingError
-from gftd_core.guidance import FunctionTerm, Problem, StepContext, Term, TermSum
-from gftd_core.sampler import GuidedSampler, SamplerOptions
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.denoiser import SceneContext
+from gftd_core.host.errors import SamplingError
+from gftd_core.host.guidance import FunctionTerm, Problem, StepContext, Term, TermSum
+from gftd_core.host.sampler import GuidedSampler, SamplerOptions
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.testing.analytic import GaussianDenoiser
 
 W, N, D = 2, 3, 4
 
@@ -119,9 +119,7 @@ def test_guidance_of_a_row_does_not_depend_on_batch_size():
 def test_respaced_constant_step_keeps_total_push():
     schedule, denoiser, context, problem = _setup(200)
     term = Pull(3.0, weight=0.05)
-    full = GuidedSampler(denoiser, schedule, term).sample(
-        context, problem, 50, torch.Generator().manual_seed(0)
-    )
+    full = GuidedSampler(denoiser, schedule, term).sample(context, problem, 50, torch.Generator().manual_seed(0))
     fast = GuidedSampler(denoiser, schedule.respaced(20), term, trained_steps=200).sample(
         context, problem, 50, torch.Generator().manual_seed(0)
     )
@@ -204,9 +202,12 @@ def test_a_temperature_per_window_scales_that_window_as_its_own_run_would():
     def run(**kw):
         return sampler.sample(context, problem, 4, torch.Generator().manual_seed(2), **kw).z0
 
-    mixed, cold = run(temperature=torch.tensor([0.5, 1.0])), GuidedSampler(
-        denoiser, schedule, Pull(3.0), options=SamplerOptions(temperature=0.5)
-    ).sample(context, problem, 4, torch.Generator().manual_seed(2)).z0
+    mixed, cold = (
+        run(temperature=torch.tensor([0.5, 1.0])),
+        GuidedSampler(denoiser, schedule, Pull(3.0), options=SamplerOptions(temperature=0.5))
+        .sample(context, problem, 4, torch.Generator().manual_seed(2))
+        .z0,
+    )
     assert torch.allclose(mixed[:4], cold[:4], atol=1e-6) and torch.allclose(mixed[4:], run()[4:], atol=1e-6)
     with pytest.raises(SamplingError, match="temperature"):
         run(temperature=torch.tensor([0.5, 0.0]))
@@ -270,8 +271,8 @@ def test_an_object_with_name_loss_and_active_is_a_term():
 
 
 def test_something_that_is_not_a_term_is_a_one_line_error():
-    from gftd_core.errors import ParameterError
-    from gftd_core.guidance import as_terms
+    from gftd_core.host.errors import ParameterError
+    from gftd_core.host.guidance import as_terms
 
     with pytest.raises(ParameterError, match="not a guidance term"):
         as_terms(42)

@@ -15,12 +15,12 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gftd_core.analytic import GaussianDenoiser, gaussian_posterior
-from gftd_core.denoiser import SceneContext
-from gftd_core.guidance import FunctionTerm, Problem, StepContext
-from gftd_core.projection import project_affine
-from gftd_core.sampler import GuidedSampler, SamplerOptions
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.denoiser import SceneContext
+from gftd_core.host.guidance import FunctionTerm, Problem, StepContext
+from gftd_core.host.sampler import GuidedSampler, SamplerOptions
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.testing.analytic import GaussianDenoiser, gaussian_posterior
+from gftd_core.testing.projection import project_affine
 
 N_SAMPLES = 6000
 MEAN = torch.tensor([1.0, -0.5, 0.3])
@@ -66,10 +66,7 @@ def _exact_likelihood(denoiser: GaussianDenoiser, noise_std: float):
     """-log p(c | z_t), exact for a Gaussian prior: N(c; A x̂0, σ²I + A Σ_{0|t} Aᵀ)."""
 
     def nll(ctx: StepContext) -> torch.Tensor:
-        s = (
-            noise_std**2 * torch.eye(1, dtype=torch.float64)
-            + A.double() @ denoiser.x0_covariance(ctx.t) @ A.T.double()
-        )
+        s = noise_std**2 * torch.eye(1, dtype=torch.float64) + A.double() @ denoiser.x0_covariance(ctx.t) @ A.T.double()
         r = OBS - ctx.x0[:, 0, :] @ A.T
         return 0.5 * (r.double() @ torch.linalg.inv(s) * r.double()).sum(-1).float()
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from gftd_core.errors import DataError
-from gftd_core.scene import Scene, load_scene, scene_from_json, scene_from_sgan
+from gftd_core.data.scene import Scene, load_scene, scene_from_json, scene_from_sgan
+from gftd_core.host.errors import DataError
 
 
 def _history(start: tuple[float, float], velocity: tuple[float, float]) -> list[list[float]]:

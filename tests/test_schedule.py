@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gftd_core.schedule import NoiseSchedule, cosine_betas, linear_betas
+from gftd_core.host.schedule import NoiseSchedule, cosine_betas, linear_betas
 
 
 @pytest.mark.parametrize("name", ["linear", "cosine"])
@@ -18,8 +18,9 @@ def test_derived_quantities_are_consistent(name):
     ab = s.alpha_bars.double()
     assert torch.allclose(s.snr.double(), ab / (1 - ab), rtol=1e-4)
     # posterior mean of q(x_{t-1} | x_t, x_0) is unbiased when x_t = sqrt(ab) x0 (noise-free)
-    assert torch.allclose(s.posterior_mean_coef_x0 + s.posterior_mean_coef_xt * s.sqrt_alpha_bars,
-                          s.alpha_bars_prev.sqrt(), atol=1e-5)
+    assert torch.allclose(
+        s.posterior_mean_coef_x0 + s.posterior_mean_coef_xt * s.sqrt_alpha_bars, s.alpha_bars_prev.sqrt(), atol=1e-5
+    )
 
 
 def test_linear_and_cosine_endpoints():

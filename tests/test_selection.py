@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from gftd_core.checkpoint import load_model
 from gftd_core.data.batching import collate
 from gftd_core.data.windows import Window
-from gftd_core.errors import ParameterError, PluginError, UnknownComponentError
-from gftd_core.guidance_spec import build_selector
-from gftd_core.plugins import load_registries
-from gftd_core.predictor import DiffusionPredictor
-from gftd_core.selection import DEFAULT_CANDIDATES, KMeansModes, farthest_points
+from gftd_core.host.errors import ParameterError, PluginError, UnknownComponentError
+from gftd_core.host.loading import load_registries
+from gftd_core.host.spec import build_selector
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.predictor import DiffusionPredictor
+from gftd_core.predict.selection import DEFAULT_CANDIDATES, KMeansModes, farthest_points
 
 
 def modes_and_samples(per_mode: int = 10, spread: float = 0.01) -> tuple[torch.Tensor, torch.Tensor]:

@@ -14,11 +14,11 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from gftd_core.checkpoint import CheckpointError, load_model
-from gftd_core.config import ConfigError, load_config
 from gftd_core.data.windows import Window
-from gftd_core.plugins import load_registries
-from gftd_core.training import Trainer, min_snr_weight, speed_ramped, speed_scaled
+from gftd_core.host.loading import load_registries
+from gftd_core.model.checkpoint import CheckpointError, load_model
+from gftd_core.train.config import ConfigError, load_config
+from gftd_core.train.trainer import Trainer, min_snr_weight, speed_ramped, speed_scaled
 
 
 def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
@@ -196,7 +196,7 @@ def test_torchrun_two_cpu_processes(tiny_config, synthetic_root, tmp_path):
         "--master-port",
         "29517",
         "-m",
-        "gftd_core.cli",
+        "gftd_core.cli.app",
         "train",
         "--config",
         str(tiny_config),

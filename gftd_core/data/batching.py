@@ -161,9 +161,7 @@ def _corrupt_per_window(
     for row, (window, seed) in enumerate(zip(windows, seeds, strict=True)):
         n = window.n_agents
         gen = torch.Generator().manual_seed(int(seed))
-        h, m = apply_corruption(
-            clean[row : row + 1, :n].clone(), hmask[row : row + 1, :n].clone(), corruption, gen
-        )
+        h, m = apply_corruption(clean[row : row + 1, :n].clone(), hmask[row : row + 1, :n].clone(), corruption, gen)
         history[row, :n], mask[row, :n] = h[0], m[0]
     return history, mask
 
@@ -194,9 +192,7 @@ def bucket_batches(
     current: list[int] = []
     for index in order.tolist():
         n = windows[index].n_agents  # ascending, so n is the chunk's largest count
-        if current and (
-            len(current) >= batch_size or (max_agents is not None and (len(current) + 1) * n > max_agents)
-        ):
+        if current and (len(current) >= batch_size or (max_agents is not None and (len(current) + 1) * n > max_agents)):
             chunks.append(current)
             current = []
         current.append(index)

@@ -13,8 +13,8 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from gftd_core.data.root import PARTS, resolve_data_root
 from gftd_core.data.windows import Window, load_part
-from gftd_core.errors import DataError, ParameterError
-from gftd_core.registry import format_validation_error
+from gftd_core.host.errors import DataError, ParameterError
+from gftd_core.host.registry import format_validation_error
 
 Split = Literal["eth", "hotel", "univ", "zara1", "zara2"]
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path, PurePosixPath
 
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 SUMS_FILE = "SHA256SUMS"
 CHUNK = 1 << 20
@@ -89,9 +89,7 @@ class VerifyReport:
         return f"{self.root}: {self.checked} files checked, " + ", ".join(parts)
 
 
-def verify(
-    root: str | PathLike[str], sums: str | PathLike[str] | None = None, strict: bool = True
-) -> VerifyReport:
+def verify(root: str | PathLike[str], sums: str | PathLike[str] | None = None, strict: bool = True) -> VerifyReport:
     """Check the files under ``root`` against ``sums`` (default ``root/SHA256SUMS``).
 
     With ``strict`` a failure raises :class:`DataError` (one line); otherwise the

@@ -25,7 +25,7 @@ from torch import Tensor
 
 from gftd_core.data.transforms import heading_from_history, to_local
 from gftd_core.data.windows import CURRENT, OBS_LEN, SEQ_LEN, Window
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 FLAT = SEQ_LEN * 2
 
@@ -42,14 +42,8 @@ def local_trajectories(windows: Sequence[Window], dtype: torch.dtype = torch.flo
 class TrajectoryPCA:
     """Standardised PCA latent: :meth:`encode` ``(..., 20, 2) -> (..., k)``, :meth:`decode` back."""
 
-    def __init__(
-        self, mean: Tensor, components: Tensor, std: Tensor, explained: Tensor | None = None
-    ) -> None:
-        if (
-            components.ndim != 2
-            or components.shape[1] != mean.shape[0]
-            or std.shape != (components.shape[0],)
-        ):
+    def __init__(self, mean: Tensor, components: Tensor, std: Tensor, explained: Tensor | None = None) -> None:
+        if components.ndim != 2 or components.shape[1] != mean.shape[0] or std.shape != (components.shape[0],):
             raise DataError("PCA: mean (D,), components (k, D) and std (k,) do not fit together")
         self.mean = mean.to(torch.float64)
         self.components = components.to(torch.float64)

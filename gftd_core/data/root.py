@@ -13,7 +13,7 @@ import os
 from os import PathLike
 from pathlib import Path
 
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 ENV_VAR = "GFTD_DATA_ROOT"
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")

@@ -3,7 +3,7 @@
 One observation per line: ``frame ped x y``, separated by any whitespace, all
 four written as numbers (floats or integers); x, y in metres. Frame and
 pedestrian ids must be integer-valued (``780.0`` and ``780`` both read as 780).
-Blank lines are skipped. Bad input raises :class:`~gftd_core.errors.DataError`
+Blank lines are skipped. Bad input raises :class:`~gftd_core.host.errors.DataError`
 with a one-line message ``<file>:<line>: <what is wrong>``.
 """
 
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 COLUMNS = ("frame", "ped", "x", "y")
 
@@ -74,9 +74,7 @@ def _raise_first_non_numeric(tokens: list[str], line_numbers: np.ndarray, source
             float(token)
         except ValueError:
             row, col = divmod(index, 4)
-            raise DataError(
-                f"{source}:{line_numbers[row]}: {COLUMNS[col]} field {token!r} is not a number"
-            ) from None
+            raise DataError(f"{source}:{line_numbers[row]}: {COLUMNS[col]} field {token!r} is not a number") from None
     raise DataError(f"{source}: could not parse numbers")
 
 
@@ -84,9 +82,7 @@ def _check_values(values: np.ndarray, line_numbers: np.ndarray, source: str) -> 
     bad = ~np.isfinite(values)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise DataError(
-            f"{source}:{line_numbers[row]}: {COLUMNS[col]} is {float(values[row, col])!r}, not finite"
-        )
+        raise DataError(f"{source}:{line_numbers[row]}: {COLUMNS[col]} is {float(values[row, col])!r}, not finite")
     ids = values[:, :2]
     fractional = ids != np.round(ids)
     if fractional.any():

@@ -61,9 +61,7 @@ def _previous_available(mask: Tensor) -> Tensor:
     return torch.cat((none, latest[..., :-1]), dim=-1)
 
 
-def heading_from_history(
-    history: Tensor, mask: Tensor | None = None, threshold: float = HEADING_THRESHOLD
-) -> Tensor:
+def heading_from_history(history: Tensor, mask: Tensor | None = None, threshold: float = HEADING_THRESHOLD) -> Tensor:
     """Heading angle ``(...)`` of each agent from its observed ``(..., H, 2)`` history.
 
     ``mask`` ``(..., H)`` is ``True`` where a frame is observed (default: all).

@@ -21,7 +21,7 @@ import numpy as np
 
 from gftd_core.data.root import part_folder
 from gftd_core.data.sgan import read_sgan_file
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 OBS_LEN = 8
 """Observed frames per window, the current frame included (index ``CURRENT``)."""
@@ -88,9 +88,7 @@ def windows_from_array(data: np.ndarray, scene: str) -> list[Window]:
         return []
     uneven = np.concatenate([[0], np.cumsum(np.diff(frames) != frame_step(frames))])
     even_start = (uneven[SEQ_LEN - 1 :] - uneven[: frames.size - SEQ_LEN + 1]) == 0
-    starts, peds, rows = _full_tracks(
-        np.searchsorted(frames, frame_ids), np.round(data[:, 1]).astype(np.int64)
-    )
+    starts, peds, rows = _full_tracks(np.searchsorted(frames, frame_ids), np.round(data[:, 1]).astype(np.int64))
     keep = even_start[starts]
     starts, peds, rows = starts[keep], peds[keep], rows[keep]
     order = np.lexsort((peds, starts))

@@ -1,6 +1,6 @@
 """Test kit for plugin authors: a synthetic step context and the guidance-term contract.
 
->>> from gftd_core.plugins import load_registries
+>>> from gftd_core.host.loading import load_registries
 >>> from gftd_core.testing import check_guidance_term
 >>> check_guidance_term(load_registries().guidance.get("rec"))
 """

@@ -5,7 +5,7 @@ guidance component and raises :class:`AssertionError` naming the term, its
 provider, the check and the fix:
 
 1. ``strict_parameters``: the parameter model has ``weight``/``start``/``stop``
-   (subclass :class:`~gftd_core.guidance.TermParams`) and rejects unknown names.
+   (subclass :class:`~gftd_core.host.guidance.TermParams`) and rejects unknown names.
 2. ``documented``: a description, a factory docstring and a parameter-model docstring.
 3. ``finite_per_row_loss``: at the first, a middle and the last reverse step
    ``loss(ctx)`` has shape ``(B,)``, one value per (window, sample) row, is
@@ -38,9 +38,9 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from gftd_core.errors import GftdError, ParameterError
-from gftd_core.guidance import Problem, StepContext
-from gftd_core.registry import Component
+from gftd_core.host.errors import GftdError, ParameterError
+from gftd_core.host.guidance import Problem, StepContext
+from gftd_core.host.registry import Component
 from gftd_core.testing.synthetic import DEFAULT_STEP, SAMPLING_STEPS, context_at, make_step_context
 
 WINDOW_FIELDS = ("weight", "start", "stop")
@@ -79,8 +79,7 @@ def _loss(term: Any, ctx: StepContext) -> Tensor:
     shape = tuple(loss.shape) if isinstance(loss, Tensor) else type(loss).__name__
     _require(
         isinstance(loss, Tensor) and loss.shape == (rows,) and loss.is_floating_point(),
-        f"loss(ctx) must be a float tensor with one value per (window, sample) row, shape ({rows},); "
-        f"got {shape}",
+        f"loss(ctx) must be a float tensor with one value per (window, sample) row, shape ({rows},); got {shape}",
     )
     _require(
         loss.requires_grad,
@@ -115,7 +114,7 @@ def strict_parameters(case: Case) -> None:
     missing = [name for name in WINDOW_FIELDS if name not in model.model_fields]
     _require(
         not missing,
-        f"parameter model {model.__name__} lacks {missing}: subclass gftd_core.guidance.TermParams",
+        f"parameter model {model.__name__} lacks {missing}: subclass gftd_core.host.guidance.TermParams",
     )
     try:
         case.component.validate({**case.params, "no_such_parameter": 1})
@@ -142,7 +141,7 @@ def finite_per_row_loss(case: Case) -> None:
     _require(
         isinstance(getattr(term, "name", None), str) and callable(getattr(term, "active", None)),
         "the factory must return a guidance term: a str name, loss(ctx) and active(progress) "
-        "(subclass gftd_core.guidance.Term)",
+        "(subclass gftd_core.host.guidance.Term)",
     )
     for step in (SAMPLING_STEPS - 1, SAMPLING_STEPS // 2, 0):
         loss, grad = _loss_and_grad(term, case.context(step))
@@ -258,18 +257,16 @@ def padding_ignored(case: Case) -> None:
     loss, grad = _loss_and_grad(term, ctx)
     loss2, grad2 = _loss_and_grad(term, _with_garbage(ctx, torch.Generator().manual_seed(case.seed + 2)))
     hint = "multiply per-agent values by problem.agent_mask (and history_mask, goal_mask) before summing"
-    _require(
-        _close(loss2, loss), f"garbage behind the masks changed the loss by {_gap(loss2, loss):.2e}: {hint}"
-    )
+    _require(_close(loss2, loss), f"garbage behind the masks changed the loss by {_gap(loss2, loss):.2e}: {hint}")
     _require(
         _close(grad2[real], grad[real]),
-        f"garbage behind the masks changed real agents' gradient by {_gap(grad2[real], grad[real]):.2e}: "
-        + hint,
+        f"garbage behind the masks changed real agents' gradient by {_gap(grad2[real], grad[real]):.2e}: " + hint,
     )
     _require(grad2[~real].abs().max() <= ATOL, f"padded agents get a non-zero gradient: {hint}")
 
 
 Check = Callable[[Case], None]
+
 
 def energy_semantics(case: Case) -> None:
     """An energy term's loss is non-negative, and on a clean sample the same at any step index."""
@@ -324,14 +321,11 @@ def check_guidance_term(component: Component, params: Mapping[str, Any] | None =
             check(case)
         except AssertionError as exc:
             raise AssertionError(
-                f"guidance '{component.name}' from {component.provider} breaks the contract "
-                f"({check.__name__}): {exc}"
+                f"guidance '{component.name}' from {component.provider} breaks the contract ({check.__name__}): {exc}"
             ) from None
 
 
-def guidance_cases(
-    components: Iterable[Component], params: Mapping[str, Mapping[str, Any]] | None = None
-) -> list[Any]:
+def guidance_cases(components: Iterable[Component], params: Mapping[str, Mapping[str, Any]] | None = None) -> list[Any]:
     """``pytest.param(component, params, id=name)`` for ``@pytest.mark.parametrize("component,params", ...)``.
 
     ``params`` maps term names to parameters; terms not in it use :func:`example_params`.

@@ -1,6 +1,6 @@
-"""A synthetic :class:`~gftd_core.guidance.StepContext` that needs no trained model.
+"""A synthetic :class:`~gftd_core.host.guidance.StepContext` that needs no trained model.
 
-The scene mirrors what :class:`~gftd_core.model.TrajectoryModel` hands the
+The scene mirrors what :class:`~gftd_core.model.trajectory.TrajectoryModel` hands the
 sampler: a linear "PCA" decoder from a ``D``-dimensional latent to each
 agent's own frame, then that agent's rotation and translation to world metres,
 
@@ -30,8 +30,8 @@ import torch
 from torch import Tensor
 
 from gftd_core.data.transforms import to_world
-from gftd_core.guidance import Problem, StepContext
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.guidance import Problem, StepContext
+from gftd_core.host.schedule import NoiseSchedule
 
 HISTORY_STEPS = 8
 FRAMES = 20

@@ -6,7 +6,7 @@ over the real agents i of a row, the generated future frames k ≥ H and the
 obstacles o, with d_o the signed distance to obstacle o in metres (negative
 inside, see :mod:`gftd_keepout.geometry`), m the margin, s the tolerance and
 v_k the prior spread of frame k: a Gaussian energy of the intrusion
-(:func:`gftd_core.guidance.gaussian_energy`), taken with the posterior step
+(:func:`gftd_core.host.guidance.gaussian_energy`), taken with the posterior step
 like every built-in energy. The squared hinge is zero beyond the margin and
 has a continuous gradient that points out of the nearest obstacle boundary.
 
@@ -37,9 +37,7 @@ from pydantic import (
 )
 from torch import Tensor
 
-from gftd_core.errors import ParameterError
-from gftd_core.guidance import StepContext, Term, TermParams, gaussian_energy
-from gftd_core.registry import format_validation_error
+from gftd_core.plugin import ParameterError, StepContext, Term, TermParams, format_validation_error, gaussian_energy
 from gftd_keepout.geometry import circle_distance, polygon_distance
 
 Point = tuple[FiniteFloat, FiniteFloat]

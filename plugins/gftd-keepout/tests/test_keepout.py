@@ -9,12 +9,15 @@ import torch
 
 pytest.importorskip("gftd_keepout", reason="pip install -e plugins/gftd-keepout")
 
-from gftd_core.errors import ParameterError
-from gftd_core.guidance import Problem, StepContext
-from gftd_core.guidance_spec import build_guidance
-from gftd_core.plugins import load_registries
-from gftd_core.schedule import NoiseSchedule
-from gftd_core.testing import check_guidance_term
+from gftd_core.plugin import (
+    NoiseSchedule,
+    ParameterError,
+    Problem,
+    StepContext,
+    build_guidance,
+    check_guidance_term,
+    load_registries,
+)
 
 CIRCLE = {"center": [0.0, 0.0], "radius": 1.0}
 SQUARE = {"points": [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]}

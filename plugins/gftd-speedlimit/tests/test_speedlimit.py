@@ -7,10 +7,7 @@ import torch
 
 pytest.importorskip("gftd_speedlimit", reason="pip install -e plugins/gftd-speedlimit")
 
-from gftd_core.guidance import Problem, StepContext
-from gftd_core.plugins import load_registries
-from gftd_core.schedule import NoiseSchedule
-from gftd_core.testing import check_guidance_term
+from gftd_core.plugin import NoiseSchedule, Problem, StepContext, check_guidance_term, load_registries
 
 
 def _ctx(world: torch.Tensor) -> StepContext:

@@ -21,9 +21,9 @@ from types import ModuleType
 
 import pluggy
 
-from gftd_core import hookspecs
-from gftd_core.errors import GftdError, PluginError
-from gftd_core.registry import Provider, Registrar, Registry
+from gftd_core.host import hookspecs
+from gftd_core.host.errors import GftdError, PluginError
+from gftd_core.host.registry import Provider, Registrar, Registry
 
 ENTRY_POINT_GROUP = "gftd"
 BLOCK_ENV = "GFTD_BLOCK_PLUGINS"
@@ -113,9 +113,7 @@ def _register(
     try:
         pm.register(module, name=name)
     except ValueError as exc:
-        raise PluginError(
-            f"plugin '{name}' could not be registered: {str(exc).splitlines()[0][:200]}"
-        ) from None
+        raise PluginError(f"plugin '{name}' could not be registered: {str(exc).splitlines()[0][:200]}") from None
     except pluggy.PluginValidationError as exc:
         raise PluginError(f"plugin '{name}' is invalid: {exc}") from None
     providers[name] = provider

@@ -15,7 +15,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from gftd_core.errors import (
+from gftd_core.host.errors import (
     DuplicateComponentError,
     ParameterError,
     PluginError,

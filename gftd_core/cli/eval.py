@@ -14,9 +14,8 @@ import torch
 import torch.distributed as dist
 import typer
 
-from gftd_core.baselines import ConstantVelocity
-from gftd_core.cli_data import DataRootOption, _print_metrics, parse_corruption
-from gftd_core.cli_sample import (
+from gftd_core.cli.data import DataRootOption, _print_metrics, parse_corruption
+from gftd_core.cli.sample import (
     AgentFrameOption,
     FastJacobianOption,
     JacobianOption,
@@ -26,9 +25,10 @@ from gftd_core.cli_sample import (
 )
 from gftd_core.data.ethucy import EthUcyDataset
 from gftd_core.data.root import SPLITS
-from gftd_core.errors import ParameterError, UnknownComponentError
-from gftd_core.evaluation import Predictor, evaluate, export_harness, save_predictions
-from gftd_core.training import setup_distributed
+from gftd_core.eval.evaluation import Predictor, evaluate, export_harness, save_predictions
+from gftd_core.host.errors import ParameterError, UnknownComponentError
+from gftd_core.predict.baselines import ConstantVelocity
+from gftd_core.train.trainer import setup_distributed
 
 METHODS = ("gftd", "cv")
 
@@ -50,10 +50,10 @@ def make_predictor(
         return ConstantVelocity()
     if method != "gftd":
         raise UnknownComponentError(f"unknown method '{method}'; available: {', '.join(METHODS)}")
-    from gftd_core.checkpoint import load_model
-    from gftd_core.cli import registries as cli_registries
-    from gftd_core.guidance_spec import build_guidance, build_selector
-    from gftd_core.predictor import DiffusionPredictor
+    from gftd_core.cli.app import registries as cli_registries
+    from gftd_core.host.spec import build_guidance, build_selector
+    from gftd_core.model.checkpoint import load_model
+    from gftd_core.predict.predictor import DiffusionPredictor
 
     regs = registries or cli_registries()
     model, _ = load_model(checkpoint, regs)
@@ -65,15 +65,11 @@ def make_predictor(
 
 def eval_command(
     split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)}")] = "eth",
-    method: Annotated[
-        str, typer.Option("--method", help="gftd (a checkpoint) or cv (constant velocity)")
-    ] = "cv",
+    method: Annotated[str, typer.Option("--method", help="gftd (a checkpoint) or cv (constant velocity)")] = "cv",
     checkpoint: Annotated[
         str | None, typer.Option(help="bundled model name or folder (default: the split's bundled model)")
     ] = None,
-    guidance: Annotated[
-        str, typer.Option(help="guidance for --method gftd, e.g. rec or rec,repaint")
-    ] = "rec",
+    guidance: Annotated[str, typer.Option(help="guidance for --method gftd, e.g. rec or rec,repaint")] = "rec",
     steps: StepsOption = None,
     agent_frame: AgentFrameOption = "auto",
     temperature: TemperatureOption = None,

@@ -31,10 +31,10 @@ from torch import Tensor
 from gftd_core import __version__
 from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.windows import SEQ_LEN
-from gftd_core.errors import GftdError
-from gftd_core.model import TrajectoryModel
-from gftd_core.plugins import Registries
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.errors import GftdError
+from gftd_core.host.loading import Registries
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.model.trajectory import TrajectoryModel
 
 FORMAT = "gftd-checkpoint"
 FORMAT_VERSION = 1
@@ -162,9 +162,7 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
     folder = resolve(name_or_path)
     meta = read_json(folder / "model.json")
     if meta.get("format") != FORMAT:
-        raise CheckpointError(
-            f"{folder / 'model.json'} is not a gftd checkpoint (format={meta.get('format')!r})"
-        )
+        raise CheckpointError(f"{folder / 'model.json'} is not a gftd checkpoint (format={meta.get('format')!r})")
     if meta.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{folder}: unsupported checkpoint format_version {meta.get('format_version')}")
     where = folder / "model.json"
@@ -190,8 +188,7 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
         raise CheckpointError(f"{where}: {exc}") from None
     if denoiser.latent_dim != pca.k:
         raise CheckpointError(
-            f"{folder}: the PCA has k={pca.k} components but the denoiser expects "
-            f"latent_dim={denoiser.latent_dim}"
+            f"{folder}: the PCA has k={pca.k} components but the denoiser expects latent_dim={denoiser.latent_dim}"
         )
     hashes = meta.get("files_sha256")
     state = read_tensors(

@@ -32,7 +32,7 @@ from gftd_core.data.edges import edge_features
 from gftd_core.data.sgan import read_sgan_file
 from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
-from gftd_core.errors import DataError
+from gftd_core.host.errors import DataError
 
 MAX_COORDINATE = 1e6
 """Largest |x| or |y| accepted, metres: float32 (what the model computes in) resolves 6 cm there."""

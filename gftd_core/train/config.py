@@ -13,8 +13,8 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from gftd_core.errors import GftdError
-from gftd_core.registry import format_validation_error
+from gftd_core.host.errors import GftdError
+from gftd_core.host.registry import format_validation_error
 
 if sys.version_info >= (3, 11):
     import tomllib

@@ -27,7 +27,13 @@ import torch
 import torch.distributed as dist
 from torch import Tensor, nn
 
-from gftd_core.checkpoint import (
+from gftd_core.data.batching import Batch, bucket_batches, collate
+from gftd_core.data.pca import TrajectoryPCA, local_trajectories
+from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
+from gftd_core.host.denoiser import Denoiser, SceneContext
+from gftd_core.host.loading import Registries
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.model.checkpoint import (
     FORMAT,
     FORMAT_VERSION,
     CheckpointError,
@@ -38,14 +44,8 @@ from gftd_core.checkpoint import (
     versions,
     write_checkpoint,
 )
-from gftd_core.config import TrainConfig
-from gftd_core.data.batching import Batch, bucket_batches, collate
-from gftd_core.data.pca import TrajectoryPCA, local_trajectories
-from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
-from gftd_core.denoiser import Denoiser, SceneContext
-from gftd_core.model import TrajectoryModel
-from gftd_core.plugins import Registries
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.train.config import TrainConfig
 
 log = logging.getLogger("gftd.train")
 

@@ -1,7 +1,7 @@
 """Hook specifications of the ``gftd`` plugin host.
 
 Each hook receives one argument, ``register``, a callback built by the host
-(:class:`gftd_core.registry.Registrar`)::
+(:class:`gftd_core.host.registry.Registrar`)::
 
     register(name, factory, params=None, description=None)
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import pluggy
 
-from gftd_core.registry import Registrar
+from gftd_core.host.registry import Registrar
 
 PROJECT = "gftd"
 
@@ -30,7 +30,7 @@ def register_guidance(register: Registrar) -> None:
     """Register guidance terms: differentiable losses on the predicted clean sample.
 
     A guidance factory returns an object with ``loss(ctx) -> Tensor[B]`` (one
-    loss per window and sample, see :class:`gftd_core.guidance.GuidanceTerm`).
+    loss per window and sample, see :class:`gftd_core.host.guidance.GuidanceTerm`).
     """
 
 
@@ -39,7 +39,7 @@ def register_conditioners(register: Registrar) -> None:
     """Register condition operators: hard steps applied after each reverse step.
 
     A conditioner factory returns an object with ``apply(z_prev, ctx) -> Tensor``
-    (see :class:`gftd_core.guidance.ConditionOperator`), RePaint for example.
+    (see :class:`gftd_core.host.guidance.ConditionOperator`), RePaint for example.
     """
 
 
@@ -54,7 +54,7 @@ def register_noise_models(register: Registrar) -> None:
 
 @hookspec
 def register_denoisers(register: Registrar) -> None:
-    """Register denoiser networks (subclasses of :class:`gftd_core.denoiser.Denoiser`)."""
+    """Register denoiser networks (subclasses of :class:`gftd_core.host.denoiser.Denoiser`)."""
 
 
 @hookspec
@@ -77,7 +77,7 @@ def register_selectors(register: Registrar) -> None:
     """Register selectors: summaries of M drawn joint samples by the K returned.
 
     A selector factory returns a callable ``(samples, agent_mask, k) -> Tensor`` with an attribute
-    ``candidates`` (the M to draw), see :mod:`gftd_core.selection`.
+    ``candidates`` (the M to draw), see :mod:`gftd_core.predict.selection`.
     """
 
 

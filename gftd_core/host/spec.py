@@ -12,8 +12,8 @@ from typing import Any
 
 import yaml
 
-from gftd_core.errors import ParameterError, UnknownComponentError
-from gftd_core.plugins import Registries
+from gftd_core.host.errors import ParameterError, UnknownComponentError
+from gftd_core.host.loading import Registries
 
 
 def parse_spec(text: str) -> list[tuple[str, dict[str, Any]]]:

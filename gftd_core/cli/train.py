@@ -10,8 +10,8 @@ import torch
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from gftd_core.config import load_config
-from gftd_core.training import Trainer, setup_distributed
+from gftd_core.train.config import load_config
+from gftd_core.train.trainer import Trainer, setup_distributed
 
 
 def _logger(out: Path) -> logging.Logger:
@@ -35,7 +35,7 @@ def train_command(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Train the full-trajectory diffusion model on one leave-one-out split."""
-    from gftd_core.cli import registries
+    from gftd_core.cli.app import registries
 
     cfg = load_config(config, set_ or [], split=split, epochs=epochs, data_root=data_root)
     distributed = setup_distributed()
@@ -58,9 +58,7 @@ def train_command(
         disable=not show,
     ) as bar:
         per_epoch = len(trainer._batches(0))
-        task = bar.add_task(
-            f"train {cfg.split}", total=per_epoch * (cfg.epochs - trainer.state.epoch), loss=0.0
-        )
+        task = bar.add_task(f"train {cfg.split}", total=per_epoch * (cfg.epochs - trainer.state.epoch), loss=0.0)
 
         def on_epoch(record: dict[str, float]) -> None:
             log.info(" ".join(f"{k}={v:.5g}" for k, v in record.items()))

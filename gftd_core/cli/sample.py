@@ -10,8 +10,8 @@ from typing import Annotated, Any
 import typer
 from rich.progress import Progress
 
-from gftd_core.errors import ParameterError
-from gftd_core.sampler import SamplerOptions
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.sampler import SamplerOptions
 
 DEMO_SCENE = "demo_scene.json"
 
@@ -58,7 +58,7 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
 
 def reach_notes(terms: list, scene: Any, goals: dict[int, tuple[float, float]]) -> list[str]:
     """One line per goal further from its agent than a goal term's ``max_speed`` reaches in the horizon."""
-    from gftd_core.scene import HORIZON_S
+    from gftd_core.data.scene import HORIZON_S
 
     notes = []
     index = {int(a): i for i, a in enumerate(scene.agent_ids)}
@@ -110,31 +110,21 @@ def _with_noise_std(spec: str, noise_std: float | None) -> str:
     names = [entry.split(":")[0].strip() for entry in spec.split(",")]
     if "gauss" not in names:
         return f"{spec},gauss:noise_std={noise_std}"
-    return ",".join(
-        f"{e}:noise_std={noise_std}" if e.split(":")[0].strip() == "gauss" else e for e in spec.split(",")
-    )
+    return ",".join(f"{e}:noise_std={noise_std}" if e.split(":")[0].strip() == "gauss" else e for e in spec.split(","))
 
 
 def sample_command(
     scene: Annotated[
         Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")
     ] = None,
-    checkpoint: Annotated[
-        str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")
-    ] = "eth",
-    guidance: Annotated[
-        str, typer.Option(help="Terms, e.g. rec,rep:radius=0.4:weight=0.2,goal:weight=2.")
-    ] = "rec",
+    checkpoint: Annotated[str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")] = "eth",
+    guidance: Annotated[str, typer.Option(help="Terms, e.g. rec,rep:radius=0.4:weight=0.2,goal:weight=2.")] = "rec",
     goal: Annotated[list[str] | None, typer.Option(help="Goal AGENT:X,Y in metres (repeatable).")] = None,
-    noise_std: Annotated[
-        float | None, typer.Option(help="Sensor noise σ (m): adds/sets the gauss term.")
-    ] = None,
+    noise_std: Annotated[float | None, typer.Option(help="Sensor noise σ (m): adds/sets the gauss term.")] = None,
     samples: Annotated[int, typer.Option(min=1, help="Joint samples K.")] = 20,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     steps: StepsOption = None,
-    frame: Annotated[
-        int | None, typer.Option(help="Current frame of a text scene (default: its last).")
-    ] = None,
+    frame: Annotated[int | None, typer.Option(help="Current frame of a text scene (default: its last).")] = None,
     agent_frame: AgentFrameOption = "auto",
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
@@ -158,9 +148,9 @@ def sample_command(
 ) -> None:
     """Sample K joint futures of a scene under the chosen guidance."""
     from gftd_core.api import Sampler
-    from gftd_core.cli import registries
-    from gftd_core.guidance_spec import build_guidance, build_selector
-    from gftd_core.scene import load_scene
+    from gftd_core.cli.app import registries
+    from gftd_core.data.scene import load_scene
+    from gftd_core.host.spec import build_guidance, build_selector
 
     options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
     regs = registries()

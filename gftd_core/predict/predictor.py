@@ -18,11 +18,11 @@ from torch import Tensor
 from gftd_core.data.batching import Batch
 from gftd_core.data.frames import CURVE_STD, NOISY_STD, estimate_noise_std, fitted_frame
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.errors import ParameterError, PluginError
-from gftd_core.guidance import ConditionOperator, StepContext, Term
-from gftd_core.model import TrajectoryModel
-from gftd_core.sampler import GuidedSampler, SampleOutput, SamplerOptions
-from gftd_core.selection import Selector
+from gftd_core.host.errors import ParameterError, PluginError
+from gftd_core.host.guidance import ConditionOperator, StepContext, Term
+from gftd_core.host.sampler import GuidedSampler, SampleOutput, SamplerOptions
+from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.predict.selection import Selector
 
 AgentFrame = Literal["auto", "observed", "fitted", "curve"]
 
@@ -83,7 +83,7 @@ Jacobian, holding ε fixed from SNR 4 cost 0.5 % (``val_jacobian_*``, 60 windows
 
 DEFAULT_FAST_JACOBIAN = True
 """Guidance differentiates through the denoiser's cheaper graph
-(:meth:`~gftd_core.denoiser.Denoiser.forward_fast_jacobian`; for the GAT, the node path only) when the
+(:meth:`~gftd_core.host.denoiser.Denoiser.forward_fast_jacobian`; for the GAT, the node path only) when the
 options leave ``fast_jacobian`` unset. Chosen on val, the same random streams, against the exact
 Jacobian at every step: average minJADE 0.4099 against 0.4122 (60 windows a split,
 ``val_fast_jacobian_inf`` / ``val_full_jacobian_inf``), RePaint 0.3985 against 0.3968, σ = 0.15
@@ -135,7 +135,7 @@ class DiffusionPredictor:
     Windows that observed less than ``exact_observed`` of their history frames take the exact
     guidance gradient at every step; the others follow the options' ``jacobian_snr`` and
     ``fast_jacobian`` (None: all of them).
-    A ``selector`` (:mod:`gftd_core.selection`) has ``selector.candidates`` samples drawn per window and
+    A ``selector`` (:mod:`gftd_core.predict.selection`) has ``selector.candidates`` samples drawn per window and
     returns the K asked for as its summary of them (None: the K samples themselves, as in Alg. 1).
     """
 

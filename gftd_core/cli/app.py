@@ -17,9 +17,9 @@ from rich.console import Console
 from rich.table import Table
 
 from gftd_core import __version__
-from gftd_core.errors import GftdError
-from gftd_core.plugins import Registries, load_registries
-from gftd_core.registry import Component, format_validation_error
+from gftd_core.host.errors import GftdError
+from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.registry import Component, format_validation_error
 
 app = typer.Typer(
     name="gftd",
@@ -86,10 +86,10 @@ def plugins_command(
 
 
 def _mount_subcommands() -> None:
-    from gftd_core.cli_data import data_app
-    from gftd_core.cli_eval import eval_command
-    from gftd_core.cli_sample import sample_command
-    from gftd_core.cli_train import train_command
+    from gftd_core.cli.data import data_app
+    from gftd_core.cli.eval import eval_command
+    from gftd_core.cli.sample import sample_command
+    from gftd_core.cli.train import train_command
 
     app.add_typer(data_app, name="data")
     app.command("eval")(eval_command)

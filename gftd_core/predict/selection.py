@@ -24,7 +24,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.errors import ParameterError
+from gftd_core.host.errors import ParameterError
 
 DEFAULT_CANDIDATES = 60
 """Candidates of ``kmeans`` when none are given. Chosen on val (``benchmarks/results/selection_val.md``: one

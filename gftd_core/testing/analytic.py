@@ -13,8 +13,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from gftd_core.denoiser import Denoiser, SceneContext
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.denoiser import Denoiser, SceneContext
+from gftd_core.host.schedule import NoiseSchedule
 
 
 class GaussianDenoiser(Denoiser):

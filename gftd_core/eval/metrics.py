@@ -76,9 +76,7 @@ def _segments_close(rel: Tensor, limit: float) -> Tensor:
     dx, dy = rel[..., 1:, 0] - ax, rel[..., 1:, 1] - ay
     ad = ax * dx + ay * dy
     dd = dx * dx + dy * dy
-    s = torch.where(dd > 0, -ad / torch.where(dd > 0, dd, torch.ones_like(dd)), torch.zeros_like(dd)).clamp(
-        0, 1
-    )
+    s = torch.where(dd > 0, -ad / torch.where(dd > 0, dd, torch.ones_like(dd)), torch.zeros_like(dd)).clamp(0, 1)
     dist2 = ax * ax + ay * ay + s * (2 * ad + s * dd)
     return dist2 < limit * limit
 

@@ -2,7 +2,7 @@
 
 A predictor implements :class:`Predictor`; :func:`evaluate` feeds it padded
 batches of windows (grouped by agent count), scores its ``K`` samples with
-:class:`~gftd_core.metrics.MetricAccumulator` and optionally keeps the
+:class:`~gftd_core.eval.metrics.MetricAccumulator` and optionally keeps the
 predictions for :func:`save_predictions` (compressed ``.npz``, no pickle) and
 :func:`export_harness` (the folder layout of the public joint-metrics harness
 of Weng et al., field notes §1).
@@ -33,8 +33,8 @@ from torch import Tensor
 
 from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
-from gftd_core.errors import DataError, SamplingError
-from gftd_core.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_errors
+from gftd_core.eval.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_errors
+from gftd_core.host.errors import DataError, SamplingError
 
 EVAL_MAX_AGENTS = 64
 """Padded agent slots per evaluation batch (``len(batch) × largest N``; a lone window always fits).
@@ -240,9 +240,7 @@ def export_harness(result: EvalResult, folder: str | PathLike[str], method: str)
     id; ``obs.txt`` holds the observed frames as the predictor saw them.
     """
     _require_predictions(result)
-    assert (
-        result.predictions is not None and result.histories is not None and result.history_masks is not None
-    )
+    assert result.predictions is not None and result.histories is not None and result.history_masks is not None
     base = Path(folder) / method
     for i, w in enumerate(result.windows):
         out = base / w.seq / f"frame_{w.frame:06d}"

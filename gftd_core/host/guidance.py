@@ -19,8 +19,8 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.errors import ParameterError
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.schedule import NoiseSchedule
 
 Decoder = Callable[[Tensor, "Problem"], Tensor]
 """Latent ``(B, N, D)`` -> world metres ``(B, N, T, 2)``, differentiable."""
@@ -184,7 +184,7 @@ class Term:
     Subclasses implement :meth:`raw_loss`; :meth:`loss` multiplies it by the
     weight. The term is active while ``stop <= progress <= start``.
     ``step_rule`` says how the sampler steps its gradient
-    (:data:`~gftd_core.sampler.StepRule`): ``"energy"`` for an energy in
+    (:data:`~gftd_core.host.sampler.StepRule`): ``"energy"`` for an energy in
     physical units (:func:`gaussian_energy`; every built-in constraint), whose
     weight is then a tempering exponent (1: the energy as written) that keeps
     its meaning at any step count and beside any other energy

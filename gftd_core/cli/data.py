@@ -1,7 +1,7 @@
 """``gftd data ...`` and ``gftd eval``: data statistics, verification, download, evaluation (paper §V-A).
 
-Mounted by :mod:`gftd_core.cli` as ``app.add_typer(data_app, name="data")`` and
-``app.command("eval")(eval_command)``. Errors are :class:`~gftd_core.errors.GftdError`
+Mounted by :mod:`gftd_core.cli.app` as ``app.add_typer(data_app, name="data")`` and
+``app.command("eval")(eval_command)``. Errors are :class:`~gftd_core.host.errors.GftdError`
 subclasses; the main CLI prints them as ``error: ...`` one-liners.
 """
 
@@ -18,7 +18,7 @@ import typer
 from gftd_core.data.fetch import fetch, verify
 from gftd_core.data.root import ENV_VAR, PARTS, SPLITS, default_data_root, resolve_data_root
 from gftd_core.data.windows import load_part
-from gftd_core.errors import ParameterError
+from gftd_core.host.errors import ParameterError
 
 data_app = typer.Typer(
     help="Inspect, verify and fetch the ETH/UCY data (Social-GAN leave-one-out split).",
@@ -55,9 +55,7 @@ def stats_command(
 @data_app.command("verify")
 def verify_command(
     data_root: DataRootOption = None,
-    sums: Annotated[
-        Path | None, typer.Option("--sums", help="checksum list (default: ROOT/SHA256SUMS)")
-    ] = None,
+    sums: Annotated[Path | None, typer.Option("--sums", help="checksum list (default: ROOT/SHA256SUMS)")] = None,
 ) -> None:
     """Check the data files against SHA256SUMS."""
     root = resolve_data_root(data_root)
@@ -69,9 +67,7 @@ def fetch_command(
     sha256: Annotated[str, typer.Option("--sha256", help="expected SHA-256 of the archive (hex)")],
     url: Annotated[str | None, typer.Option("--url", help="archive URL (tar or zip)")] = None,
     archive: Annotated[Path | None, typer.Option("--archive", help="local archive instead of --url")] = None,
-    dest: Annotated[
-        Path | None, typer.Option("--dest", help="where to unpack (default: the data root)")
-    ] = None,
+    dest: Annotated[Path | None, typer.Option("--dest", help="where to unpack (default: the data root)")] = None,
 ) -> None:
     """Download (or take) an archive, check its hash, unpack safely, verify SHA256SUMS."""
     if archive is None and url is None:
@@ -92,7 +88,7 @@ def parse_corruption(spec: str, registries: Any | None = None) -> Any:
             raise ParameterError(f"--corrupt {spec!r}: expected name:key=value[,key=value]")
         values[key.strip()] = value.strip()
     if registries is None:
-        from gftd_core.plugins import load_registries
+        from gftd_core.host.loading import load_registries
 
         registries = load_registries()
     return registries.corruption.create(name.strip(), **values)

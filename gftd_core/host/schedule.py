@@ -17,9 +17,7 @@ from torch import Tensor
 ScheduleName = Literal["linear", "cosine"]
 
 
-def linear_betas(
-    steps: int, beta_start: float = 1e-4, beta_end: float = 0.02, max_beta: float = 0.999
-) -> Tensor:
+def linear_betas(steps: int, beta_start: float = 1e-4, beta_end: float = 0.02, max_beta: float = 0.999) -> Tensor:
     """Ho et al. (2020) linear schedule, rescaled so any ``steps`` spans the same noise.
 
     Below 21 steps the rescaled end would exceed 1; betas are capped at ``max_beta``.
@@ -119,9 +117,7 @@ class NoiseSchedule:
     def q_sample(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
         """Forward noising q(x_t | x_0) = N(√ᾱ_t x_0, (1-ᾱ_t) I); ``t`` per batch row."""
         shape = (-1,) + (1,) * (x0.ndim - 1)
-        return (
-            self.sqrt_alpha_bars[t].view(shape) * x0 + self.sqrt_one_minus_alpha_bars[t].view(shape) * noise
-        )
+        return self.sqrt_alpha_bars[t].view(shape) * x0 + self.sqrt_one_minus_alpha_bars[t].view(shape) * noise
 
     def predict_x0(self, x_t: Tensor, i: int, eps: Tensor) -> Tensor:
         """Tweedie estimate x̂0 = (x_t - √(1-ᾱ_t) ε) / √ᾱ_t (Algorithm 1 line 5)."""

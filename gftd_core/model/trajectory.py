@@ -3,7 +3,7 @@
 :class:`TrajectoryModel` is what a checkpoint loads into. It turns a padded
 :class:`~gftd_core.data.batching.Batch` into the pieces the sampler needs
 (paper §IV "Data Representation"): the per-agent normalised latent, the
-denoiser context (edges E, mask) and a :class:`~gftd_core.guidance.Problem`
+denoiser context (edges E, mask) and a :class:`~gftd_core.host.guidance.Problem`
 whose decoder maps latents back to world metres through the PCA and the
 per-agent rotation and translation, differentiably (field notes §3).
 """
@@ -19,9 +19,9 @@ from gftd_core.data.batching import Batch
 from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.transforms import to_world
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.denoiser import Denoiser, SceneContext
-from gftd_core.guidance import Problem
-from gftd_core.schedule import NoiseSchedule
+from gftd_core.host.denoiser import Denoiser, SceneContext
+from gftd_core.host.guidance import Problem
+from gftd_core.host.schedule import NoiseSchedule
 
 
 @dataclass

@@ -34,7 +34,7 @@ every gradient against a dense per-edge evaluation):
 * :meth:`GATDenoiser.prepare`, once per sampling run or training batch, computes
   ``A = W_e E + b_1`` at window granularity ``(W, N, N, H)`` (broadcast over the ``samples``
   rows by a view inside ``forward``), the masks and the parameter-only folds;
-* a step forms φ and ``Mish'`` once (:func:`~gftd_core.edge_kernels.mish_with_slope`: blockwise
+* a step forms φ and ``Mish'`` once (:func:`~gftd_core.model.edge_kernels.mish_with_slope`: blockwise
   in cache, or one fused compiled kernel on large scenes); φ is read by
   the edge logits of all layers (one matmul) and by one ``α``-weighted sum per layer. The
   backward to ``z_t`` reads φ and the stored slope but never forms a ``(B, N, N, H)`` gradient
@@ -73,14 +73,15 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import Tensor, nn
 from torch.autograd.function import once_differentiable
 
-from gftd_core.denoiser import Denoiser, SceneContext
-from gftd_core.edge_kernels import mish_slope, mish_with_slope, tanh_softplus
+from gftd_core.host.denoiser import Denoiser, SceneContext
+from gftd_core.model.edge_kernels import mish_slope, mish_with_slope, tanh_softplus
 
 MASKED_LOGIT = -1e9
 """Logit given to pairs with a padding agent: finite, so a row with no real pair stays NaN-free."""
 
 LEAKY_SLOPE = 0.2
 """Negative slope of the LeakyReLU in the attention logits (GAT's value)."""
+
 
 class GATParams(BaseModel):
     """Parameters of :class:`GATDenoiser` (defaults: paper §V-A *Implementation Details*)."""
@@ -457,7 +458,7 @@ class GATDenoiser(Denoiser):
         per-edge tensor: no stored slope, no ``(B, N, N, H)`` pass. Kept: every node path (node
         MLP, the node messages Σ_j α^{ij} W x^j with α's dependence on the nodes, the norms, FF
         blocks and head), so agents still see each other's gradients. Val: as accurate as the
-        exact Jacobian (``gftd_core.predictor.DEFAULT_FAST_JACOBIAN``).
+        exact Jacobian (``gftd_core.predict.predictor.DEFAULT_FAST_JACOBIAN``).
         """
         return self._epsilon(z_t, t, cond, edge_jacobian=False)
 

@@ -1,0 +1,1 @@
+"""Evaluation: the joint metrics (``metrics``) and the evaluation loop over windows (``evaluation``)."""

@@ -1,0 +1,60 @@
+"""Everything a plugin author imports, in one module (docs/plugins.md).
+
+A plugin is a module with ``@hookimpl`` functions that receive a :class:`Registrar` and register
+components: guidance terms (:class:`Term` subclasses with a :class:`TermParams` model),
+condition operators (:class:`ConditionOperator`), selectors (:class:`Selector`), denoisers,
+datasets and corruptions. Terms read the sampler's state through :class:`StepContext` and the
+observations through :class:`Problem`; :func:`gaussian_energy` turns a residual with a physical
+tolerance into an energy that composes with the built-ins (docs/guidance.md). The contract kit
+(:func:`check_guidance_term`, :func:`make_step_context`) tests a term the way the core uses it;
+:func:`load_registries` and :func:`build_guidance` build terms by name as ``gftd sample`` does.
+"""
+
+from gftd_core.data.frames import estimate_noise_std
+from gftd_core.data.transforms import to_local, to_world
+from gftd_core.host.errors import DataError, GftdError, ParameterError, PluginError, SamplingError
+from gftd_core.host.guidance import (
+    ConditionOperator,
+    GuidanceTerm,
+    Problem,
+    StepContext,
+    Term,
+    TermParams,
+    gaussian_energy,
+)
+from gftd_core.host.hookspecs import hookimpl
+from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.registry import Registrar, format_validation_error
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.host.spec import build_guidance
+from gftd_core.predict.selection import Selector
+from gftd_core.testing import check_guidance_term, guidance_cases, make_step_context
+
+__all__ = [
+    "ConditionOperator",
+    "DataError",
+    "GftdError",
+    "GuidanceTerm",
+    "NoiseSchedule",
+    "ParameterError",
+    "PluginError",
+    "Problem",
+    "Registrar",
+    "Registries",
+    "SamplingError",
+    "Selector",
+    "StepContext",
+    "Term",
+    "TermParams",
+    "build_guidance",
+    "check_guidance_term",
+    "estimate_noise_std",
+    "format_validation_error",
+    "gaussian_energy",
+    "guidance_cases",
+    "hookimpl",
+    "load_registries",
+    "make_step_context",
+    "to_local",
+    "to_world",
+]

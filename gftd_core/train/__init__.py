@@ -1,0 +1,1 @@
+"""Training: the configuration model (``config``) and the trainer (``trainer``)."""
