@@ -36,15 +36,15 @@ import torch
 from paper import subset
 
 from gftd_core.data.batching import Batch, collate
+from gftd_core.data.root import SPLITS
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.eval.metrics import collision_rates
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
-from gftd_core.host.spec import build_guidance, parse_spec
+from gftd_core.host.spec import build_corruptions, build_guidance
 from gftd_core.model.checkpoint import load_model
-from gftd_core.predict.predictor import DiffusionPredictor
+from gftd_core.predict.build import build_predictor
 
-SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 SIDEWAYS = 1.0
 FAR = 30.0
 OBSTACLE_SIZE = (0.2, 0.1, 0.5)
@@ -171,10 +171,7 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
 
 def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
-    corruption = None
-    if scenario.corruption:
-        [(kind, params)] = parse_spec(scenario.corruption)
-        corruption = [regs.corruption.create(kind, **params)]
+    corruption = build_corruptions(scenario.corruption, regs) or None
     per_window: list[dict[str, float]] = []
     start = time.perf_counter()
     for index, window in enumerate(windows):
@@ -186,7 +183,7 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
         if scenario.keepout:
             terms.append(regs.guidance.create("keepout", obstacles=[obstacles]))
         options = SamplerOptions(line_search=args.line_search, corrections=args.corrections)
-        predictor = DiffusionPredictor(model, terms, ops, args.steps, options)
+        predictor = build_predictor(model, terms, conditioners=ops, steps=args.steps, options=options)
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)
         world, _ = predictor.sample(batch, args.samples, generator, goals, goal_mask)
         if not bool(torch.isfinite(world).all()):

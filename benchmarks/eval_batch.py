@@ -10,21 +10,16 @@ fixed subset of a split's test windows for several ``max_agents`` values; the de
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
+import _record
 import torch
+from paper import subset
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _record  # noqa: E402
-from paper import subset  # noqa: E402
-
-from gftd_core.eval.evaluation import evaluate  # noqa: E402
-from gftd_core.host.loading import load_registries  # noqa: E402
-from gftd_core.model.checkpoint import load_model  # noqa: E402
-from gftd_core.predict.predictor import DiffusionPredictor  # noqa: E402
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.host.loading import load_registries
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.predictor import DiffusionPredictor
 
 
 def time_split(split: str, limit: int, slots: list[int], regs) -> list[dict]:

@@ -34,14 +34,15 @@ import torch.distributed as dist
 
 from gftd_core.data.batching import Batch
 from gftd_core.data.frames import CURVE_STD, NOISY_STD
+from gftd_core.data.root import SPLITS
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.eval.evaluation import evaluate
 from gftd_core.host.errors import GftdError
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import MIN_SNR, SamplerOptions
-from gftd_core.host.spec import build_guidance, build_selector
-from gftd_core.model.checkpoint import load_model
+from gftd_core.host.spec import build_corruptions
 from gftd_core.predict.baselines import ConstantVelocity
+from gftd_core.predict.build import build_predictor
 from gftd_core.predict.predictor import (
     DEFAULT_FAST_JACOBIAN,
     DEFAULT_JACOBIAN_SNR,
@@ -52,8 +53,6 @@ from gftd_core.predict.predictor import (
     DiffusionPredictor,
 )
 from gftd_core.train.trainer import setup_distributed
-
-SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
 @dataclass(frozen=True)
@@ -105,18 +104,17 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 
 def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredictor:
     """The split's bundled (or ``--checkpoint``) model with the condition's guidance and the sampler options."""
-    model, _ = load_model(args.checkpoint.format(split=split), regs)
-    terms, ops = build_guidance(cond.guidance, regs)
     options = SamplerOptions(
         temperature=cond.temperature,
         jacobian_snr=args.jacobian_snr,
         min_snr=args.min_snr,
         fast_jacobian=args.fast_jacobian,
     )
-    return DiffusionPredictor(
-        model, terms, ops, args.steps, options, agent_frame=args.agent_frame,
+    return build_predictor(
+        args.checkpoint.format(split=split), cond.guidance, steps=args.steps, options=options,
+        select=args.select, registries=regs, agent_frame=args.agent_frame,
         noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature, curve_std=args.curve_std,
-        noisy_std=args.noisy_std, selector=build_selector(args.select, regs),
+        noisy_std=args.noisy_std,
     )  # fmt: skip
 
 
@@ -130,10 +128,7 @@ def split_windows(split: str, args, regs) -> list:
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
     predictor = make_predictor(cond, split, args, regs)
     chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
-    corruption = None
-    if cond.corruption:
-        kind, params = _corruption(cond.corruption, regs)
-        corruption = [regs.corruption.create(kind, **params)]
+    corruption = build_corruptions(cond.corruption, regs) or None
     windows = split_windows(split, args, regs)
     shard = (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
     start = time.perf_counter()
@@ -188,13 +183,6 @@ def _frame_tag(args) -> str:
     curve = "@curve-off" if args.curve_std is None else f"@curve{args.curve_std:g}"
     tag = "" if args.curve_std == CURVE_STD else curve
     return tag + ("" if args.noisy_std == NOISY_STD else f"@noisy{args.noisy_std:g}")
-
-
-def _corruption(spec: str, regs) -> tuple[str, dict]:
-    from gftd_core.host.spec import parse_spec
-
-    [(name, params)] = parse_spec(spec)
-    return name, params
 
 
 def build_parser() -> argparse.ArgumentParser:

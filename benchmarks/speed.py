@@ -20,28 +20,23 @@ import math
 import os
 import resource
 import subprocess
-import sys
 import time
 from pathlib import Path
 from unittest import mock
 
+import _record
 import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-import _record  # noqa: E402
-
-from gftd_core.data.batching import collate  # noqa: E402
-from gftd_core.data.windows import Window  # noqa: E402
-from gftd_core.eval.evaluation import EVAL_MAX_AGENTS  # noqa: E402
-from gftd_core.host.loading import load_registries  # noqa: E402
-from gftd_core.host.sampler import SamplerOptions  # noqa: E402
-from gftd_core.model.checkpoint import load_model  # noqa: E402
-from gftd_core.model.edge_kernels import COMPILE_ENV  # noqa: E402
-from gftd_core.predict.predictor import DEFAULT_STEPS, DiffusionPredictor  # noqa: E402
+from gftd_core.data.batching import collate
+from gftd_core.data.windows import Window
+from gftd_core.eval.evaluation import EVAL_MAX_AGENTS
+from gftd_core.host.loading import load_registries
+from gftd_core.host.sampler import SamplerOptions
+from gftd_core.model.checkpoint import load_model
+from gftd_core.model.edge_kernels import COMPILE_ENV
+from gftd_core.predict.predictor import DEFAULT_STEPS, DiffusionPredictor
 
 
 def synthetic_window(n: int, seed: int = 0) -> Window:
@@ -99,9 +94,8 @@ def guided_step_flops(predictor: DiffusionPredictor, n: int, k: int) -> float:
 
 def dense_predictor(model, terms) -> DiffusionPredictor:
     """The same weights evaluated by the plain per-edge dense reference under Alg. 1, all trained steps ("before")."""
-    from test_gat import dense_reference
-
     from gftd_core.host.denoiser import Denoiser
+    from gftd_core.testing.gat_reference import dense_reference
 
     class Dense(Denoiser):
         latent_dim = model.denoiser.latent_dim

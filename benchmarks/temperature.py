@@ -15,21 +15,16 @@ it scores a scene held out of training (``benchmarks/holdout.py``).
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
+import _record
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import _record  # noqa: E402
-
-from gftd_core.eval.evaluation import evaluate  # noqa: E402
-from gftd_core.host.loading import load_registries  # noqa: E402
-from gftd_core.host.sampler import SamplerOptions  # noqa: E402
-from gftd_core.model.checkpoint import load_model  # noqa: E402
-from gftd_core.predict.predictor import DiffusionPredictor  # noqa: E402
+from gftd_core.eval.evaluation import evaluate
+from gftd_core.host.loading import load_registries
+from gftd_core.host.sampler import SamplerOptions
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.predictor import DiffusionPredictor
 
 BUCKETS = ((1, 1), (2, 3), (4, 6), (7, 14), (15, 10_000))
 """Agent-count buckets, inclusive bounds."""

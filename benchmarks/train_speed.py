@@ -10,19 +10,16 @@ Times ``--batches`` optimizer steps of the bundled configuration
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
+import _record
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _record  # noqa: E402
-
-from gftd_core.data.batching import collate  # noqa: E402
-from gftd_core.host.loading import load_registries  # noqa: E402
-from gftd_core.train.config import load_config  # noqa: E402
-from gftd_core.train.trainer import Trainer  # noqa: E402
+from gftd_core.data.batching import collate
+from gftd_core.host.loading import load_registries
+from gftd_core.train.config import load_config
+from gftd_core.train.trainer import Trainer
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "bundled.toml"
 
@@ -32,7 +29,7 @@ def measure(split: str, batches: int, regs) -> dict:
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=split)
     train = source.windows("train")
     trainer = Trainer(cfg, train, source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
-    chunks = trainer._batches(0)
+    chunks = trainer.batches(0)
     gen = torch.Generator().manual_seed(0)
     used = chunks[:batches]
     start = time.perf_counter()

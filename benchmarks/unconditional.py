@@ -10,21 +10,16 @@ acceleration statistics with the ground truth of the same windows; writes
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
+import _record
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import _record  # noqa: E402
+from gftd_core.data.batching import collate
+from gftd_core.data.root import SPLITS
+from gftd_core.host.loading import load_registries
+from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.predictor import DiffusionPredictor
 
-from gftd_core.data.batching import collate  # noqa: E402
-from gftd_core.host.loading import load_registries  # noqa: E402
-from gftd_core.model.checkpoint import load_model  # noqa: E402
-from gftd_core.predict.predictor import DiffusionPredictor  # noqa: E402
-
-SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 DT = 0.4
 
 

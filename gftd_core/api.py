@@ -26,34 +26,15 @@ import torch
 
 from gftd_core.data.scene import Scene, load_scene
 from gftd_core.host.errors import ParameterError, ResourceError, SamplingError
-from gftd_core.host.guidance import ConditionOperator, Term, as_terms
-from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.guidance import ConditionOperator, as_terms
+from gftd_core.host.loading import Registries
 from gftd_core.host.sampler import SampleOutput, SamplerOptions
-from gftd_core.model.checkpoint import load_model
 from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.predict.build import Guidance, build_predictor, is_spec
+from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB, sampling_memory_bytes
 from gftd_core.predict.plotting import plot_scene
-from gftd_core.predict.predictor import AgentFrame, DiffusionPredictor
+from gftd_core.predict.predictor import AgentFrame
 from gftd_core.predict.selection import Selector
-
-DEFAULT_MAX_MEMORY_GIB = 4.0
-"""Bound on the estimated memory of one guided step (:func:`sampling_memory_bytes`); see docs/reliability.md."""
-
-EDGE_BYTES_PER_HIDDEN = 14
-EDGE_BYTES_FIXED = 100
-PAIR_FRAME_BYTES = 24
-"""Measured bytes per (sample, agent, agent) edge: per hidden unit (the GAT's φ, Mish' and block
-temporaries), fixed (attention), and per frame of a pairwise guidance term such as ``rep``."""
-
-
-def sampling_memory_bytes(agents: int, samples: int, hidden: int, frames: int = 20) -> int:
-    """Estimated peak memory of one guided sampling step of one window, in bytes.
-
-    ``samples × agents² × (14·hidden + 100 + 24·frames)``: the GAT keeps ``(K, N, N, hidden)``
-    tensors (φ and its slope) for the guidance gradient, and a pairwise term such as ``rep``
-    ``(K, N, N, frames)`` ones. Fitted to peak RSS on CPU (docs/reliability.md); an upper bound there.
-    """
-    per_edge = EDGE_BYTES_PER_HIDDEN * hidden + EDGE_BYTES_FIXED + PAIR_FRAME_BYTES * frames
-    return samples * agents * agents * per_edge
 
 
 def _goal_items(goals: dict) -> dict[int, Any]:
@@ -129,33 +110,35 @@ class SampleResult:
 class Sampler:
     """A checkpoint plus guidance, ready to sample scenes.
 
-    ``agent_frame``: the agent frames sampled in, and ``selector`` the K made of more drawn samples (None:
-    the samples themselves), see :class:`~gftd_core.predict.predictor.DiffusionPredictor`.
+    ``guidance``: a spec string as on the command line (``"rec,goal"``), term objects, or None;
+    ``selector``: a selector or its spec (``"kmeans:candidates=60"``), the K made of more drawn samples
+    (None: the samples themselves); ``agent_frame``: the agent frames sampled in
+    (:class:`~gftd_core.predict.predictor.DiffusionPredictor`). Built by
+    :func:`~gftd_core.predict.build.build_predictor`, as the CLI and the benchmarks build theirs.
     """
 
     def __init__(
         self,
         checkpoint: str | Path | TrajectoryModel = "eth",
-        guidance: Term | Callable | Sequence[Any] | None = None,
+        guidance: Guidance = None,
         conditioners: Sequence[ConditionOperator] = (),
         steps: int | None = None,
         options: SamplerOptions | None = None,
         registries: Registries | None = None,
         max_memory_gib: float | None = DEFAULT_MAX_MEMORY_GIB,
         agent_frame: AgentFrame = "auto",
-        selector: Selector | None = None,
+        selector: Selector | str | None = None,
     ) -> None:
-        _check_weights(guidance)
+        if not is_spec(guidance):
+            _check_weights(guidance)
         if max_memory_gib is not None and not (math.isfinite(max_memory_gib) and max_memory_gib > 0):
             raise ParameterError(f"max_memory_gib must be a positive number or None, got {max_memory_gib!r}")
         self.max_memory_gib = max_memory_gib
-        if isinstance(checkpoint, TrajectoryModel):
-            self.model = checkpoint
-        else:
-            self.model, _ = load_model(checkpoint, registries or load_registries())
-        self.predictor = DiffusionPredictor(
-            self.model, guidance, conditioners, steps, options, agent_frame, selector=selector
-        )
+        self.predictor = build_predictor(
+            checkpoint, guidance, conditioners=conditioners, steps=steps, options=options, select=selector,
+            registries=registries, agent_frame=agent_frame,
+        )  # fmt: skip
+        self.model = self.predictor.model
 
     def sample(
         self,

@@ -14,9 +14,10 @@ import json
 import shutil
 from pathlib import Path
 
+from gftd_core.data.root import SPLITS
+
 ROOT = Path(__file__).resolve().parents[1]
 DEST = ROOT / "gftd_core" / "checkpoints"
-SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
 def _curve(history: list[dict]) -> list[str]:

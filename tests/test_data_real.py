@@ -1,4 +1,4 @@
-"""Real ETH/UCY statistics (field notes §1): test windows and agents per window of the paper.
+"""Real ETH/UCY statistics: test windows and agents per window of the paper (see gftd_core/data/windows.py).
 
 Uses ``GFTD_DATA_ROOT`` or ``<repo>/../shared/data/eth_ucy``; skipped only if neither exists.
 """

@@ -11,12 +11,14 @@ import torch
 import typer
 from typer.testing import CliRunner
 
-from gftd_core.cli.data import data_app, parse_corruption
+from gftd_core.cli.data import data_app
 from gftd_core.cli.eval import eval_command
 from gftd_core.data.batching import Batch, collate
 from gftd_core.data.windows import Window
 from gftd_core.eval.evaluation import evaluate, export_harness, save_predictions
 from gftd_core.host.errors import DataError, SamplingError, UnknownComponentError
+from gftd_core.host.loading import load_registries
+from gftd_core.host.spec import build_corruptions
 from gftd_core.predict.baselines import ConstantVelocity, constant_velocity
 from gftd_guidance.corruptions import MissingFrames, Noise
 
@@ -168,7 +170,6 @@ def test_cli_stats_verify_and_eval(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     (tmp_path / "eth" / "val" / "toy_val.txt").write_text("0 1 0 0\n")
     out = runner.invoke(data_app, ["verify", "--data-root", str(tmp_path)])
     assert isinstance(out.exception, DataError) and "wrong checksum" in str(out.exception)
-    monkeypatch.setenv("GFTD_BLOCK_PLUGINS", "core")  # only the corruption plugin is needed here
     npz, harness = tmp_path / "p.npz", tmp_path / "h"
     args = [
         "eval",
@@ -200,8 +201,8 @@ def test_cli_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     assert isinstance(out.exception, UnknownComponentError)
     monkeypatch.setenv("GFTD_BLOCK_PLUGINS", "core")
     with pytest.raises(Exception, match="sigma"):
-        parse_corruption("noise:sigma=-1")
-    assert isinstance(parse_corruption("missing:ratio=0.5"), MissingFrames)
+        build_corruptions("noise:sigma=-1", load_registries())
+    assert [type(c) for c in build_corruptions("missing:ratio=0.5", load_registries())] == [MissingFrames]
 
 
 def test_collate_cv_shapes() -> None:

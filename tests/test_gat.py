@@ -10,7 +10,8 @@ from torch import Tensor
 
 from gftd_core.host.denoiser import SceneContext
 from gftd_core.model import edge_kernels
-from gftd_core.model.gat import GATDenoiser, GATParams, Mish, sinusoidal_embedding
+from gftd_core.model.gat import GATDenoiser, GATParams, Mish
+from gftd_core.testing.gat_reference import dense_reference
 
 D, F_EDGE = 3, 6
 
@@ -33,25 +34,6 @@ def inputs(rows: int, n: int, seed: int = 2) -> tuple[Tensor, Tensor]:
     g = torch.Generator().manual_seed(seed)
     z = torch.randn(rows, n, D, generator=g, dtype=torch.float64)
     return z, torch.randint(0, 50, (rows,), generator=g)
-
-
-def dense_reference(model: GATDenoiser, z: Tensor, t: Tensor, edges: Tensor) -> Tensor:
-    """One row, all agents real, every edge embedding e^{ij} materialised: the docstring's equations."""
-    n, hid, h = z.shape[0], model.params.hidden, model.params.heads
-    tau = model.time_mlp(sinusoidal_embedding(t[None], model.params.time_embed_dim).to(z))[0]
-    x = model.node_mlp(torch.cat([z, tau.expand(n, -1)], dim=-1))
-    e = model.edge_out(F.mish(model.edge_in(torch.cat([edges, x[:, None].expand(n, n, hid)], dim=-1))))
-    for layer in model.layers:
-        wx = layer.proj(x).view(n, h, -1)
-        ve = layer.edge_msg(e).view(n, n, h, -1)
-        outs = []
-        for k in range(h):
-            nodes = (wx[:, k] @ layer.att_dst[k])[:, None] + (wx[:, k] @ layer.att_src[k])[None]
-            s = nodes + e @ layer.att_edge[k]
-            alpha = F.leaky_relu(s, 0.2).softmax(dim=-1)
-            outs.append((alpha[..., None] * (wx[None, :, k] + ve[:, :, k])).sum(dim=1))
-        x = layer.ff(layer.norm(x + torch.cat(outs, dim=-1)))
-    return z + model.head(x)
 
 
 def test_default_config_builds_from_params_and_keeps_shape() -> None:

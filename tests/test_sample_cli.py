@@ -19,10 +19,10 @@ from pathlib import Path
 import pytest
 from conftest import run_cli, write_synthetic_scene
 
-from gftd_core.cli.sample import _with_noise_std, parse_goal
+from gftd_core.cli.sample import parse_goal
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.loading import load_registries
-from gftd_core.host.spec import build_guidance, parse_spec
+from gftd_core.host.spec import build_guidance, merge_entry, parse_spec
 from gftd_guidance.noise import GaussianLikelihood
 
 
@@ -207,14 +207,21 @@ def test_a_goal_beyond_reach_is_noted(tiny_checkpoint, tmp_path, capsys):
 # -- the pieces --------------------------------------------------------------------------------------
 
 
-def test_noise_std_adds_or_sets_gauss():
-    assert _with_noise_std("rec", None) == "rec"
-    assert _with_noise_std("rec", 0.1) == "rec,gauss:noise_std=0.1"
-    assert _with_noise_std("rec,gauss:floor=0.01", 0.2) == "rec,gauss:floor=0.01:noise_std=0.2"
-    terms, conditioners = build_guidance(_with_noise_std("rec,gauss:noise_std=0.5,repaint", 0.2), load_registries())
+def test_noise_std_adds_or_sets_gauss_in_the_parsed_spec():
+    assert merge_entry(parse_spec("rec"), "gauss", noise_std=0.1) == [("rec", {}), ("gauss", {"noise_std": 0.1})]
+    merged = merge_entry(parse_spec("rec,gauss:floor=0.01"), "gauss", noise_std=0.2)
+    assert merged == [("rec", {}), ("gauss", {"floor": 0.01, "noise_std": 0.2})]
+    spec = merge_entry(parse_spec("rec,gauss:noise_std=0.5,repaint"), "gauss", noise_std=0.2)
+    terms, conditioners = build_guidance(spec, load_registries())
     gauss = [t for t in terms if isinstance(t, GaussianLikelihood)]
     assert len(gauss) == 1 and gauss[0].noise_std == 0.2
     assert [c.name for c in conditioners] == ["repaint"]
+
+
+def test_one_grammar_for_every_spec_option():
+    with pytest.raises(ParameterError, match="--corrupt .*separated by ':'"):
+        parse_spec("missing:ratio=0.5,seed=1", "--corrupt")
+    assert parse_spec("missing:ratio=0.5:seed=1", "--corrupt") == [("missing", {"ratio": 0.5, "seed": 1})]
 
 
 def test_parse_spec_reads_yaml_scalars():

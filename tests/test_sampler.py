@@ -107,7 +107,7 @@ def test_a_term_returning_the_wrong_shape_is_named():
 
 
 def test_guidance_of_a_row_does_not_depend_on_batch_size():
-    """Field notes §3: residuals per row, so batch size never changes strength."""
+    """Residuals per (window, sample) row, never over the batch, so batch size never changes strength."""
 
     def pull_first(ctx):
         return (ctx.x0 - 3.0).flatten(1).norm(dim=1)

@@ -1,7 +1,8 @@
 """The ``gftd`` command line (typer). Errors become one line and exit code 2.
 
-Sub-commands live in ``cli_*.py`` modules and reach plugins through
-:func:`registries`, which honours the global ``--plugins-dir`` option.
+Sub-commands live in the modules beside this one and reach plugins through
+:func:`gftd_core.cli.state.registries`, which reads the global ``--plugins-dir`` option from the
+typer context.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from rich.console import Console
 from rich.table import Table
 
 from gftd_core import __version__
+from gftd_core.cli.state import CliState, registries
 from gftd_core.host.errors import GftdError
-from gftd_core.host.loading import Registries, load_registries
 from gftd_core.host.registry import Component, format_validation_error
 
 app = typer.Typer(
@@ -29,13 +30,6 @@ app = typer.Typer(
     add_completion=False,
 )
 
-_plugins_dirs: list[Path] = []
-
-
-def registries() -> Registries:
-    """All installed plugins plus those in ``--plugins-dir`` folders."""
-    return load_registries(plugins_dirs=_plugins_dirs)
-
 
 def _version(value: bool) -> None:
     if value:
@@ -45,6 +39,7 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def _main(
+    ctx: typer.Context,
     version: Annotated[
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version and exit.")
     ] = False,
@@ -53,7 +48,7 @@ def _main(
         typer.Option("--plugins-dir", help="Also load every *.py file in this folder as a plugin."),
     ] = None,
 ) -> None:
-    _plugins_dirs[:] = plugins_dir or []
+    ctx.obj = CliState(list(plugins_dir or []))
 
 
 def _component_row(comp: Component) -> dict:
@@ -70,10 +65,11 @@ def _component_row(comp: Component) -> dict:
 
 @app.command("plugins")
 def plugins_command(
+    ctx: typer.Context,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """List every component by kind with its provider, version and parameters."""
-    regs = registries()
+    regs = registries(ctx)
     rows = [_component_row(c) for kind in regs.by_kind.values() for c in kind]
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))

@@ -78,22 +78,6 @@ def fetch_command(
     typer.echo(f"data ready in {root}")
 
 
-def parse_corruption(spec: str, registries: Any | None = None) -> Any:
-    """Build a corruption from ``name[:key=value[,key=value...]]`` through the corruption registry."""
-    name, _, rest = spec.partition(":")
-    values: dict[str, str] = {}
-    for item in filter(None, (p.strip() for p in rest.split(","))):
-        key, eq, value = item.partition("=")
-        if not eq or not key.strip():
-            raise ParameterError(f"--corrupt {spec!r}: expected name:key=value[,key=value]")
-        values[key.strip()] = value.strip()
-    if registries is None:
-        from gftd_core.host.loading import load_registries
-
-        registries = load_registries()
-    return registries.corruption.create(name.strip(), **values)
-
-
 LABELS = {
     "min_jade": "minJADE",
     "min_jfde": "minJFDE",
@@ -104,7 +88,8 @@ LABELS = {
 }
 
 
-def _print_metrics(metrics: dict[str, float], info: dict[str, Any], as_json: bool) -> None:
+def print_metrics(metrics: dict[str, float], info: dict[str, Any], as_json: bool) -> None:
+    """An evaluation's metrics as a table (or one JSON object with ``info``), as ``gftd eval`` prints them."""
     if as_json:
         typer.echo(json.dumps({**info, **metrics}, sort_keys=True))
         return

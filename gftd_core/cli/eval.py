@@ -1,4 +1,4 @@
-"""``gftd eval``: score a predictor on a split with the joint metrics (field notes §1).
+"""``gftd eval``: score a predictor on a split with the joint metrics (paper §V-A, docs: BENCHMARKS.md).
 
 Under ``torchrun --nproc-per-node N`` the batches are sharded across the
 processes and the per-window values gathered: the printed metrics equal a
@@ -14,7 +14,7 @@ import torch
 import torch.distributed as dist
 import typer
 
-from gftd_core.cli.data import DataRootOption, _print_metrics, parse_corruption
+from gftd_core.cli.data import DataRootOption, print_metrics
 from gftd_core.cli.sample import (
     AgentFrameOption,
     FastJacobianOption,
@@ -23,10 +23,12 @@ from gftd_core.cli.sample import (
     TemperatureOption,
     sampler_options,
 )
-from gftd_core.data.ethucy import EthUcyDataset
+from gftd_core.cli.state import registries as cli_registries
 from gftd_core.data.root import SPLITS
 from gftd_core.eval.evaluation import Predictor, evaluate, export_harness, save_predictions
 from gftd_core.host.errors import ParameterError, UnknownComponentError
+from gftd_core.host.loading import Registries
+from gftd_core.host.spec import build_corruptions
 from gftd_core.predict.baselines import ConstantVelocity
 from gftd_core.train.trainer import setup_distributed
 
@@ -38,7 +40,7 @@ def make_predictor(
     checkpoint: str,
     guidance: str,
     steps: int | None,
-    registries: object | None = None,
+    registries: Registries | None = None,
     agent_frame: str = "auto",
     temperature: float | None = None,
     jacobian_snr: float | None = None,
@@ -50,20 +52,17 @@ def make_predictor(
         return ConstantVelocity()
     if method != "gftd":
         raise UnknownComponentError(f"unknown method '{method}'; available: {', '.join(METHODS)}")
-    from gftd_core.cli.app import registries as cli_registries
-    from gftd_core.host.spec import build_guidance, build_selector
-    from gftd_core.model.checkpoint import load_model
-    from gftd_core.predict.predictor import DiffusionPredictor
+    from gftd_core.predict.build import build_predictor
 
-    regs = registries or cli_registries()
-    model, _ = load_model(checkpoint, regs)
-    terms, conditioners = build_guidance(guidance, regs)
     options = sampler_options(temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian)
-    selector = build_selector(select, regs)
-    return DiffusionPredictor(model, terms, conditioners, steps, options, agent_frame=agent_frame, selector=selector)
+    return build_predictor(
+        checkpoint, guidance, steps=steps, options=options, select=select, registries=registries,
+        agent_frame=agent_frame,
+    )  # fmt: skip
 
 
 def eval_command(
+    ctx: typer.Context,
     split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)}")] = "eth",
     method: Annotated[str, typer.Option("--method", help="gftd (a checkpoint) or cv (constant velocity)")] = "cv",
     checkpoint: Annotated[
@@ -100,13 +99,15 @@ def eval_command(
         raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
     if threads:
         torch.set_num_threads(threads)
+    regs = cli_registries(ctx)
     predictor = make_predictor(
-        method, checkpoint or split, guidance, steps,
+        method, checkpoint or split, guidance, steps, regs,
         agent_frame=agent_frame, temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian,
         select=select,
     )  # fmt: skip
-    corruption = [parse_corruption(spec) for spec in corrupt or []] or None
-    windows = EthUcyDataset(str(data_root) if data_root else None, split).windows(part)[:limit]
+    corruption = [c for spec in corrupt or [] for c in build_corruptions(spec, regs)] or None
+    source = regs.dataset.create("eth_ucy", root=str(data_root) if data_root else None, split=split)
+    windows = source.windows(part)[:limit]
     keep = save_npz is not None or harness_dir is not None
     distributed = setup_distributed()
     shard = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
@@ -135,4 +136,4 @@ def eval_command(
         save_predictions(result, save_npz)
     if harness_dir is not None:
         export_harness(result, harness_dir, method)
-    _print_metrics(result.metrics, result.info, as_json)
+    print_metrics(result.metrics, result.info, as_json)

@@ -10,8 +10,10 @@ from typing import Annotated, Any
 import typer
 from rich.progress import Progress
 
+from gftd_core.cli.state import registries
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.sampler import SamplerOptions
+from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB
 
 DEMO_SCENE = "demo_scene.json"
 
@@ -104,16 +106,8 @@ def sampler_options(
     )
 
 
-def _with_noise_std(spec: str, noise_std: float | None) -> str:
-    if noise_std is None:
-        return spec
-    names = [entry.split(":")[0].strip() for entry in spec.split(",")]
-    if "gauss" not in names:
-        return f"{spec},gauss:noise_std={noise_std}"
-    return ",".join(f"{e}:noise_std={noise_std}" if e.split(":")[0].strip() == "gauss" else e for e in spec.split(","))
-
-
 def sample_command(
+    ctx: typer.Context,
     scene: Annotated[
         Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")
     ] = None,
@@ -144,17 +138,19 @@ def sample_command(
     ] = None,
     max_memory_gib: Annotated[
         float, typer.Option(help="Refuse scenes whose estimated memory per guided step exceeds this (GiB).")
-    ] = 4.0,
+    ] = DEFAULT_MAX_MEMORY_GIB,
 ) -> None:
     """Sample K joint futures of a scene under the chosen guidance."""
     from gftd_core.api import Sampler
-    from gftd_core.cli.app import registries
     from gftd_core.data.scene import load_scene
-    from gftd_core.host.spec import build_guidance, build_selector
+    from gftd_core.host.spec import build_guidance, merge_entry, parse_spec
 
     options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
-    regs = registries()
-    terms, conditioners = build_guidance(_with_noise_std(guidance, noise_std), regs)
+    regs = registries(ctx)
+    spec = parse_spec(guidance) if guidance else []
+    if noise_std is not None:
+        spec = merge_entry(spec, "gauss", noise_std=noise_std)
+    terms, conditioners = build_guidance(spec, regs)
     path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))
     the_scene = load_scene(path, frame)
     goals = dict(parse_goal(g) for g in goal or [])
@@ -165,8 +161,7 @@ def sample_command(
         )
     if goals and not any(getattr(c, "uses_goals", False) for c in [*terms, *conditioners]):
         typer.echo("note: --goal has no effect without a goal term (e.g. --guidance rec,goal)", err=True)
-    selector = build_selector(select, regs)
-    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame, selector)
+    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame, select)
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))

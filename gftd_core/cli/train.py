@@ -10,6 +10,7 @@ import torch
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from gftd_core.cli.state import registries
 from gftd_core.train.config import load_config
 from gftd_core.train.trainer import Trainer, setup_distributed
 
@@ -25,6 +26,7 @@ def _logger(out: Path) -> logging.Logger:
 
 
 def train_command(
+    ctx: typer.Context,
     split: Annotated[str | None, typer.Option(help="Held-out scene: eth, hotel, univ, zara1, zara2.")] = None,
     config: Annotated[Path | None, typer.Option(help="TOML or YAML configuration file.")] = None,
     out: Annotated[Path, typer.Option(help="Run folder: last/, best/, train.log.")] = Path("runs/train"),
@@ -35,13 +37,11 @@ def train_command(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Train the full-trajectory diffusion model on one leave-one-out split."""
-    from gftd_core.cli.app import registries
-
     cfg = load_config(config, set_ or [], split=split, epochs=epochs, data_root=data_root)
     distributed = setup_distributed()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    regs = registries()
+    regs = registries(ctx)
     source = regs.dataset.create(cfg.dataset, root=cfg.data_root, split=cfg.split)
     trainer = Trainer(cfg, source.windows("train"), source.windows("val"), regs, out)
     log = _logger(out) if trainer.rank == 0 else logging.getLogger("gftd.train.worker")
@@ -57,7 +57,7 @@ def train_command(
         TimeRemainingColumn(),
         disable=not show,
     ) as bar:
-        per_epoch = len(trainer._batches(0))
+        per_epoch = len(trainer.batches(0))
         task = bar.add_task(f"train {cfg.split}", total=per_epoch * (cfg.epochs - trainer.state.epoch), loss=0.0)
 
         def on_epoch(record: dict[str, float]) -> None:

@@ -1,7 +1,7 @@
 """The ``eth_ucy`` scene source: Social-GAN leave-one-out ETH/UCY (paper §V-A).
 
 For held-out scene ``split``: train on ``split/train``, select on
-``split/val``, report on ``split/test`` (field notes §1).
+``split/val``, report on ``split/test``.
 """
 
 from __future__ import annotations

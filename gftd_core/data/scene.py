@@ -31,7 +31,7 @@ from gftd_core.data.batching import Batch
 from gftd_core.data.edges import edge_features
 from gftd_core.data.sgan import read_sgan_file
 from gftd_core.data.transforms import heading_from_history
-from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
+from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window, frame_step
 from gftd_core.host.errors import DataError
 
 MAX_COORDINATE = 1e6
@@ -156,11 +156,10 @@ def _floats(values: list, where: str) -> tuple[float, float]:
 
 
 def _frame_step(frames: np.ndarray, source: str) -> int:
-    steps = np.diff(np.unique(frames))
-    if len(steps) == 0:
+    distinct = np.unique(frames)
+    if distinct.size < 2:
         raise DataError(f"{source}: needs at least two distinct frames")
-    values, counts = np.unique(steps, return_counts=True)
-    return int(values[np.argmax(counts)])
+    return frame_step(distinct)
 
 
 def _tracks(data: np.ndarray, agents: np.ndarray, frames: np.ndarray) -> np.ndarray:

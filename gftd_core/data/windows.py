@@ -8,7 +8,8 @@ between distinct frame ids, 10 on ETH/UCY): no window spans a jump over empty
 frames. Its agents are the pedestrians present in all 20 frames, ordered by
 id; windows with at least one such agent are kept (single-agent windows count).
 This reproduces the paper's test windows (253/445/947/705/998) and agents per
-window (1.44/2.69/25.70/3.34/5.92), see field notes §1.
+window (1.44/2.69/25.70/3.34/5.92; Table I of the paper prints them to one decimal),
+checked by ``tests/test_data_real.py``.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ batches of windows (grouped by agent count), scores its ``K`` samples with
 :class:`~gftd_core.eval.metrics.MetricAccumulator` and optionally keeps the
 predictions for :func:`save_predictions` (compressed ``.npz``, no pickle) and
 :func:`export_harness` (the folder layout of the public joint-metrics harness
-of Weng et al., field notes §1).
+of Weng et al., github.com/ericaweng/joint-metrics-matter).
 
 Determinism: a corruption is applied to each window with its own generator
 seeded from ``(seed, window index)``, so the corrupted observation does not
@@ -100,7 +100,7 @@ def _score(pred: Tensor, batch: Batch, radius: float) -> dict[str, Tensor]:
 
 
 def _metrics(per_window: dict[str, np.ndarray]) -> dict[str, float]:
-    """Unweighted means over windows (joint), agent-weighted means (marginal); field notes §1."""
+    """Unweighted means over windows (joint), agent-weighted means (marginal); see :mod:`~gftd_core.eval.metrics`."""
     agents = float(per_window["agents"].sum())
     out = {k: float(per_window[k].mean()) for k in ("min_jade", "min_jfde", "col_mean", "col_max")}
     out.update(

@@ -1,4 +1,4 @@
-"""Joint and marginal best-of-K metrics (paper §V-A "Metrics", Eqs. JADE/JFDE; field notes §1).
+"""Joint and marginal best-of-K metrics (paper §V-A "Metrics", Eqs. JADE/JFDE).
 
 Inputs are padded: ``pred`` ``(W, K, N, T, 2)``, ``gt`` ``(W, N, T, 2)`` in
 metres, ``agent_mask`` ``(W, N)``. With ``e[w,k,n,t] = |pred - gt|``:

@@ -13,7 +13,7 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -24,6 +24,13 @@ from gftd_core.host.schedule import NoiseSchedule
 
 Decoder = Callable[[Tensor, "Problem"], Tensor]
 """Latent ``(B, N, D)`` -> world metres ``(B, N, T, 2)``, differentiable."""
+
+
+StepRule = Literal["constant", "posterior", "energy"]
+"""How a term's gradient is stepped: ``constant`` (the options' ``step_size``, Alg. 1), ``posterior``
+(β_t/√α_t: a likelihood's exact posterior score, ``gauss``) or ``energy`` (ΠGDM's update, see
+:meth:`~gftd_core.host.sampler.GuidedSampler._energy_step`; every built-in constraint energy).
+docs/guidance.md."""
 
 
 @dataclass
@@ -184,7 +191,7 @@ class Term:
     Subclasses implement :meth:`raw_loss`; :meth:`loss` multiplies it by the
     weight. The term is active while ``stop <= progress <= start``.
     ``step_rule`` says how the sampler steps its gradient
-    (:data:`~gftd_core.host.sampler.StepRule`): ``"energy"`` for an energy in
+    (:data:`StepRule`, read through :meth:`rule`): ``"energy"`` for an energy in
     physical units (:func:`gaussian_energy`; every built-in constraint), whose
     weight is then a tempering exponent (1: the energy as written) that keeps
     its meaning at any step count and beside any other energy
@@ -196,7 +203,7 @@ class Term:
 
     name: str = "term"
     likelihood: bool = False
-    step_rule: str | None = None
+    step_rule: StepRule | None = None
 
     def __init__(self, weight: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
         self.weight = float(weight)
@@ -211,6 +218,12 @@ class Term:
 
     def active(self, progress: float) -> bool:
         return self.stop <= progress <= self.start
+
+    def rule(self) -> StepRule:
+        """How the sampler steps this term: ``step_rule``, else ``posterior`` for a likelihood, else ``constant``."""
+        if self.step_rule is not None:
+            return self.step_rule
+        return "posterior" if self.likelihood else "constant"
 
     def terms(self) -> list[Term]:
         """The leaf terms this object stands for (itself, for a leaf)."""
@@ -260,6 +273,27 @@ class FunctionTerm(Term):
         return self.fn(ctx)
 
 
+class ProtocolTerm(Term):
+    """A :class:`GuidanceTerm` protocol object (``name``, ``loss``, ``active``) as a :class:`Term` of weight 1.
+
+    The object's optional ``step_rule`` and ``likelihood`` are read once, here; its ``loss`` is the
+    term's loss as it stands (any weight of its own included).
+    """
+
+    def __init__(self, wrapped: GuidanceTerm) -> None:
+        super().__init__()
+        self.wrapped = wrapped
+        self.name = wrapped.name
+        self.step_rule = getattr(wrapped, "step_rule", None)
+        self.likelihood = bool(getattr(wrapped, "likelihood", False))
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        return self.wrapped.loss(ctx)
+
+    def active(self, progress: float) -> bool:
+        return bool(self.wrapped.active(progress))
+
+
 def as_terms(guidance: Term | Callable[[StepContext], Tensor] | list | None) -> list[Term]:
     """Normalise terms, protocol objects, sums, callables or lists of them to a flat list of leaves."""
     if guidance is None:
@@ -269,7 +303,7 @@ def as_terms(guidance: Term | Callable[[StepContext], Tensor] | list | None) -> 
     if isinstance(guidance, Term):
         return guidance.terms()
     if all(callable(getattr(guidance, attr, None)) for attr in ("loss", "active")) and hasattr(guidance, "name"):
-        return [guidance]  # the GuidanceTerm protocol: any object with name, loss and active
+        return [ProtocolTerm(guidance)]  # any object with name, loss and active
     if callable(guidance):
         return [FunctionTerm(guidance)]
     raise ParameterError(

@@ -24,14 +24,10 @@ from torch import Tensor
 
 from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.errors import SamplingError
-from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, Term, as_terms
+from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, StepRule, Term, as_terms
 from gftd_core.host.schedule import NoiseSchedule
 
 StepSize = Literal["constant", "annealed", "posterior"]
-StepRule = Literal["constant", "posterior", "energy"]
-"""How a term's gradient is stepped: ``constant`` (the options' ``step_size``, Alg. 1), ``posterior``
-(β_t/√α_t: a likelihood's exact posterior score, ``gauss``) or ``energy`` (ΠGDM's update, see
-:meth:`GuidedSampler._energy_step`; every built-in constraint energy). docs/guidance.md."""
 MIN_SNR = 1e-5
 """The sampler's own guidance floor: below the cosine schedule's clamped first step only."""
 NonFinitePolicy = Literal["raise", "skip"]
@@ -149,18 +145,9 @@ def _attenuation_gain(response: Tensor, promised: Tensor, limit: float) -> Tenso
     return 1 / share.clamp(1 / limit, 1.0)
 
 
-def step_rule(term: Any) -> StepRule:
-    """A term's :data:`StepRule`: its ``step_rule``, else ``posterior`` for ``likelihood = True``, else ``constant``."""
-    rule = getattr(term, "step_rule", None)
-    if rule is not None:
-        return rule
-    return "posterior" if getattr(term, "likelihood", False) else "constant"
-
-
-def _unweighted(term: Any, loss: Tensor) -> Tensor:
+def _unweighted(term: Term, loss: Tensor) -> Tensor:
     """A term's loss without its weight (what traces record)."""
-    weight = getattr(term, "weight", 1.0)
-    return loss / weight if weight else loss
+    return loss / term.weight if term.weight else loss
 
 
 def unique_names(terms: Sequence[Any]) -> list[str]:
@@ -192,7 +179,7 @@ class GuidedSampler:
         self.conditioners = list(conditioners)
         self.options = options or SamplerOptions()
         self.trained_steps = trained_steps or int(schedule.timesteps[-1]) + 1
-        self.has_energy = any(step_rule(t) == "energy" for t in self.terms)
+        self.has_energy = any(t.rule() == "energy" for t in self.terms)
 
     def sample(
         self,
@@ -297,7 +284,7 @@ class GuidedSampler:
     def _steps_at(self, term: Any, i: int) -> bool:
         """Whether ``term`` guides step ``i``: every step, but the last only for energies (ΠGDM's last
         update lands the sample, with no denoiser call after it) or with ``guide_last_step``."""
-        return i > 0 or self.options.guide_last_step or step_rule(term) == "energy"
+        return i > 0 or self.options.guide_last_step or term.rule() == "energy"
 
     def _extra_corrections(self, i: int) -> int:
         """How many times step ``i`` repeats its guidance correction before its own step.
@@ -310,7 +297,7 @@ class GuidedSampler:
         if c is None or self.schedule.steps >= c or not self._guided(i):
             return 0
         progress = self._progress(i)
-        if not any(step_rule(t) == "energy" and t.active(progress) for t in self.terms):
+        if not any(t.rule() == "energy" and t.active(progress) for t in self.terms):
             return 0
         return math.ceil(c / self.schedule.steps) - 1
 
@@ -398,13 +385,13 @@ class GuidedSampler:
         if not losses:
             return torch.zeros_like(ctx.z_t), {}, 0
         step = self._step_size(ctx.i)
-        factors = [self._rule_step(ctx.i, step_rule(t)) / step for _, t in active]
+        factors = [self._rule_step(ctx.i, t.rule()) / step for _, t in active]
         total = sum(loss * f for loss, f in zip(losses.values(), factors, strict=True))
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
         delta = -step * grad
         bad = self._check_finite(delta, losses, ctx, dict(active))
-        if self.options.line_search is not None and any(step_rule(t) == "energy" for _, t in active):
+        if self.options.line_search is not None and any(t.rule() == "energy" for _, t in active):
             weighted = [(t, f) for (_, t), f in zip(active, factors, strict=True)]
             delta = delta * self._step_length(ctx, cond, delta, weighted)
         if self.options.clip is not None:
@@ -480,4 +467,4 @@ class GuidedSampler:
         if not self.terms:
             return {}
         ctx = StepContext(0, 0, 0.0, self.schedule, z0, torch.zeros_like(z0), z0, problem, windows, samples, clean=True)
-        return {n: getattr(t, "raw_loss", t.loss)(ctx) for n, t in zip(self.names, self.terms, strict=True)}
+        return {n: t.raw_loss(ctx) for n, t in zip(self.names, self.terms, strict=True)}

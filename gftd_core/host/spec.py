@@ -1,9 +1,11 @@
-"""Parse ``--guidance`` strings such as ``rec,rep:radius=0.4:weight=0.2,goal:weight=2``.
+"""The one spec grammar of ``--guidance``, ``--select`` and ``--corrupt``.
 
-Comma-separated entries, each ``name[:param=value[:param=value...]]``; values
-are read as YAML scalars (``0.4``, ``true``, ``null``). Names resolve to a
-guidance term or, failing that, a condition operator (``repaint``); each
-entry's parameters are validated by that plugin's parameter model.
+Comma-separated entries, each ``name[:param=value[:param=value...]]``, for example
+``rec,rep:radius=0.4:weight=0.2,goal`` or ``noise:sigma=0.1``; values are read as YAML scalars
+(``0.4``, ``true``, ``null``). A guidance name resolves to a guidance term or, failing that, a
+condition operator (``repaint``); each entry's parameters are validated by that plugin's
+parameter model. Options that add to a spec (``--noise-std``) merge into the parsed entries
+(:func:`merge_entry`), never into the string.
 """
 
 from __future__ import annotations
@@ -15,20 +17,27 @@ import yaml
 from gftd_core.host.errors import ParameterError, UnknownComponentError
 from gftd_core.host.loading import Registries
 
+Spec = list[tuple[str, dict[str, Any]]]
+"""Parsed entries: ``[(name, params), ...]``."""
 
-def parse_spec(text: str) -> list[tuple[str, dict[str, Any]]]:
-    """``"a,b:x=1"`` -> ``[("a", {}), ("b", {"x": 1})]`` (syntax only)."""
+
+def parse_spec(text: str, option: str = "--guidance") -> Spec:
+    """``"a,b:x=1"`` -> ``[("a", {}), ("b", {"x": 1})]`` (syntax only); errors name ``option``."""
     entries = []
     for raw in text.split(","):
         raw = raw.strip()
         if not raw:
-            raise ParameterError(f"--guidance '{text}': empty entry (two commas or a trailing comma?)")
+            raise ParameterError(f"{option} '{text}': empty entry (two commas or a trailing comma?)")
         name, *pairs = raw.split(":")
+        if "=" in name:
+            raise ParameterError(
+                f"{option} '{text}': entry '{raw}' has no name (parameters are separated by ':', as in name:a=1:b=2)"
+            )
         params: dict[str, Any] = {}
         for pair in pairs:
             key, eq, value = pair.partition("=")
             if not eq or not key.strip():
-                raise ParameterError(f"--guidance entry '{raw}': '{pair}' must look like param=value")
+                raise ParameterError(f"{option} entry '{raw}': '{pair}' must look like param=value")
             try:
                 params[key.strip()] = yaml.safe_load(value)
             except yaml.YAMLError:
@@ -37,11 +46,24 @@ def parse_spec(text: str) -> list[tuple[str, dict[str, Any]]]:
     return entries
 
 
-def build_guidance(text: str | None, registries: Registries) -> tuple[list[Any], list[Any]]:
-    """Terms and condition operators named by a ``--guidance`` string."""
+def merge_entry(spec: Spec, name: str, **params: Any) -> Spec:
+    """``spec`` with ``params`` set on every entry called ``name``, or a new entry appended if none is."""
+    if not any(entry == name for entry, _ in spec):
+        return [*spec, (name, dict(params))]
+    return [(entry, {**values, **params} if entry == name else values) for entry, values in spec]
+
+
+def _entries(spec: str | Spec | None, option: str) -> Spec:
+    if not spec:
+        return []
+    return parse_spec(spec, option) if isinstance(spec, str) else spec
+
+
+def build_guidance(spec: str | Spec | None, registries: Registries) -> tuple[list[Any], list[Any]]:
+    """Terms and condition operators named by a ``--guidance`` spec."""
     terms: list[Any] = []
     conditioners: list[Any] = []
-    for name, params in parse_spec(text) if text else []:
+    for name, params in _entries(spec, "--guidance"):
         if name in registries.guidance:
             terms.append(registries.guidance.create(name, **params))
         elif name in registries.conditioner:
@@ -52,12 +74,17 @@ def build_guidance(text: str | None, registries: Registries) -> tuple[list[Any],
     return terms, conditioners
 
 
-def build_selector(text: str | None, registries: Registries) -> Any:
-    """The selector named by a ``--select`` string such as ``kmeans:candidates=100`` (None: no selector)."""
-    if not text:
+def build_selector(spec: str | Spec | None, registries: Registries) -> Any:
+    """The selector named by a ``--select`` spec such as ``kmeans:candidates=100`` (None: no selector)."""
+    entries = _entries(spec, "--select")
+    if not entries:
         return None
-    entries = parse_spec(text)
     if len(entries) != 1:
-        raise ParameterError(f"--select '{text}': name one selector")
+        raise ParameterError(f"--select '{spec}': name one selector")
     name, params = entries[0]
     return registries.selector.create(name, **params)
+
+
+def build_corruptions(spec: str | Spec | None, registries: Registries) -> list[Any]:
+    """The corruptions named by a ``--corrupt`` spec, in order (``missing:ratio=0.5,noise:sigma=0.1``)."""
+    return [registries.corruption.create(name, **params) for name, params in _entries(spec, "--corrupt")]

@@ -14,7 +14,6 @@ crash leaves either the old or the new checkpoint, never a mix.
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import platform
@@ -29,6 +28,7 @@ from safetensors.torch import load_file, save_file
 from torch import Tensor
 
 from gftd_core import __version__
+from gftd_core.data.fetch import sha256_file
 from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.windows import SEQ_LEN
 from gftd_core.host.errors import GftdError
@@ -43,14 +43,6 @@ PICKLE_MAGIC = (b"\x80", b"PK\x03\x04")
 
 class CheckpointError(GftdError):
     """A checkpoint is missing, corrupt, foreign or inconsistent."""
-
-
-def sha256_file(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def versions() -> dict[str, str]:
@@ -151,7 +143,7 @@ def resolve(name_or_path: str | Path) -> Path:
     )
 
 
-def _first_reason(exc: Exception) -> str:
+def first_reason(exc: Exception) -> str:
     """The first specific line of a multi-line torch error (``size mismatch for ...``)."""
     lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
     return (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:300]
@@ -198,7 +190,7 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
         denoiser.load_state_dict(state, strict=True)
     except RuntimeError as exc:
         raise CheckpointError(
-            f"{folder / 'model.safetensors'} does not fit the denoiser ({_first_reason(exc)})"
+            f"{folder / 'model.safetensors'} does not fit the denoiser ({first_reason(exc)})"
         ) from None
     nonfinite = [k for k, v in state.items() if v.is_floating_point() and not bool(v.isfinite().all())]
     if nonfinite:

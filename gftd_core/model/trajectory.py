@@ -5,7 +5,7 @@
 (paper §IV "Data Representation"): the per-agent normalised latent, the
 denoiser context (edges E, mask) and a :class:`~gftd_core.host.guidance.Problem`
 whose decoder maps latents back to world metres through the PCA and the
-per-agent rotation and translation, differentiably (field notes §3).
+per-agent rotation and translation, differentiably, so guidance in metres reaches the latent.
 """
 
 from __future__ import annotations

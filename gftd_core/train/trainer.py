@@ -37,7 +37,7 @@ from gftd_core.model.checkpoint import (
     FORMAT,
     FORMAT_VERSION,
     CheckpointError,
-    _first_reason,
+    first_reason,
     read_json,
     read_tensors,
     recover,
@@ -167,7 +167,7 @@ class Trainer:
         self._val_batches = [collate([val[i] for i in b]) for b in bucket_batches(val, 64, max_agents=2048)]
 
     # -- one epoch ---------------------------------------------------------------
-    def _batches(self, epoch: int) -> list[list[int]]:
+    def batches(self, epoch: int) -> list[list[int]]:
         gen = torch.Generator().manual_seed(self.config.seed * 100003 + epoch)
         chunks = bucket_batches(
             self.train,
@@ -208,7 +208,7 @@ class Trainer:
 
     def train_epoch(self, epoch: int, on_batch: Callable[[float], None] | None = None) -> float:
         self.loss.train()
-        chunks = self._batches(epoch)
+        chunks = self.batches(epoch)
         gen = torch.Generator().manual_seed((self.config.seed * 100003 + epoch) * 64 + self.rank)
         total = 0.0
         for j, chunk in enumerate(chunks):
@@ -298,7 +298,7 @@ class Trainer:
             self._load_train_state(info, tensors)
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
             raise CheckpointError(
-                f"{folder}: cannot resume from it ({type(exc).__name__}: {_first_reason(exc)}); "
+                f"{folder}: cannot resume from it ({type(exc).__name__}: {first_reason(exc)}); "
                 "was it written with another configuration? Use another --out or drop --resume"
             ) from None
         return True

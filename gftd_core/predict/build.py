@@ -1,0 +1,60 @@
+"""The one way to build a :class:`~gftd_core.predict.predictor.DiffusionPredictor`.
+
+``gftd sample``, ``gftd eval``, :class:`gftd_core.api.Sampler` and the benchmarks all call
+:func:`build_predictor`: a checkpoint (a bundled name, a folder or a loaded model), the guidance
+as a spec string (``rec,goal:tolerance=0.2``, resolved through the registries) or as term objects,
+and the sampler and predictor settings.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from gftd_core.host.guidance import ConditionOperator, Term
+from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.sampler import SamplerOptions
+from gftd_core.host.spec import Spec, build_guidance, build_selector
+from gftd_core.model.checkpoint import load_model
+from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.predict.predictor import DiffusionPredictor
+from gftd_core.predict.selection import Selector
+
+Guidance = str | Spec | Term | Callable | Sequence[Any] | None
+"""A spec (a ``--guidance`` string or its parsed entries), a term, a callable, a list of terms, or None."""
+
+
+def build_predictor(
+    checkpoint: str | Path | TrajectoryModel,
+    guidance: Guidance = "rec",
+    *,
+    conditioners: Sequence[ConditionOperator] = (),
+    steps: int | None = None,
+    options: SamplerOptions | None = None,
+    select: str | Selector | None = None,
+    registries: Registries | None = None,
+    **settings: Any,
+) -> DiffusionPredictor:
+    """A predictor for ``checkpoint`` under ``guidance``.
+
+    A spec's condition operators (``repaint``) join ``conditioners``; ``select`` is a selector or its
+    spec (``kmeans:candidates=60``); ``settings`` are :class:`DiffusionPredictor`'s keyword settings
+    (``agent_frame``, ``noisy_temperature``, ...). Registries are loaded only where a name needs them.
+    """
+    needs_names = is_spec(guidance) or isinstance(select, str)
+    regs = registries or (load_registries() if needs_names or not isinstance(checkpoint, TrajectoryModel) else None)
+    model = checkpoint if isinstance(checkpoint, TrajectoryModel) else load_model(checkpoint, regs)[0]
+    terms: Any = guidance
+    if is_spec(guidance):
+        terms, ops = build_guidance(guidance, regs)
+        conditioners = [*ops, *conditioners]
+    selector = build_selector(select, regs) if isinstance(select, str) else select
+    return DiffusionPredictor(model, terms, conditioners, steps, options, selector=selector, **settings)
+
+
+def is_spec(guidance: Guidance) -> bool:
+    """Whether ``guidance`` names its terms (a string, or parsed ``(name, params)`` entries)."""
+    if isinstance(guidance, str):
+        return True
+    return isinstance(guidance, list) and bool(guidance) and all(isinstance(e, tuple) for e in guidance)

@@ -1,0 +1,48 @@
+"""A plain dense evaluation of the GAT denoiser: the reference for its folded, fused forward.
+
+:func:`dense_reference` evaluates one row of a :class:`~gftd_core.model.gat.GATDenoiser`
+straight from the equations of its module docstring, materialising every edge embedding
+``e^{ij}``; ``tests/test_gat.py`` checks the fast path's values and gradients against it and
+``benchmarks/speed.py`` times it as the "before". It reads the denoiser's parameters by
+attribute only, so this layer does not import the model layer; the sinusoidal time embedding
+is written out here for the same reason (the DDPM/Transformer formula).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+
+def sinusoidal(t: Tensor, dim: int) -> Tensor:
+    """DDPM/Transformer sinusoidal embedding of timesteps ``(B,)`` -> ``(B, dim)`` (``dim`` even)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)
+    angles = t.to(freqs.dtype)[:, None] * freqs
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+def dense_reference(model: nn.Module, z: Tensor, t: Tensor, edges: Tensor) -> Tensor:
+    """One row, all agents real, every edge embedding e^{ij} materialised: the docstring's equations.
+
+    ``model``: a ``GATDenoiser``; ``z``: ``(N, D)`` noisy latents; ``t``: a 0-d timestep;
+    ``edges``: ``(N, N, F)`` edge features. Returns ``(N, D)`` ε̂.
+    """
+    n, hid, h = z.shape[0], model.params.hidden, model.params.heads
+    tau = model.time_mlp(sinusoidal(t[None], model.params.time_embed_dim).to(z))[0]
+    x = model.node_mlp(torch.cat([z, tau.expand(n, -1)], dim=-1))
+    e = model.edge_out(F.mish(model.edge_in(torch.cat([edges, x[:, None].expand(n, n, hid)], dim=-1))))
+    for layer in model.layers:
+        wx = layer.proj(x).view(n, h, -1)
+        ve = layer.edge_msg(e).view(n, n, h, -1)
+        outs = []
+        for k in range(h):
+            nodes = (wx[:, k] @ layer.att_dst[k])[:, None] + (wx[:, k] @ layer.att_src[k])[None]
+            s = nodes + e @ layer.att_edge[k]
+            alpha = F.leaky_relu(s, 0.2).softmax(dim=-1)
+            outs.append((alpha[..., None] * (wx[None, :, k] + ve[:, :, k])).sum(dim=1))
+        x = layer.ff(layer.norm(x + torch.cat(outs, dim=-1)))
+    return z + model.head(x)
