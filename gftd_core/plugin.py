@@ -14,6 +14,7 @@ from gftd_core.data.frames import estimate_noise_std
 from gftd_core.data.transforms import to_local, to_world
 from gftd_core.host.errors import DataError, GftdError, ParameterError, PluginError, SamplingError
 from gftd_core.host.guidance import (
+    AffineMap,
     ConditionOperator,
     GuidanceTerm,
     Problem,
@@ -31,6 +32,7 @@ from gftd_core.predict.selection import Selector
 from gftd_core.testing import check_guidance_term, guidance_cases, make_step_context
 
 __all__ = [
+    "AffineMap",
     "ConditionOperator",
     "DataError",
     "GftdError",

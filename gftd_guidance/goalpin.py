@@ -36,9 +36,9 @@ class GoalPin(Repaint):
         """The goals: masked final-frame operator ``(B, N, 2, k)`` and local goal ``(B, N, 2)``."""
         if prob.goals is None or prob.goal_mask is None:
             raise ParameterError("goalpin needs goals: give --goal AGENT:X,Y or goals in the scene JSON")
-        if "goal_operator" not in prob.meta:
+        if prob.goal_operator is None:
             raise ParameterError("goalpin needs a model with a PCA final-frame operator")
-        op, offset = (x.to(prob.goals.dtype) for x in prob.meta["goal_operator"])
+        op, offset = (x.to(prob.goals.dtype) for x in prob.goal_operator)
         rows = (prob.goal_mask & prob.agent_mask).unsqueeze(-1).expand(*prob.goal_mask.shape, 2)  # (B, N, 2)
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2, k)
         goals = torch.where(rows, prob.goals, torch.zeros_like(prob.goals))  # NaN-safe without a goal

@@ -1,7 +1,7 @@
 """Gaussian measurement noise c = φ(X) + n, n ~ N(0, σ²I) (paper §IV "Guided Generation").
 
-:class:`GaussianNoise` is the noise model (registered as ``gaussian``);
-:class:`GaussianLikelihood` (``gauss``) is the guidance term built on it:
+:class:`GaussianNoise` is the noise model and :class:`GaussianLikelihood` (``gauss``) the guidance
+term built on it:
 
     L_gauss = Σ_f r_f² / (2 (σ² + (1 - ᾱ_t) v_f))
 
@@ -24,17 +24,11 @@ is about 0.02 m (:data:`gftd_core.data.frames.MOTION_STD`), which is removed in 
 from __future__ import annotations
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 from torch import Tensor
 
 from gftd_core.plugin import StepContext, Term, TermParams, estimate_noise_std
 from gftd_guidance.terms import history_residual
-
-
-class GaussianNoiseParams(BaseModel):
-    """Parameters of the ``gaussian`` noise model."""
-
-    model_config = ConfigDict(extra="forbid")
 
 
 class GaussianNoise:
@@ -80,22 +74,17 @@ class GaussianLikelihood(Term):
         self.noise_std = noise_std
         self.floor = floor
         self.noise = GaussianNoise()
-        self._estimate: tuple[tuple[Tensor, ...], Tensor] | None = None
 
     def sigma(self, ctx: StepContext) -> Tensor:
-        """σ per row ``(B,)``: the given value or the per-window estimate.
-
-        The estimate reads only the observed history, which no sampling step changes, so it is computed
-        once per problem (the sampler passes the same tensors at every step) instead of once per step.
-        """
+        """σ per row ``(B,)``: the given value, else the predictor's per-window estimate
+        (``Problem.noise_std``), at least ``floor``; a problem without an estimate gets one here."""
         prob = ctx.problem
         if self.noise_std is not None:
             return torch.full((prob.agent_mask.shape[0],), max(self.noise_std, self.floor))
-        inputs = (prob.history, prob.history_mask, prob.agent_mask)
-        if self._estimate is None or any(a is not b for a, b in zip(self._estimate[0], inputs, strict=True)):
-            mask = prob.history_mask & prob.agent_mask.unsqueeze(-1)
-            self._estimate = inputs, estimate_noise_std(prob.history, mask, self.floor)
-        return self._estimate[1]
+        if prob.noise_std is not None:
+            return prob.noise_std.clamp_min(self.floor)
+        mask = prob.history_mask & prob.agent_mask.unsqueeze(-1)
+        return estimate_noise_std(prob.history, mask, self.floor)
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob = ctx.problem

@@ -26,13 +26,6 @@ def register_conditioners(register: Registrar) -> None:
 
 
 @hookimpl
-def register_noise_models(register: Registrar) -> None:
-    from gftd_guidance.noise import GaussianNoise, GaussianNoiseParams
-
-    register("gaussian", GaussianNoise, GaussianNoiseParams)
-
-
-@hookimpl
 def register_corruptions(register: Registrar) -> None:
     from gftd_guidance.corruptions import MissingFrames, MissingParams, Noise, NoiseParams
 

@@ -62,9 +62,9 @@ class Repaint:
 
     def _observation(self, prob: Problem) -> tuple[Tensor, Tensor]:
         """The observed history: masked operator ``(B, N, 2H, k)`` and local target ``(B, N, 2H)``."""
-        if prob.history is None or prob.history_mask is None or "history_operator" not in prob.meta:
+        if prob.history is None or prob.history_mask is None or prob.history_operator is None:
             raise ParameterError("repaint needs an observed history and a model with a PCA history operator")
-        op, offset = (x.to(prob.history.dtype) for x in prob.meta["history_operator"])
+        op, offset = (x.to(prob.history.dtype) for x in prob.history_operator)
         rows = (prob.history_mask & prob.agent_mask.unsqueeze(-1)).repeat_interleave(2, dim=-1)  # (B, N, 2H)
         masked = op * rows.unsqueeze(-1).to(op.dtype)  # (B, N, 2H, k)
         local = to_local(prob.history, prob.extras["origin"], prob.extras["angle"]).flatten(-2)

@@ -2,7 +2,7 @@
 
 All losses are computed on ``ctx.world``, the predicted clean sample x̂0
 decoded to world metres through the PCA and every agent's rotation and
-translation with the autograd graph intact (field notes §3).
+translation with the autograd graph intact.
 """
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ class Goal(Term):
 
     The paper's attraction term as an energy: a Gaussian likelihood of the goal g_i with tolerance
     s metres around the agent's position at ``step`` (-1: the final one, frame f), C_ff that frame's
-    prior variance (:func:`~gftd_core.host.guidance.gaussian_energy`). A goal further from the agent's current position
+    prior variance (:func:`~gftd_core.plugin.gaussian_energy`). A goal further from the agent's current position
     than ``max_speed`` can cover by then is aimed at the reachable point on the way to it.
     """
 
@@ -141,7 +141,7 @@ class Repeller(Term):
 
     Pairs of real agents closer than r at future frames k pay a Gaussian energy of their intrusions
     with tolerance s metres; 2C (over the intruding future frames) is the prior covariance of the
-    difference of two agents' positions (:func:`~gftd_core.host.guidance.gaussian_energy`). The observed
+    difference of two agents' positions (:func:`~gftd_core.plugin.gaussian_energy`). The observed
     history is the history terms' business, so it is not repelled.
     """
 

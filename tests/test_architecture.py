@@ -18,7 +18,7 @@ LAYERS = {
     "host": 0,
     "data": 1,
     "model": 2,
-    "testing": 2,
+    "testing": 3,
     "predict": 3,
     "eval": 3,
     "train": 3,

@@ -19,6 +19,8 @@ MOTION_STD = 0.02
 """Metres the raw estimate reports on noise-free ETH/UCY histories (median over the five
 train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walking."""
 
+NOISE_FLOOR = 0.01
+"""The smallest σ̂ :func:`estimate_noise_std` returns by default (what the agent-frame rules read)."""
 NOISY_STD = 0.1
 """Estimated noise (metres) above which ``agent_frame="auto"`` uses :func:`fitted_frame` (a line) for a window.
 
@@ -53,7 +55,9 @@ def _poly_fit(history: Tensor, mask: Tensor, degree: int) -> tuple[Tensor, Tenso
     return coef, rss
 
 
-def estimate_noise_std(history: Tensor, mask: Tensor, floor: float = 0.01, motion_std: float = MOTION_STD) -> Tensor:
+def estimate_noise_std(
+    history: Tensor, mask: Tensor, floor: float = NOISE_FLOOR, motion_std: float = MOTION_STD
+) -> Tensor:
     """Per-window σ̂ ``(W,)`` from the residual of per-agent quadratic fits to the history.
 
     σ̂² = Σ_i RSS_i / Σ_i 2 (n_i - 3) - motion_std² over agents with n_i ≥ 4

@@ -13,7 +13,7 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, NamedTuple, Protocol
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field
@@ -24,6 +24,17 @@ from gftd_core.host.schedule import NoiseSchedule
 
 Decoder = Callable[[Tensor, "Problem"], Tensor]
 """Latent ``(B, N, D)`` -> world metres ``(B, N, T, 2)``, differentiable."""
+
+
+class AffineMap(NamedTuple):
+    """x = A z + b: one agent's latent ``z`` ``(k,)`` to metres ``x`` of some frames, in its agent frame.
+
+    ``matrix`` A ``(2F, k)`` and ``offset`` b ``(2F,)``, rows frame-major ``[x_f0, y_f0, x_f1, ...]``: the
+    linear part of the decoder, which hard conditioners (RePaint, goal pinning) project onto.
+    """
+
+    matrix: Tensor
+    offset: Tensor
 
 
 StepRule = Literal["constant", "posterior", "energy"]
@@ -48,6 +59,11 @@ class Problem:
     (and between) the frames of any agent's trajectory, C = A Aᵀ for the
     decoder's linear part A (x and y averaged); energies read it through
     :meth:`StepContext.covariance` (None: a decoder without one, covariance 0).
+    ``noise_std`` ``(W,)``: the history's noise σ̂ per window
+    (:func:`~gftd_core.data.frames.estimate_noise_std` without a floor), computed once by the
+    predictor for every term and rule that reads it (None: not estimated). ``history_operator`` and
+    ``goal_operator``: the decoder's linear maps onto the observed frames and onto the final frame
+    (:class:`AffineMap`; None: a decoder without them).
     """
 
     agent_mask: Tensor
@@ -59,8 +75,10 @@ class Problem:
     goals: Tensor | None = None
     goal_mask: Tensor | None = None
     extras: dict[str, Tensor] = field(default_factory=dict)
-    meta: dict[str, Any] = field(default_factory=dict)
     frame_cov: Tensor | None = None
+    noise_std: Tensor | None = None
+    history_operator: AffineMap | None = None
+    goal_operator: AffineMap | None = None
 
     def expand(self, samples: int) -> Problem:
         """Repeat every per-window tensor ``samples`` times (window-major rows)."""
@@ -68,7 +86,7 @@ class Problem:
         def rep(x: Any) -> Any:
             return x.repeat_interleave(samples, dim=0) if isinstance(x, Tensor) else x
 
-        skip = ("extras", "meta", "decoder", "frame_cov")
+        skip = ("extras", "decoder", "frame_cov", "history_operator", "goal_operator")
         changes = {f.name: rep(getattr(self, f.name)) for f in fields(self) if f.name not in skip}
         return replace(self, **changes, extras={k: rep(v) for k, v in self.extras.items()})
 

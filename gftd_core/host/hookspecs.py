@@ -43,13 +43,14 @@ def register_conditioners(register: Registrar) -> None:
     """
 
 
-@hookspec
+@hookspec(
+    warn_on_impl=DeprecationWarning(
+        "register_noise_models is deprecated and nothing reads its components: a likelihood term such as "
+        "gauss holds its own noise model; the hook goes in the next release"
+    )
+)
 def register_noise_models(register: Registrar) -> None:
-    """Register measurement-noise models ``c = phi(X) + n``.
-
-    A noise-model factory returns an object with ``nll(residual, mask) -> Tensor[B]``
-    turning a residual in metres into a negative log-likelihood.
-    """
+    """Deprecated: measurement-noise models were never read by any term; the hook goes in the next release."""
 
 
 @hookspec

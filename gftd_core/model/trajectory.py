@@ -20,7 +20,7 @@ from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.transforms import to_world
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.host.denoiser import Denoiser, SceneContext
-from gftd_core.host.guidance import Problem
+from gftd_core.host.guidance import AffineMap, Problem
 from gftd_core.host.schedule import NoiseSchedule
 
 
@@ -46,8 +46,14 @@ class TrajectoryModel:
         local = self.pca.decode(latent)
         return to_world(local, problem.extras["origin"], problem.extras["angle"])
 
-    def problem(self, batch: Batch, goals: Tensor | None = None, goal_mask: Tensor | None = None) -> Problem:
-        """The inverse problem of one batch: observed history, masks, transforms, goals.
+    def problem(
+        self,
+        batch: Batch,
+        goals: Tensor | None = None,
+        goal_mask: Tensor | None = None,
+        noise_std: Tensor | None = None,
+    ) -> Problem:
+        """The inverse problem of one batch: observed history, masks, transforms, goals, the noise σ̂.
 
         ``extras["history_var"]`` (for ``gauss``) is the diagonal of :meth:`frame_covariance` over the
         history frames, per agent ``(W, N, H)``.
@@ -67,10 +73,9 @@ class TrajectoryModel:
                 "history_var": cov.diagonal()[:OBS_LEN].expand(*batch.agent_mask.shape, -1),
             },
             frame_cov=cov,
-            meta={
-                "history_operator": tuple(x.float() for x in self.pca.history_operator()),
-                "goal_operator": tuple(x.float() for x in self.pca.frame_operator([self.pca.frames - 1])),
-            },
+            noise_std=noise_std,
+            history_operator=AffineMap(*(x.float() for x in self.pca.history_operator())),
+            goal_operator=AffineMap(*(x.float() for x in self.pca.frame_operator([self.pca.frames - 1]))),
         )
 
     def frame_covariance(self) -> Tensor:

@@ -16,7 +16,7 @@ import torch
 from torch import Tensor
 
 from gftd_core.data.batching import Batch
-from gftd_core.data.frames import CURVE_STD, NOISY_STD, estimate_noise_std, fitted_frame
+from gftd_core.data.frames import CURVE_STD, NOISE_FLOOR, NOISY_STD, estimate_noise_std, fitted_frame
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.host.errors import ParameterError, PluginError
 from gftd_core.host.guidance import ConditionOperator, StepContext, Term
@@ -185,9 +185,10 @@ class DiffusionPredictor:
         drawn = samples if self.selector is None else self.selector.candidates
         if drawn < samples:  # before any sampling, not after
             raise ParameterError(f"selector: {samples} samples asked of {drawn} candidates (raise its candidates)")
-        sigma = estimate_noise_std(batch.history, batch.history_mask)  # σ̂ once: both rules read it
+        raw = estimate_noise_std(batch.history, batch.history_mask, floor=0.0)  # σ̂ once: the rules and terms
+        sigma = raw.clamp_min(NOISE_FLOOR)
         batch = self.framed(batch, sigma)
-        problem = self.model.problem(batch, goals, goal_mask)
+        problem = self.model.problem(batch, goals, goal_mask, noise_std=raw)
         rows = {"temperature": self.window_temperature(batch, sigma), "exact": self.exact_windows(batch)}
         out = self.sampler.sample(self.model.context(batch), problem, drawn, generator, progress, **rows)
         with torch.no_grad():

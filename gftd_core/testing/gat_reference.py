@@ -3,26 +3,16 @@
 :func:`dense_reference` evaluates one row of a :class:`~gftd_core.model.gat.GATDenoiser`
 straight from the equations of its module docstring, materialising every edge embedding
 ``e^{ij}``; ``tests/test_gat.py`` checks the fast path's values and gradients against it and
-``benchmarks/speed.py`` times it as the "before". It reads the denoiser's parameters by
-attribute only, so this layer does not import the model layer; the sinusoidal time embedding
-is written out here for the same reason (the DDPM/Transformer formula).
+``benchmarks/speed.py`` times it as the "before".
 """
 
 from __future__ import annotations
-
-import math
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-
-def sinusoidal(t: Tensor, dim: int) -> Tensor:
-    """DDPM/Transformer sinusoidal embedding of timesteps ``(B,)`` -> ``(B, dim)`` (``dim`` even)."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)
-    angles = t.to(freqs.dtype)[:, None] * freqs
-    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+from gftd_core.model.gat import sinusoidal_embedding
 
 
 def dense_reference(model: nn.Module, z: Tensor, t: Tensor, edges: Tensor) -> Tensor:
@@ -32,7 +22,7 @@ def dense_reference(model: nn.Module, z: Tensor, t: Tensor, edges: Tensor) -> Te
     ``edges``: ``(N, N, F)`` edge features. Returns ``(N, D)`` ε̂.
     """
     n, hid, h = z.shape[0], model.params.hidden, model.params.heads
-    tau = model.time_mlp(sinusoidal(t[None], model.params.time_embed_dim).to(z))[0]
+    tau = model.time_mlp(sinusoidal_embedding(t[None], model.params.time_embed_dim).to(z))[0]
     x = model.node_mlp(torch.cat([z, tau.expand(n, -1)], dim=-1))
     e = model.edge_out(F.mish(model.edge_in(torch.cat([edges, x[:, None].expand(n, n, hid)], dim=-1))))
     for layer in model.layers:

@@ -6,7 +6,7 @@ over the real agents i of a row, the generated future frames k ≥ H and the
 obstacles o, with d_o the signed distance to obstacle o in metres (negative
 inside, see :mod:`gftd_keepout.geometry`), m the margin, s the tolerance and
 v_k the prior spread of frame k: a Gaussian energy of the intrusion
-(:func:`gftd_core.host.guidance.gaussian_energy`), taken with the posterior step
+(:func:`gftd_core.plugin.gaussian_energy`), taken with the posterior step
 like every built-in energy. The squared hinge is zero beyond the margin and
 has a continuous gradient that points out of the nearest obstacle boundary.
 

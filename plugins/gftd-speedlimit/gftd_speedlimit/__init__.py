@@ -5,7 +5,7 @@ L_speed = Σ_i [ E(relu(‖v^i‖ - v_max); s) + E(relu(‖a^i‖ - a_max); s/dt
 with v_k = (p_{k} - p_{k-1}) / dt over the generated future (starting from
 the current frame) and a_k = (v_k - v_{k-1}) / dt, in m/s and m/s², and E
 the Gaussian energy of the excesses over all frames of an agent with
-tolerance s (:func:`gftd_core.host.guidance.gaussian_energy`, whose rows are the
+tolerance s (:func:`gftd_core.plugin.gaussian_energy`, whose rows are the
 frame differences that make a velocity and an acceleration).
 """
 
