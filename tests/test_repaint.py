@@ -16,7 +16,6 @@ import pytest
 import torch
 
 from gftd_core.data.batching import Batch
-from gftd_core.data.edges import edge_features
 from gftd_core.data.pca import TrajectoryPCA
 from gftd_core.data.windows import Window
 from gftd_core.host.errors import ParameterError
@@ -54,7 +53,7 @@ def _truth(model: TrajectoryModel) -> tuple[torch.Tensor, torch.Tensor, torch.Te
 def _batch(world: torch.Tensor, history: torch.Tensor, observed: torch.Tensor, origin, angle) -> Batch:
     agents = torch.ones(1, N, dtype=torch.bool)
     window = Window("decoded", 0, np.arange(N), world[0].numpy(), np.arange(20))
-    return Batch(world, history, observed, agents, origin, angle, edge_features(origin, angle, agents), [window])
+    return Batch(world, history, observed, agents, origin, angle, [window])
 
 
 def _sample(model: TrajectoryModel, batch: Batch, conditioners, seed: int = 0) -> torch.Tensor:

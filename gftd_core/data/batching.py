@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -35,8 +36,8 @@ class Batch:
     if a corruption was applied; zero where ``history_mask`` is False);
     ``history_mask`` ``(W, N, 8)``; ``agent_mask`` ``(W, N)``; ``origin``
     ``(W, N, 2)`` the observed current position; ``angle`` ``(W, N)`` the heading
-    from history and mask; ``edges`` ``(W, N, N, 6)``. ``windows`` are the
-    source windows, in batch order.
+    from history and mask; ``edges`` ``(W, N, N, 6)``, computed from the agent frames when first read
+    (once, in the frames the model samples in). ``windows`` are the source windows, in batch order.
     """
 
     world: Tensor
@@ -45,8 +46,12 @@ class Batch:
     agent_mask: Tensor
     origin: Tensor
     angle: Tensor
-    edges: Tensor
     windows: list[Window]
+
+    @cached_property
+    def edges(self) -> Tensor:
+        """``(W, N, N, 6)`` relative edge features of the agent frames (zeros on padding)."""
+        return edge_features(self.origin, self.angle, self.agent_mask)
 
     @property
     def size(self) -> int:
@@ -85,12 +90,12 @@ class Batch:
     def reframed(self, origin: Tensor, angle: Tensor) -> Batch:
         """The same windows in other agent frames ``origin`` ``(W, N, 2)``, ``angle`` ``(W, N)``.
 
-        The edge features are recomputed from the new frames; padding agents keep zeros.
+        The edge features follow the new frames; padding agents keep zeros.
         """
         real = self.agent_mask
         origin = origin * real.unsqueeze(-1).to(origin.dtype)
         angle = angle * real.to(angle.dtype)
-        return replace(self, origin=origin, angle=angle, edges=edge_features(origin, angle, real))
+        return replace(self, origin=origin, angle=angle)
 
 
 def pad_windows(windows: Sequence[Window], dtype: torch.dtype = torch.float32) -> tuple[Tensor, Tensor]:
@@ -136,7 +141,7 @@ def collate(
     windows = list(windows)
     world, agent_mask = pad_windows(windows, dtype)
     clean = world[:, :, :OBS_LEN]
-    hmask = agent_mask.unsqueeze(-1).expand(*agent_mask.shape, OBS_LEN).clone()
+    hmask = observed_mask(windows, agent_mask)
     if corruption is not None and seeds is not None:
         history, hmask = _corrupt_per_window(clean, hmask, windows, corruption, seeds)
     else:
@@ -144,8 +149,16 @@ def collate(
     history, hmask = history * agent_mask[..., None, None], hmask & agent_mask.unsqueeze(-1)
     origin = history[:, :, CURRENT]
     angle = heading_from_history(history, hmask) * agent_mask.to(dtype)
-    edges = edge_features(origin, angle, agent_mask)
-    return Batch(world, history, hmask, agent_mask, origin, angle, edges, windows)
+    return Batch(world, history, hmask, agent_mask, origin, angle, windows)
+
+
+def observed_mask(windows: Sequence[Window], agent_mask: Tensor) -> Tensor:
+    """``(W, N, 8)``: each window's ``observed`` frames (all of a real agent's where None), padding False."""
+    hmask = agent_mask.unsqueeze(-1).expand(*agent_mask.shape, OBS_LEN).clone()
+    for row, window in enumerate(windows):
+        if window.observed is not None:
+            hmask[row, : window.n_agents] = torch.from_numpy(np.asarray(window.observed, dtype=bool))
+    return hmask
 
 
 def _corrupt_per_window(

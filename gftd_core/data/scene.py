@@ -27,10 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from gftd_core.data.batching import Batch
-from gftd_core.data.edges import edge_features
+from gftd_core.data.batching import Batch, collate
 from gftd_core.data.sgan import read_sgan_file
-from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window, frame_step
 from gftd_core.host.errors import DataError
 
@@ -82,28 +80,18 @@ class Scene:
             if self.mask[i].sum() < 2:
                 raise DataError(f"{self.name}: agent {agent} has one observed frame; at least 2 are needed")
 
-    def to_batch(self) -> Batch:
-        """A one-window :class:`Batch` (ground truth zero where unknown)."""
-        history = torch.from_numpy(np.where(self.mask[..., None], self.history, 0.0)).float()[None]
-        hmask = torch.from_numpy(self.mask)[None]
-        agent_mask = torch.ones(1, len(self.agent_ids), dtype=torch.bool)
-        world = torch.zeros(1, len(self.agent_ids), SEQ_LEN, 2)
-        world[:, :, :OBS_LEN] = history
+    def window(self) -> Window:
+        """The scene as a :class:`Window`: history (zero where not observed), the future where known (else
+        zero) and the observed frames."""
+        world = np.zeros((len(self.agent_ids), SEQ_LEN, 2))
+        world[:, :OBS_LEN] = np.where(self.mask[..., None], self.history, 0.0)
         if self.future is not None:
-            world[:, :, OBS_LEN:] = torch.from_numpy(self.future).float()
-        origin = history[:, :, -1]
-        angle = heading_from_history(history, hmask)
-        window = Window(self.name, self.frame, self.agent_ids, world[0].numpy(), np.arange(SEQ_LEN))
-        return Batch(
-            world,
-            history,
-            hmask,
-            agent_mask,
-            origin,
-            angle,
-            edge_features(origin, angle, agent_mask),
-            [window],
-        )
+            world[:, OBS_LEN:] = self.future
+        return Window(self.name, self.frame, self.agent_ids, world, np.arange(SEQ_LEN), observed=self.mask)
+
+    def to_batch(self) -> Batch:
+        """A one-window :class:`Batch`, made by :func:`~gftd_core.data.batching.collate` like any window's."""
+        return collate([self.window()])
 
     def goal_tensors(self) -> tuple[torch.Tensor, torch.Tensor] | tuple[None, None]:
         if not self.goals:

@@ -39,7 +39,8 @@ class Window:
 
     ``scene`` is the source file name (``biwi_eth.txt``), ``frame`` the current
     frame id (the 8th of the window), ``frames`` the window's 20 frame ids and
-    ``agent_ids`` ``(N,)`` the pedestrian ids, ascending.
+    ``agent_ids`` ``(N,)`` the pedestrian ids, ascending. ``observed`` ``(N, 8)`` bool: the history
+    frames a scene file gave (None: all of them, as in every ETH/UCY window).
     """
 
     scene: str
@@ -47,6 +48,7 @@ class Window:
     agent_ids: np.ndarray
     traj: np.ndarray
     frames: np.ndarray
+    observed: np.ndarray | None = None
 
     @property
     def n_agents(self) -> int:
