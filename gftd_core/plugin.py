@@ -6,7 +6,8 @@ condition operators (:class:`ConditionOperator`), selectors (:class:`Selector`),
 datasets and corruptions. Terms read the sampler's state through :class:`StepContext` and the
 observations through :class:`Problem`; :func:`gaussian_energy` turns a residual with a physical
 tolerance into an energy that composes with the built-ins (docs/guidance.md). The contract kit
-(:func:`check_guidance_term`, :func:`make_step_context`) tests a term the way the core uses it;
+(:func:`check_guidance_term`, :func:`check_conditioner`, :func:`check_selector`,
+:func:`make_step_context`) tests a component the way the core uses it;
 :func:`load_registries` and :func:`build_guidance` build terms by name as ``gftd sample`` does.
 """
 
@@ -29,7 +30,13 @@ from gftd_core.host.registry import Registrar, format_validation_error
 from gftd_core.host.schedule import NoiseSchedule
 from gftd_core.host.spec import build_guidance
 from gftd_core.predict.selection import Selector
-from gftd_core.testing import check_guidance_term, guidance_cases, make_step_context
+from gftd_core.testing import (
+    check_conditioner,
+    check_guidance_term,
+    check_selector,
+    guidance_cases,
+    make_step_context,
+)
 
 __all__ = [
     "AffineMap",
@@ -49,7 +56,9 @@ __all__ = [
     "Term",
     "TermParams",
     "build_guidance",
+    "check_conditioner",
     "check_guidance_term",
+    "check_selector",
     "estimate_noise_std",
     "format_validation_error",
     "gaussian_energy",

@@ -6,6 +6,15 @@
 """
 
 from gftd_core.testing.contract import CHECKS, check_guidance_term, example_params, guidance_cases
+from gftd_core.testing.operators import check_conditioner, check_selector
 from gftd_core.testing.synthetic import make_step_context
 
-__all__ = ["CHECKS", "check_guidance_term", "example_params", "guidance_cases", "make_step_context"]
+__all__ = [
+    "CHECKS",
+    "check_conditioner",
+    "check_guidance_term",
+    "check_selector",
+    "example_params",
+    "guidance_cases",
+    "make_step_context",
+]

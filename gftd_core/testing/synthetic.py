@@ -30,7 +30,7 @@ import torch
 from torch import Tensor
 
 from gftd_core.data.transforms import to_world
-from gftd_core.host.guidance import Problem, StepContext
+from gftd_core.host.guidance import AffineMap, Problem, StepContext
 from gftd_core.host.schedule import NoiseSchedule
 
 HISTORY_STEPS = 8
@@ -73,6 +73,11 @@ class LinearDecoder:
         per_axis = self.basis.view(-1, FRAMES, 2)
         return torch.einsum("kfc,kgc->fg", per_axis, per_axis) / 2
 
+    def affine(self, frames: range | list[int]) -> AffineMap:
+        """The linear map from one agent's latent to its local metres at ``frames`` (x = A z + b)."""
+        cols = torch.tensor([2 * f + c for f in frames for c in (0, 1)])
+        return AffineMap(self.basis[:, cols].T, self.mean[list(frames)].flatten())
+
     def history_variance(self) -> Tensor:
         """Metres² one unit of every latent coordinate puts on each history frame ``(H,)``."""
         return self.frame_covariance().diagonal()[:HISTORY_STEPS]
@@ -107,7 +112,16 @@ def synthetic_problem(windows: int, agents: int, latent_dim: int, gen: torch.Gen
         "angle": angle * agent_mask,
         "history_var": decoder.history_variance().expand(windows, agents, -1).clone(),
     }
-    problem = Problem(agent_mask, decoder, HISTORY_STEPS, DT, extras=extras, frame_cov=decoder.frame_covariance())
+    problem = Problem(
+        agent_mask,
+        decoder,
+        HISTORY_STEPS,
+        DT,
+        extras=extras,
+        frame_cov=decoder.frame_covariance(),
+        history_operator=decoder.affine(range(HISTORY_STEPS)),
+        goal_operator=decoder.affine([FRAMES - 1]),
+    )
     truth = decoder(torch.randn(windows, agents, latent_dim, generator=gen), problem)
     noise = 0.02 * torch.randn(windows, agents, HISTORY_STEPS, 2, generator=gen)
     observed = truth[:, :, :HISTORY_STEPS] + noise
