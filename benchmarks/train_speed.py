@@ -34,7 +34,7 @@ def measure(split: str, batches: int, regs) -> dict:
     used = chunks[:batches]
     start = time.perf_counter()
     for chunk in used:
-        trainer._train_step(collate([train[i] for i in chunk]), gen, 0.5)
+        trainer.train_step(collate([train[i] for i in chunk]), gen, 0.5)
     seconds = time.perf_counter() - start
     windows = sum(len(c) for c in used)
     per_epoch = seconds / windows * len(train)

@@ -42,6 +42,10 @@ FastJacobianOption = Annotated[
         help="Guidance through the denoiser's cheaper node-path Jacobian, or its exact one (default: fast).",
     ),
 ]
+SelectOption = Annotated[
+    str | None,
+    typer.Option(help="Summarise more drawn samples by the K returned, e.g. kmeans:candidates=60 (default: none)."),
+]
 """Options of both ``gftd sample`` and ``gftd eval``."""
 
 
@@ -123,10 +127,7 @@ def sample_command(
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
     fast_jacobian: FastJacobianOption = None,
-    select: Annotated[
-        str | None,
-        typer.Option(help="Return K summaries of more drawn samples, e.g. kmeans:candidates=60 (default: none)."),
-    ] = None,
+    select: SelectOption = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,

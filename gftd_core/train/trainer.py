@@ -183,7 +183,7 @@ class Trainer:
         t = torch.randint(0, self.model.schedule.steps, (z0.shape[0],), generator=gen)
         return t, torch.randn(z0.shape, generator=gen)
 
-    def _train_step(self, batch: Batch, gen: torch.Generator, progress: float) -> float:
+    def train_step(self, batch: Batch, gen: torch.Generator, progress: float) -> float:
         z0 = self.model.encode(batch)
         t, noise = self._noise(z0, gen)
         for group in self.opt.param_groups:
@@ -218,7 +218,7 @@ class Trainer:
                 windows = speed_scaled(windows, self.config.speed_scale, gen)
             if self.config.speed_ramp is not None:
                 windows = speed_ramped(windows, self.config.speed_ramp, gen)
-            value = self._train_step(collate(windows), gen, progress)
+            value = self.train_step(collate(windows), gen, progress)
             total += value
             if on_batch is not None:
                 on_batch(value)
