@@ -49,11 +49,10 @@ def _goal_items(goals: dict) -> dict[int, Any]:
 
 def _check_weights(guidance: Any) -> None:
     for term in as_terms(guidance):
-        weight = getattr(term, "weight", 1.0)
+        weight = term.weight
         ok = isinstance(weight, numbers.Real) and not isinstance(weight, bool)
         if not ok or not math.isfinite(weight) or weight < 0:
-            name = getattr(term, "name", type(term).__name__)
-            raise ParameterError(f"guidance '{name}': weight {weight!r} must be a finite number >= 0")
+            raise ParameterError(f"guidance '{term.name}': weight {weight!r} must be a finite number >= 0")
 
 
 @dataclass

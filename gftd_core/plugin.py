@@ -13,6 +13,8 @@ tolerance into an energy that composes with the built-ins (docs/guidance.md). Th
 
 from gftd_core.data.frames import estimate_noise_std
 from gftd_core.data.transforms import to_local, to_world
+from gftd_core.data.windows import Window
+from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.errors import DataError, GftdError, ParameterError, PluginError, SamplingError
 from gftd_core.host.guidance import (
     AffineMap,
@@ -42,6 +44,7 @@ __all__ = [
     "AffineMap",
     "ConditionOperator",
     "DataError",
+    "Denoiser",
     "GftdError",
     "GuidanceTerm",
     "NoiseSchedule",
@@ -51,10 +54,12 @@ __all__ = [
     "Registrar",
     "Registries",
     "SamplingError",
+    "SceneContext",
     "Selector",
     "StepContext",
     "Term",
     "TermParams",
+    "Window",
     "build_guidance",
     "check_conditioner",
     "check_guidance_term",
