@@ -33,7 +33,6 @@ import torch
 import torch.distributed as dist
 
 from gftd_core.data.batching import Batch
-from gftd_core.data.frames import CURVE_STD, NOISY_STD
 from gftd_core.data.root import SPLITS
 from gftd_core.data.windows import OBS_LEN
 from gftd_core.eval.evaluation import evaluate
@@ -43,16 +42,12 @@ from gftd_core.host.sampler import MIN_SNR, SamplerOptions
 from gftd_core.host.spec import build_corruptions
 from gftd_core.predict.baselines import ConstantVelocity
 from gftd_core.predict.build import build_predictor
-from gftd_core.predict.predictor import (
-    DEFAULT_FAST_JACOBIAN,
-    DEFAULT_JACOBIAN_SNR,
-    DEFAULT_MIN_SNR,
-    DEFAULT_TEMPERATURE,
-    NOISY_TEMPERATURE,
-    SOLO_TEMPERATURE,
-    DiffusionPredictor,
-)
+from gftd_core.predict.policy import SamplingPolicy
+from gftd_core.predict.predictor import DiffusionPredictor
 from gftd_core.train.trainer import setup_distributed
+
+DEFAULT = SamplingPolicy.preset("default")
+"""The policy whose values the rows' tags are measured against."""
 
 
 @dataclass(frozen=True)
@@ -103,18 +98,24 @@ def subset(windows: list, limit: int | None, seed: int = 0) -> list:
 
 
 def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredictor:
-    """The split's bundled (or ``--checkpoint``) model with the condition's guidance and the sampler options."""
+    """The split's bundled (or ``--checkpoint``) model with the condition's guidance and the sampler options.
+
+    A condition or ``--temperature`` that sets a temperature samples every window at it (the rows
+    tagged ``@T``): the noisy-window and single-agent rules are off there.
+    """
     options = SamplerOptions(
         temperature=cond.temperature,
         jacobian_snr=args.jacobian_snr,
         min_snr=args.min_snr,
         fast_jacobian=args.fast_jacobian,
     )
+    one_temperature = cond.temperature is not None
     return build_predictor(
         args.checkpoint.format(split=split), cond.guidance, steps=args.steps, options=options,
-        select=args.select, registries=regs, agent_frame=args.agent_frame,
-        noisy_temperature=args.noisy_temperature, solo_temperature=args.solo_temperature, curve_std=args.curve_std,
-        noisy_std=args.noisy_std,
+        select=args.select, registries=regs, policy=DEFAULT, agent_frame=args.agent_frame,
+        noisy_temperature=None if one_temperature else args.noisy_temperature,
+        solo_temperature=None if one_temperature else args.solo_temperature,
+        curve_std=args.curve_std, noisy_std=args.noisy_std,
     )  # fmt: skip
 
 
@@ -145,10 +146,10 @@ def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "processes": shard[1],
         "temperature": predictor.sampler.options.tau,
-        "noisy_temperature": predictor.noisy_temperature,
-        "solo_temperature": predictor.solo_temperature,
-        "curve_std": predictor.curve_std,
-        "noisy_std": predictor.noisy_std,
+        "noisy_temperature": predictor.policy.noisy_temperature,
+        "solo_temperature": predictor.policy.solo_temperature,
+        "curve_std": predictor.policy.curve_std,
+        "noisy_std": predictor.policy.noisy_std,
         "jacobian_snr": predictor.sampler.options.jacobian_snr,
         "min_snr": predictor.sampler.options.min_snr,
         "fast_jacobian": predictor.sampler.options.fast_jacobian,
@@ -168,9 +169,9 @@ def _sampler_tag(args) -> str:
     """Label suffix of non-default sampler knobs: ``@exact`` (``--exact``), else ``@J<snr>``, ``@fullJ``, ``@S<snr>``"""
     if args.exact:
         return "@exact"
-    tag = "" if args.jacobian_snr in (None, DEFAULT_JACOBIAN_SNR) else f"@J{args.jacobian_snr:g}"
-    tag += "" if args.fast_jacobian in (None, DEFAULT_FAST_JACOBIAN) else ("@fastJ" if args.fast_jacobian else "@fullJ")
-    return tag + ("" if args.min_snr in (None, DEFAULT_MIN_SNR) else f"@S{args.min_snr:g}")
+    tag = "" if args.jacobian_snr in (None, DEFAULT.jacobian_snr) else f"@J{args.jacobian_snr:g}"
+    tag += "" if args.fast_jacobian in (None, DEFAULT.fast_jacobian) else ("@fastJ" if args.fast_jacobian else "@fullJ")
+    return tag + ("" if args.min_snr in (None, DEFAULT.min_snr) else f"@S{args.min_snr:g}")
 
 
 def _solo_tag(args) -> str:
@@ -181,8 +182,8 @@ def _solo_tag(args) -> str:
 def _frame_tag(args) -> str:
     """``@curve<x>`` / ``@curve-off`` and ``@noisy<x>`` for the auto frame's thresholds off their defaults."""
     curve = "@curve-off" if args.curve_std is None else f"@curve{args.curve_std:g}"
-    tag = "" if args.curve_std == CURVE_STD else curve
-    return tag + ("" if args.noisy_std == NOISY_STD else f"@noisy{args.noisy_std:g}")
+    tag = "" if args.curve_std == DEFAULT.curve_std else curve
+    return tag + ("" if args.noisy_std == DEFAULT.noisy_std else f"@noisy{args.noisy_std:g}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -205,11 +206,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="sampling temperature, or 'default' for the predictor's (default: the condition's)",
     )  # fmt: skip
     parser.add_argument(
-        "--noisy-temperature", type=float, default=NOISY_TEMPERATURE,
+        "--noisy-temperature", type=float, default=DEFAULT.noisy_temperature,
         help="temperature of noisy-looking windows under the predictor's default temperature (0: off)",
     )  # fmt: skip
     parser.add_argument(
-        "--solo-temperature", type=float, default=SOLO_TEMPERATURE,
+        "--solo-temperature", type=float, default=DEFAULT.solo_temperature,
         help="temperature of single-agent windows under the predictor's default temperature (0: off)",
     )  # fmt: skip
     parser.add_argument(
@@ -225,11 +226,11 @@ def build_parser() -> argparse.ArgumentParser:
     frames = ["auto", "observed", "fitted", "curve"]
     parser.add_argument("--agent-frame", default="auto", choices=frames, help="agent frames")
     parser.add_argument(
-        "--curve-std", type=float, default=CURVE_STD,
+        "--curve-std", type=float, default=DEFAULT.curve_std,
         help="under --agent-frame auto, the curve frame for windows whose estimated noise exceeds this (0: off)",
     )  # fmt: skip
     parser.add_argument(
-        "--noisy-std", type=float, default=NOISY_STD,
+        "--noisy-std", type=float, default=DEFAULT.noisy_std,
         help="estimated history noise (m) above which a window counts as noisy (line frame, noisy temperature)",
     )  # fmt: skip
     parser.add_argument(
@@ -276,9 +277,10 @@ def main() -> None:
         cond = replace(base, guidance=overrides.get(name, base.guidance), temperature=temperature)
         label = name if args.agent_frame == "auto" else f"{name}@{args.agent_frame}"  # a row of its own
         label += _frame_tag(args)
-        label += "" if temperature in (None, DEFAULT_TEMPERATURE) else f"@T{temperature:g}"
+        label += "" if temperature in (None, DEFAULT.temperature) else f"@T{temperature:g}"
         label += _sampler_tag(args)
-        label += "" if temperature or args.exact or args.solo_temperature == SOLO_TEMPERATURE else _solo_tag(args)
+        solo_default = temperature or args.exact or args.solo_temperature == DEFAULT.solo_temperature
+        label += "" if solo_default else _solo_tag(args)
         label += "" if cond.guidance == base.guidance else f"@{cond.guidance}"  # --set: a row of its own
         label += f"@select={args.select}" if args.select else ""
         for split in args.splits.split(","):

@@ -13,7 +13,7 @@ from composition import FAR
 from paper import CONDITIONS
 
 from gftd_core.data.root import SPLITS
-from gftd_core.predict.predictor import DEFAULT_TEMPERATURE
+from gftd_core.predict.policy import SamplingPolicy
 from gftd_guidance.terms import GoalParams
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -433,7 +433,8 @@ def _legacy_label(row: dict, frame: str | None) -> str:
     """The tags ``paper.py`` gives a row sampled off today's defaults, for rows written before it did: a
     temperature other than the default, then the Jacobian, single-agent and frame-threshold rules' tags."""
     tau = _temperature(row)
-    label = row["condition"] + (f"@T{tau:g}" if tau != DEFAULT_TEMPERATURE and "@T" not in row["condition"] else "")
+    default = SamplingPolicy.preset("default").temperature
+    label = row["condition"] + (f"@T{tau:g}" if tau != default and "@T" not in row["condition"] else "")
     for labeller in (_jacobian_label, _solo_label):  # each reads the tags added before it
         label += labeller({**row, "condition": label})
     return label[len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row)

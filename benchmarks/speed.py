@@ -36,7 +36,8 @@ from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.model.checkpoint import load_model
 from gftd_core.model.edge_kernels import COMPILE_ENV
-from gftd_core.predict.predictor import DEFAULT_STEPS, DiffusionPredictor
+from gftd_core.predict.policy import SamplingPolicy
+from gftd_core.predict.predictor import DiffusionPredictor
 
 
 def synthetic_window(n: int, seed: int = 0) -> Window:
@@ -218,7 +219,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     regs = load_registries()
     model, _ = load_model(args.checkpoint, regs)
-    steps = args.steps or min(DEFAULT_STEPS, model.schedule.steps)
+    steps = args.steps or min(SamplingPolicy.preset("default").steps, model.schedule.steps)
     rec_term = [regs.guidance.create("rec")]
     guided = DiffusionPredictor(model, rec_term, steps=steps)
     exact = DiffusionPredictor(model, rec_term, steps=steps, options=ALGORITHM_1)

@@ -33,7 +33,7 @@ from gftd_core.model.trajectory import TrajectoryModel
 from gftd_core.predict.build import Guidance, build_predictor, is_spec
 from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB, sampling_memory_bytes
 from gftd_core.predict.plotting import plot_scene
-from gftd_core.predict.predictor import AgentFrame
+from gftd_core.predict.policy import AgentFrame, SamplingPolicy, resolve_policy
 from gftd_core.predict.selection import Selector
 
 
@@ -109,11 +109,13 @@ class SampleResult:
 class Sampler:
     """A checkpoint plus guidance, ready to sample scenes.
 
-    ``guidance``: a spec string as on the command line (``"rec,goal"``), term objects, or None;
-    ``selector``: a selector or its spec (``"kmeans:candidates=60"``), the K made of more drawn samples
-    (None: the samples themselves); ``agent_frame``: the agent frames sampled in
-    (:class:`~gftd_core.predict.predictor.DiffusionPredictor`). Built by
-    :func:`~gftd_core.predict.build.build_predictor`, as the CLI and the benchmarks build theirs.
+    ``guidance``: a spec string as on the command line (``"rec,goal"``), term objects, or None (no
+    guidance; :meth:`from_policy` takes the policy's); ``selector``: a selector or its spec
+    (``"kmeans:candidates=60"``), the K made of more drawn samples (None: the samples themselves);
+    ``policy``: a :class:`~gftd_core.predict.policy.SamplingPolicy`, a preset name or a TOML file (None:
+    the checkpoint's ``sampling.toml``, else ``default``) for every other setting; ``agent_frame``
+    overrides the policy's. Built by :func:`~gftd_core.predict.build.build_predictor`, as the CLI and
+    the benchmarks build theirs.
     """
 
     def __init__(
@@ -125,19 +127,37 @@ class Sampler:
         options: SamplerOptions | None = None,
         registries: Registries | None = None,
         max_memory_gib: float | None = DEFAULT_MAX_MEMORY_GIB,
-        agent_frame: AgentFrame = "auto",
+        agent_frame: AgentFrame | None = None,
         selector: Selector | str | None = None,
+        policy: SamplingPolicy | str | Path | None = None,
     ) -> None:
         if not is_spec(guidance):
             _check_weights(guidance)
         if max_memory_gib is not None and not (math.isfinite(max_memory_gib) and max_memory_gib > 0):
             raise ParameterError(f"max_memory_gib must be a positive number or None, got {max_memory_gib!r}")
         self.max_memory_gib = max_memory_gib
+        settings = {} if agent_frame is None else {"agent_frame": agent_frame}
         self.predictor = build_predictor(
             checkpoint, guidance, conditioners=conditioners, steps=steps, options=options, select=selector,
-            registries=registries, agent_frame=agent_frame,
+            registries=registries, policy=policy, **settings,
         )  # fmt: skip
         self.model = self.predictor.model
+
+    @classmethod
+    def from_policy(
+        cls,
+        checkpoint: str | Path = "eth",
+        policy: SamplingPolicy | str | Path | None = None,
+        overrides: list[str] | dict[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> Sampler:
+        """A sampler with everything from a policy, its guidance and selector included, as ``gftd sample``
+        builds it: ``overrides`` are ``key=value`` settings (``["temperature=1", "guidance=rec,goal"]``)."""
+        from gftd_core.model.checkpoint import resolve
+
+        folder = resolve(checkpoint)
+        chosen = resolve_policy(policy, folder).with_overrides(overrides or [])
+        return cls(checkpoint, chosen.guidance or None, selector=chosen.select, policy=chosen, **kwargs)
 
     def sample(
         self,

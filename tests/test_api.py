@@ -14,7 +14,7 @@ from gftd_core.api import Sampler, SampleResult
 from gftd_core.data.scene import load_scene
 from gftd_core.host.guidance import StepContext, Term, TermSum, as_terms
 from gftd_core.host.sampler import MIN_SNR, SamplerOptions
-from gftd_core.predict.predictor import DEFAULT_MIN_SNR
+from gftd_core.predict.policy import SamplingPolicy
 from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
 DEMO = Path(str(resources.files("gftd_core") / "assets" / "demo_scene.json"))
@@ -52,7 +52,7 @@ def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_
     energy = goal_distance**2 / (2 * 0.1**2)  # the goal energy at its default tolerance, on the clean sample
     assert result.losses["goal"] == pytest.approx(energy.tolist(), rel=1e-4), "unweighted final loss"
     snr = Sampler(str(tiny_checkpoint), guidance).predictor.sampler.schedule.snr[1:]
-    guided = int((snr >= DEFAULT_MIN_SNR).sum())  # steps 1..T-1 above the guidance floor
+    guided = int((snr >= SamplingPolicy.preset("default").min_snr).sum())  # steps 1..T-1 above the guidance floor
     assert 0 < guided < len(snr) + 1
     # energies (rep, goal) also guide the last step, which lands the sample (docs/guidance.md)
     expected = {"rec": (guided, SAMPLES), "rep": (guided + 1, SAMPLES), "goal": (guided + 1, SAMPLES)}

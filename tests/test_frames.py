@@ -10,23 +10,17 @@ import torch
 
 from gftd_core.data.batching import collate
 from gftd_core.data.edges import edge_features
-from gftd_core.data.frames import NOISY_STD, estimate_noise_std, fitted_frame
+from gftd_core.data.frames import estimate_noise_std, fitted_frame
 from gftd_core.data.transforms import heading_from_history
 from gftd_core.data.windows import Window
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.model.checkpoint import load_model
-from gftd_core.predict.predictor import (
-    DEFAULT_FAST_JACOBIAN,
-    DEFAULT_JACOBIAN_SNR,
-    DEFAULT_TEMPERATURE,
-    MIN_OBSERVED,
-    NOISY_TEMPERATURE,
-    SOLO_TEMPERATURE,
-    DiffusionPredictor,
-    check_agent_frame,
-)
+from gftd_core.predict.policy import SamplingPolicy
+from gftd_core.predict.predictor import DiffusionPredictor, check_agent_frame
+
+DEFAULT = SamplingPolicy.preset("default")
 
 
 def walkers(count: int, seed: int = 0) -> torch.Tensor:
@@ -109,7 +103,7 @@ def walk_windows(noise: float) -> list[Window]:
 
 def test_auto_frames_only_the_noisy_windows(predictors) -> None:
     clean, noisy = collate(walk_windows(0.0)), collate(walk_windows(0.15))
-    assert (estimate_noise_std(noisy.history, noisy.history_mask) > NOISY_STD).all()
+    assert (estimate_noise_std(noisy.history, noisy.history_mask) > DEFAULT.noisy_std).all()
     assert torch.equal(predictors["auto"].framed(clean).origin, clean.origin)
     assert torch.equal(predictors["observed"].framed(noisy).origin, noisy.origin)
     fitted = predictors["fitted"].framed(noisy)
@@ -121,7 +115,7 @@ def test_curve_std_gives_the_curve_frame_between_it_and_the_noisy_threshold(tiny
     model, _ = load_model(tiny_checkpoint, load_registries())
     batch = collate([walk_windows(0.05)[0], walk_windows(0.0)[1], walk_windows(0.15)[0]])
     sigma = estimate_noise_std(batch.history, batch.history_mask)
-    assert sigma[0] > 0.03 >= sigma[1] and sigma[2] > NOISY_STD >= sigma[0]
+    assert sigma[0] > 0.03 >= sigma[1] and sigma[2] > DEFAULT.noisy_std >= sigma[0]
     banded = DiffusionPredictor(model, None, steps=2, curve_std=0.03).framed(batch)
     curve = DiffusionPredictor(model, None, steps=2, agent_frame="curve").framed(batch)
     torch.testing.assert_close(banded.origin[0], curve.origin[0])
@@ -136,7 +130,7 @@ def test_noisy_std_moves_the_threshold_of_both_noisy_rules(tiny_checkpoint) -> N
     sigma = estimate_noise_std(batch.history, batch.history_mask)
     high = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.max()) + 0.01, curve_std=None)
     low = DiffusionPredictor(model, None, steps=2, noisy_std=float(sigma.min()) - 0.01)
-    assert not high.noisy_windows(batch).any() and low.noisy_windows(batch).all()
+    assert not high.plan(batch).fitted.any() and low.plan(batch).fitted.all()
     assert torch.equal(high.framed(batch).origin, batch.origin)
     assert not torch.allclose(low.framed(batch).origin, batch.origin)
 
@@ -146,53 +140,54 @@ def test_an_unknown_agent_frame_is_a_one_line_error() -> None:
         check_agent_frame("smooth")
 
 
-def test_the_predictor_fills_in_the_default_temperature_and_keeps_an_explicit_one(predictors) -> None:
+def test_the_predictor_fills_in_the_policy_temperature_and_keeps_an_explicit_one(predictors) -> None:
     model = predictors["auto"].model
-    assert predictors["auto"].sampler.options.tau == DEFAULT_TEMPERATURE
+    assert predictors["auto"].sampler.options.tau == DEFAULT.temperature
     assert DiffusionPredictor(model, None, steps=2, options=SamplerOptions(clip=1.0)).sampler.options.tau == (
-        DEFAULT_TEMPERATURE
+        DEFAULT.temperature
     )
     assert DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=1.0)).sampler.options.tau == 1
 
 
-def test_the_predictor_fills_in_the_default_jacobian_options_and_keeps_explicit_ones(predictors) -> None:
+def test_the_predictor_fills_in_the_policy_jacobian_options_and_keeps_explicit_ones(predictors) -> None:
     model = predictors["auto"].model
     options = predictors["auto"].sampler.options
-    assert options.jacobian_snr == DEFAULT_JACOBIAN_SNR is not None
-    assert options.fast_jacobian is DEFAULT_FAST_JACOBIAN is not None
+    assert options.jacobian_snr == DEFAULT.jacobian_snr and options.fast_jacobian is DEFAULT.fast_jacobian
     given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(jacobian_snr=4.0, fast_jacobian=False))
     assert given.sampler.options.jacobian_snr == 4.0 and given.sampler.options.fast_jacobian is False
 
 
-def test_noisy_windows_sample_at_the_noisy_temperature_unless_one_is_given(predictors) -> None:
+def test_noisy_windows_sample_at_the_noisy_temperature_and_an_explicit_temperature_changes_only_the_base(
+    predictors,
+) -> None:
     model = predictors["auto"].model
     mixed = collate([walk_windows(0.0)[0], walk_windows(0.15)[1]])
-    assert predictors["auto"].window_temperature(collate(walk_windows(0.0))) is None
-    assert predictors["auto"].window_temperature(mixed).tolist() == [DEFAULT_TEMPERATURE, NOISY_TEMPERATURE]
+    assert predictors["auto"].plan(collate(walk_windows(0.0))).temperature is None
+    assert predictors["auto"].plan(mixed).temperature.tolist() == [DEFAULT.temperature, DEFAULT.noisy_temperature]
     given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=0.5))
-    assert given.window_temperature(mixed) is None
-    assert DiffusionPredictor(model, None, steps=2, noisy_temperature=None).window_temperature(mixed) is None
+    assert given.plan(mixed).temperature.tolist() == [0.5, DEFAULT.noisy_temperature]
+    assert DiffusionPredictor(model, None, steps=2, noisy_temperature=None).plan(mixed).temperature is None
 
 
-def test_single_agent_windows_sample_at_the_solo_temperature_unless_one_is_given(predictors) -> None:
+def test_single_agent_windows_sample_at_the_solo_temperature(predictors) -> None:
     model = predictors["auto"].model
     group, walk = walk_windows(0.0)
     solo = Window(walk.scene, walk.frame, walk.agent_ids[:1], walk.traj[:1], walk.frames)
     mixed = collate([group, solo])
-    assert predictors["auto"].window_temperature(mixed).tolist() == [DEFAULT_TEMPERATURE, SOLO_TEMPERATURE]
-    assert DiffusionPredictor(model, None, steps=2, solo_temperature=None).window_temperature(mixed) is None
-    given = DiffusionPredictor(model, None, steps=2, options=SamplerOptions(temperature=0.5))
-    assert given.window_temperature(mixed) is None
+    assert predictors["auto"].plan(mixed).temperature.tolist() == [DEFAULT.temperature, DEFAULT.solo_temperature]
+    assert DiffusionPredictor(model, None, steps=2, solo_temperature=None).plan(mixed).temperature is None
+    given = DiffusionPredictor(model, None, steps=2, temperature=0.5)
+    assert given.plan(mixed).temperature.tolist() == [0.5, DEFAULT.solo_temperature]
 
 
 def test_windows_with_missing_history_frames_take_the_exact_gradient(predictors) -> None:
     model = predictors["auto"].model
     batch = collate(walk_windows(0.0))
-    assert predictors["auto"].exact_windows(batch).tolist() == [False, False]
+    assert predictors["auto"].plan(batch).exact.tolist() == [False, False]
     batch.history_mask[0, :, 2] = False  # window 0: one frame missing
-    assert predictors["auto"].exact_windows(batch).tolist() == [True, False] and MIN_OBSERVED == 1.0
+    assert predictors["auto"].plan(batch).exact.tolist() == [True, False] and DEFAULT.exact_observed == 1.0
     half = DiffusionPredictor(model, None, steps=2, exact_observed=0.5)
-    assert half.exact_windows(batch).tolist() == [False, False]
+    assert half.plan(batch).exact.tolist() == [False, False]
     batch.history_mask[0, :, :5] = False  # 3 of 8 frames seen (37.5 %)
-    assert half.exact_windows(batch).tolist() == [True, False]
-    assert DiffusionPredictor(model, None, steps=2, exact_observed=None).exact_windows(batch) is None
+    assert half.plan(batch).exact.tolist() == [True, False]
+    assert DiffusionPredictor(model, None, steps=2, exact_observed=None).plan(batch).exact is None

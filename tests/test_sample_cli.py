@@ -145,7 +145,8 @@ def test_sample_a_social_gan_text_scene_reports_absent_agents(tiny_checkpoint, t
     assert code == 0
     assert "ignored agents (absent at frame 390, or seen only there): [2]" in err
     doc = _check_output(out, [1, 3, 4])
-    assert doc["frame"] == 390 and doc["ignored_agents"] == [2] and list(doc["losses"]) == ["rec"]
+    assert doc["frame"] == 390 and doc["ignored_agents"] == [2]
+    assert list(doc["losses"]) == ["gauss"]  # the default policy's guidance
 
 
 def test_sample_a_json_scene_with_goal_and_noise_std(tiny_checkpoint, tmp_path, capsys):
@@ -237,3 +238,13 @@ def test_parse_goal():
     for bad in ("3", "3:1", "a:1,2", "3:1,2,3"):
         with pytest.raises(ParameterError, match="AGENT:X,Y"):
             parse_goal(bad)
+
+
+def test_policy_and_set_change_only_their_keys(tiny_checkpoint, tmp_path, capsys):
+    out = tmp_path / "p.json"
+    args = [*_sample_args(tiny_checkpoint, out), "--policy", "paper", "--set", "guidance=rec,goal", "--goal", "1:0,0"]
+    code, _, err = run_cli(args, capsys)
+    assert code == 0, err
+    assert sorted(json.loads(out.read_text())["losses"]) == ["goal", "rec"]
+    code, _, err = run_cli([*_sample_args(tiny_checkpoint, out), "--set", "temperature=-1"], capsys)
+    assert code == 2 and err.startswith("error: --set: temperature") and err.count("\n") == 1, err

@@ -19,9 +19,12 @@ from gftd_core.cli.sample import (
     AgentFrameOption,
     FastJacobianOption,
     JacobianOption,
+    PolicyOption,
     SelectOption,
+    SetOption,
     StepsOption,
     TemperatureOption,
+    cli_policy,
     sampler_options,
 )
 from gftd_core.cli.state import registries as cli_registries
@@ -31,6 +34,7 @@ from gftd_core.host.errors import ParameterError, UnknownComponentError
 from gftd_core.host.loading import Registries
 from gftd_core.host.spec import build_corruptions
 from gftd_core.predict.baselines import ConstantVelocity
+from gftd_core.predict.policy import SamplingPolicy
 from gftd_core.train.trainer import setup_distributed
 
 METHODS = ("gftd", "cv")
@@ -42,13 +46,14 @@ def make_predictor(
     guidance: str,
     steps: int | None,
     registries: Registries | None = None,
-    agent_frame: str = "auto",
+    agent_frame: str | None = None,
     temperature: float | None = None,
     jacobian_snr: float | None = None,
     fast_jacobian: bool | None = None,
     select: str | None = None,
+    policy: SamplingPolicy | None = None,
 ) -> Predictor:
-    """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance``)."""
+    """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance`` under ``policy``)."""
     if method == "cv":
         return ConstantVelocity()
     if method != "gftd":
@@ -56,9 +61,10 @@ def make_predictor(
     from gftd_core.predict.build import build_predictor
 
     options = sampler_options(temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian)
+    settings = {} if agent_frame is None else {"agent_frame": agent_frame}
     return build_predictor(
-        checkpoint, guidance, steps=steps, options=options, select=select, registries=registries,
-        agent_frame=agent_frame,
+        checkpoint, guidance, steps=steps, options=options, select=select, registries=registries, policy=policy,
+        **settings,
     )  # fmt: skip
 
 
@@ -69,13 +75,17 @@ def eval_command(
     checkpoint: Annotated[
         str | None, typer.Option(help="bundled model name or folder (default: the split's bundled model)")
     ] = None,
-    guidance: Annotated[str, typer.Option(help="guidance for --method gftd, e.g. rec or rec,repaint")] = "rec",
+    guidance: Annotated[
+        str | None, typer.Option(help="guidance for --method gftd, e.g. rec,repaint (default: the policy's)")
+    ] = None,
     steps: StepsOption = None,
-    agent_frame: AgentFrameOption = "auto",
+    agent_frame: AgentFrameOption = None,
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
     fast_jacobian: FastJacobianOption = None,
     select: SelectOption = None,
+    policy: PolicyOption = None,
+    set_: SetOption = None,
     part: Annotated[str, typer.Option("--part", help="train, val or test")] = "test",
     samples: Annotated[int, typer.Option("--samples", min=1, help="K, samples per window")] = 20,
     seed: Annotated[int, typer.Option("--seed", help="seed of sampling and corruption")] = 0,
@@ -98,10 +108,15 @@ def eval_command(
     if threads:
         torch.set_num_threads(threads)
     regs = cli_registries(ctx)
+    chosen = None
+    if method == "gftd":
+        chosen = cli_policy(
+            checkpoint or split, policy, set_, guidance=guidance, agent_frame=agent_frame, temperature=temperature,
+            jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian, select=select,
+        )  # fmt: skip
     predictor = make_predictor(
-        method, checkpoint or split, guidance, steps, regs,
-        agent_frame=agent_frame, temperature=temperature, jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian,
-        select=select,
+        method, checkpoint or split, chosen.guidance if chosen else "", steps, regs,
+        select=chosen.select if chosen else None, policy=chosen,
     )  # fmt: skip
     corruption = [c for spec in corrupt or [] for c in build_corruptions(spec, regs)] or None
     source = regs.dataset.create("eth_ucy", root=str(data_root) if data_root else None, split=split)
@@ -125,10 +140,8 @@ def eval_command(
             return
     info = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
     if method == "gftd":
-        info.update(checkpoint=checkpoint or split, guidance=guidance, steps=steps, agent_frame=agent_frame,
-                    temperature=predictor.sampler.options.tau,
-                    jacobian_snr=predictor.sampler.options.jacobian_snr,
-                    fast_jacobian=predictor.sampler.options.fast_jacobian, select=select)  # fmt: skip
+        settings = {**predictor.policy.model_dump(), "steps": predictor.sampler.schedule.steps}
+        info.update(checkpoint=checkpoint or split, policy=policy or "checkpoint's or default", **settings)
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)

@@ -14,6 +14,7 @@ from gftd_core.cli.state import registries
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB
+from gftd_core.predict.policy import SamplingPolicy, resolve_policy
 
 DEMO_SCENE = "demo_scene.json"
 
@@ -21,12 +22,16 @@ StepsOption = Annotated[
     int | None, typer.Option(min=1, help="Sampling steps (default: 50, or all the model's if fewer).")
 ]
 AgentFrameOption = Annotated[
-    str,
-    typer.Option(help="Agent frames: auto (line or quadratic fit if noisy), observed, fitted (line), curve."),
+    str | None,
+    typer.Option(
+        help="Agent frames: auto (a line or quadratic fit if noisy), observed, fitted, curve (default: policy's)."
+    ),
 ]
 TemperatureOption = Annotated[
     float | None,
-    typer.Option(help="Sampling temperature: 1 is Alg. 1, lower trades diversity for accuracy (default: 0.75)."),
+    typer.Option(
+        help="Sampling temperature: 1 is Alg. 1, lower trades diversity for accuracy (default: the policy's)."
+    ),
 ]
 JacobianOption = Annotated[
     float | None,
@@ -41,6 +46,16 @@ FastJacobianOption = Annotated[
         "--fast-jacobian/--exact-jacobian",
         help="Guidance through the denoiser's cheaper node-path Jacobian, or its exact one (default: fast).",
     ),
+]
+PolicyOption = Annotated[
+    str | None,
+    typer.Option(
+        "--policy",
+        help="Sampling policy: default, paper, fast or a TOML file (default: the checkpoint's, else default).",
+    ),
+]
+SetOption = Annotated[
+    list[str] | None, typer.Option("--set", help="Override one policy setting, key=value (repeatable).")
 ]
 SelectOption = Annotated[
     str | None,
@@ -85,6 +100,18 @@ def reach_notes(terms: list, scene: Any, goals: dict[int, tuple[float, float]]) 
     return notes
 
 
+def cli_policy(checkpoint: str, policy: str | None, sets: list[str] | None, **shorthand: Any) -> SamplingPolicy:
+    """The policy of a command: ``--policy`` (or the checkpoint's, else ``default``), then each ``--set``,
+    then the shorthand options given (``--temperature`` is ``--set temperature=...``)."""
+    from gftd_core.model.checkpoint import resolve
+    from gftd_core.predict.predictor import check_agent_frame
+
+    if shorthand.get("agent_frame") is not None:
+        check_agent_frame(shorthand["agent_frame"])
+    chosen = resolve_policy(policy, resolve(checkpoint)).with_overrides(sets or [])
+    return chosen.with_overrides({k: v for k, v in shorthand.items() if v is not None})
+
+
 def sampler_options(
     on_nonfinite: str = "raise",
     clip: float | None = None,
@@ -116,18 +143,22 @@ def sample_command(
         Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")
     ] = None,
     checkpoint: Annotated[str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")] = "eth",
-    guidance: Annotated[str, typer.Option(help="Terms, e.g. rec,rep:radius=0.4:weight=0.2,goal:weight=2.")] = "rec",
+    guidance: Annotated[
+        str | None, typer.Option(help="Terms, e.g. rec,rep,goal:tolerance=0.2 (default: the policy's).")
+    ] = None,
     goal: Annotated[list[str] | None, typer.Option(help="Goal AGENT:X,Y in metres (repeatable).")] = None,
     noise_std: Annotated[float | None, typer.Option(help="Sensor noise σ (m): adds/sets the gauss term.")] = None,
     samples: Annotated[int, typer.Option(min=1, help="Joint samples K.")] = 20,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     steps: StepsOption = None,
     frame: Annotated[int | None, typer.Option(help="Current frame of a text scene (default: its last).")] = None,
-    agent_frame: AgentFrameOption = "auto",
+    agent_frame: AgentFrameOption = None,
     temperature: TemperatureOption = None,
     jacobian_snr: JacobianOption = None,
     fast_jacobian: FastJacobianOption = None,
     select: SelectOption = None,
+    policy: PolicyOption = None,
+    set_: SetOption = None,
     out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
@@ -147,8 +178,12 @@ def sample_command(
     from gftd_core.host.spec import build_guidance, merge_entry, parse_spec
 
     options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
+    chosen = cli_policy(
+        checkpoint, policy, set_, guidance=guidance, agent_frame=agent_frame, temperature=temperature,
+        jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian, select=select,
+    )  # fmt: skip
     regs = registries(ctx)
-    spec = parse_spec(guidance) if guidance else []
+    spec = parse_spec(chosen.guidance) if chosen.guidance else []
     if noise_std is not None:
         spec = merge_entry(spec, "gauss", noise_std=noise_std)
     terms, conditioners = build_guidance(spec, regs)
@@ -162,7 +197,9 @@ def sample_command(
         )
     if goals and not any(getattr(c, "uses_goals", False) for c in [*terms, *conditioners]):
         typer.echo("note: --goal has no effect without a goal term (e.g. --guidance rec,goal)", err=True)
-    sampler = Sampler(checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, agent_frame, select)
+    sampler = Sampler(
+        checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, selector=chosen.select, policy=chosen
+    )
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))
@@ -172,6 +209,6 @@ def sample_command(
         skipped = result.output.skipped_rows
         typer.echo(f"note: skipped {skipped} non-finite guidance steps of a sample (--on-nonfinite skip)", err=True)
     result.save_json(out)
-    png = result.plot(plot or out.with_suffix(".png"), title=f"{path.name}: {guidance}")
+    png = result.plot(plot or out.with_suffix(".png"), title=f"{path.name}: {chosen.guidance}")
     summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
     typer.echo(f"wrote {out} and {png} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary})")

@@ -7,7 +7,7 @@ heading of a pedestrian (0.5 m per step) is off by about 20° and the prior, whi
 current position exactly at the origin, inherits the position error. :func:`fitted_frame`
 takes both from a least-squares line through the agent's observed frames instead, and
 :func:`estimate_noise_std` tells whether a window's history is noisy enough for that to pay
-(the predictor's ``agent_frame="auto"``, chosen on val: :data:`NOISY_STD`).
+(the predictor's ``agent_frame="auto"``, with the policy's ``noisy_std``: docs/choices.md).
 """
 
 from __future__ import annotations
@@ -21,18 +21,6 @@ train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walk
 
 NOISE_FLOOR = 0.01
 """The smallest σ̂ :func:`estimate_noise_std` returns by default (what the agent-frame rules read)."""
-NOISY_STD = 0.1
-"""Estimated noise (metres) above which ``agent_frame="auto"`` uses :func:`fitted_frame` (a line) for a window.
-
-Chosen on val with :data:`CURVE_STD` (40 windows a split, ``rec``; ``benchmarks/results/val_noisy_rule_*.json``):
-the mean of the average minJADE on clean histories and at σ = 0.05, 0.1 and 0.15 was 0.5000 for 0.1 with the
-curve band, 0.5021 for 0.075 with it, 0.5071 for 0.075 without (the previous rule) and 0.5163 for 0.1 without.
-Clean histories estimate about 0.01 m (the floor), except the ETH recording's (median 0.055 m)."""
-
-CURVE_STD = 0.045
-"""Estimated noise (metres) from which, up to :data:`NOISY_STD`, ``agent_frame="auto"`` takes the curve frame
-(a quadratic through the observed frames); chosen with it on val (see there)."""
-
 MIN_SPEED = 0.05
 """Fitted metres per step below which the line gives no heading (the observed one is kept)."""
 

@@ -60,20 +60,20 @@ class SamplerOptions:
     is pure noise there and its Jacobian is amplified by 1/√ᾱ (the clamped
     last step of the cosine schedule has SNR 2e-7 and would throw samples
     hundreds of units away); None is :data:`MIN_SNR` here and the val-chosen
-    :data:`~gftd_core.predict.predictor.DEFAULT_MIN_SNR` in a ``DiffusionPredictor``.
+    the policy's ``min_snr`` in a ``DiffusionPredictor``.
     ``temperature`` τ scales the initial noise and every ancestral noise draw
     (z_T ~ N(0, τ²I), σ_t → τσ_t), trading sample diversity for the accuracy of each sample;
     None is τ = 1 (Alg. 1) here and the val-chosen
-    :data:`~gftd_core.predict.predictor.DEFAULT_TEMPERATURE` in a ``DiffusionPredictor``.
+    the policy's ``temperature`` in a ``DiffusionPredictor``.
     ``jacobian_snr``: at guided steps with SNR(t) at least this, the guidance gradient holds the
     denoiser's ε fixed, ∇_{z_t}L ≈ ∇_{x̂0}L/√ᾱ_t (Alg. 1 line 6 with ∂x̂0/∂z_t ≈ I/√ᾱ_t, exact as the
     noise vanishes), so the step costs one forward pass and no backward through the denoiser; None
     (or ∞) differentiates through the denoiser at every step (Alg. 1) here, and a
-    ``DiffusionPredictor`` fills in the val-chosen :data:`~gftd_core.predict.predictor.DEFAULT_JACOBIAN_SNR`.
+    ``DiffusionPredictor`` fills in the policy's ``jacobian_snr``.
     ``fast_jacobian``: where guidance differentiates through the denoiser, use the graph of
     :meth:`~gftd_core.host.denoiser.Denoiser.forward_fast_jacobian` (the same ε; a cheaper approximate
     ∂ε/∂z_t where the denoiser offers one); None is off (Alg. 1) here and the val-chosen
-    :data:`~gftd_core.predict.predictor.DEFAULT_FAST_JACOBIAN` in a ``DiffusionPredictor``.
+    the policy's ``fast_jacobian`` in a ``DiffusionPredictor``.
     ``line_search``: at steps where an energy term (``step_rule = "energy"``) is active, the step is
     rescaled by the minimiser along it of the guidance objective, measured through one more denoiser
     call and clipped to ``[0, line_search]`` (:meth:`GuidedSampler._step_length`); None: off.

@@ -458,7 +458,7 @@ class GATDenoiser(Denoiser):
         per-edge tensor: no stored slope, no ``(B, N, N, H)`` pass. Kept: every node path (node
         MLP, the node messages Σ_j α^{ij} W x^j with α's dependence on the nodes, the norms, FF
         blocks and head), so agents still see each other's gradients. Val: as accurate as the
-        exact Jacobian (``gftd_core.predict.predictor.DEFAULT_FAST_JACOBIAN``).
+        exact Jacobian (the sampling policy's ``fast_jacobian``).
         """
         return self._epsilon(z_t, t, cond, edge_jacobian=False)
 

@@ -16,8 +16,9 @@ from gftd_core.host.guidance import ConditionOperator, Term
 from gftd_core.host.loading import Registries, load_registries
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.host.spec import Spec, build_guidance, build_selector
-from gftd_core.model.checkpoint import load_model
+from gftd_core.model.checkpoint import load_model, resolve
 from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.predict.policy import SamplingPolicy, resolve_policy
 from gftd_core.predict.predictor import DiffusionPredictor
 from gftd_core.predict.selection import Selector
 
@@ -34,23 +35,27 @@ def build_predictor(
     options: SamplerOptions | None = None,
     select: str | Selector | None = None,
     registries: Registries | None = None,
+    policy: str | Path | SamplingPolicy | None = None,
     **settings: Any,
 ) -> DiffusionPredictor:
-    """A predictor for ``checkpoint`` under ``guidance``.
+    """A predictor for ``checkpoint`` under ``guidance`` and a sampling policy.
 
     A spec's condition operators (``repaint``) join ``conditioners``; ``select`` is a selector or its
-    spec (``kmeans:candidates=60``); ``settings`` are :class:`DiffusionPredictor`'s keyword settings
-    (``agent_frame``, ``noisy_temperature``, ...). Registries are loaded only where a name needs them.
+    spec (``kmeans:candidates=60``); ``policy`` a preset name, a TOML file or a policy (None: the
+    checkpoint's ``sampling.toml``, else ``default``); ``settings`` override single policy settings
+    (``agent_frame="observed"``, ...). Registries are loaded only where a name needs them.
     """
     needs_names = is_spec(guidance) or isinstance(select, str)
     regs = registries or (load_registries() if needs_names or not isinstance(checkpoint, TrajectoryModel) else None)
     model = checkpoint if isinstance(checkpoint, TrajectoryModel) else load_model(checkpoint, regs)[0]
+    folder = None if isinstance(checkpoint, TrajectoryModel) else resolve(checkpoint)
+    chosen = resolve_policy(policy, folder)
     terms: Any = guidance
     if is_spec(guidance):
         terms, ops = build_guidance(guidance, regs)
         conditioners = [*ops, *conditioners]
     selector = build_selector(select, regs) if isinstance(select, str) else select
-    return DiffusionPredictor(model, terms, conditioners, steps, options, selector=selector, **settings)
+    return DiffusionPredictor(model, terms, conditioners, steps, options, policy=chosen, selector=selector, **settings)
 
 
 def is_spec(guidance: Guidance) -> bool:

@@ -1,0 +1,183 @@
+"""Sampling policies: every inference setting in one model, chosen per window by one function.
+
+A :class:`SamplingPolicy` holds the steps, the guidance spec, the temperature and its per-window
+rules, the agent frame and its thresholds, the guidance floor, the Jacobian mode and the selector.
+Policies are data: the presets ``default`` (chosen on val), ``paper`` (Algorithm 1 as published)
+and ``fast`` ship as TOML files in ``gftd_core/policies/``, and a checkpoint may carry the policy it
+was tuned with (``sampling.toml`` beside ``model.json``). The evidence for each value of the
+presets is in docs/choices.md.
+
+:func:`plan` is the one place where a window's statistics (:class:`WindowStats`: its estimated
+history noise, agent count and observed fraction) become that window's choices
+(:class:`WindowPlan`: temperature, agent frame, exact Jacobian). An override changes its key and
+nothing else (:meth:`SamplingPolicy.with_overrides`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import tomllib
+import torch
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from torch import Tensor
+
+from gftd_core.host.errors import ParameterError
+from gftd_core.host.registry import format_validation_error
+
+AgentFrame = Literal["auto", "observed", "fitted", "curve"]
+PRESETS = ("default", "paper", "fast")
+POLICY_FILE = "sampling.toml"
+"""The policy a checkpoint folder carries beside its ``model.json``."""
+
+
+class SamplingPolicy(BaseModel):
+    """Every inference setting of a predictor (docs/choices.md for the presets' values).
+
+    ``steps``: sampling steps (at most the model's); ``guidance`` and ``select``: specs as on the
+    command line; ``temperature``: τ of every window, unless ``noisy_temperature`` (windows whose
+    estimated history noise exceeds ``noisy_std``) or ``solo_temperature`` (single-agent windows)
+    apply (None: that rule off); ``agent_frame`` with its thresholds ``noisy_std`` and ``curve_std``
+    (None: no curve band); ``min_snr``: no guidance below this SNR; ``jacobian_snr`` and
+    ``fast_jacobian``: how the guidance gradient goes through the denoiser; ``exact_observed``:
+    windows that observed less than this fraction of their history frames take the exact Jacobian
+    (None: none).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    steps: int = Field(ge=1)
+    guidance: str
+    select: str | None = None
+    temperature: float = Field(gt=0, allow_inf_nan=False)
+    noisy_temperature: float | None = Field(None, gt=0, allow_inf_nan=False)
+    solo_temperature: float | None = Field(None, gt=0, allow_inf_nan=False)
+    agent_frame: AgentFrame
+    noisy_std: float = Field(gt=0)
+    curve_std: float | None = Field(None, gt=0)
+    min_snr: float = Field(ge=0)
+    jacobian_snr: float = Field(gt=0)
+    fast_jacobian: bool
+    exact_observed: float | None = Field(None, ge=0, le=1)
+
+    @classmethod
+    def preset(cls, name: str) -> SamplingPolicy:
+        """A shipped preset by name (:data:`PRESETS`)."""
+        if name not in PRESETS:
+            raise ParameterError(f"policy '{name}': expected a file or one of {', '.join(PRESETS)}")
+        text = (resources.files("gftd_core") / "policies" / f"{name}.toml").read_text()
+        return cls._parse(text, f"policy '{name}'")
+
+    @classmethod
+    def load(cls, path: Path) -> SamplingPolicy:
+        """A policy from a TOML file."""
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ParameterError(f"policy file {path}: {exc.strerror}") from None
+        return cls._parse(text, f"policy file {path}")
+
+    @classmethod
+    def _parse(cls, text: str, where: str) -> SamplingPolicy:
+        try:
+            return cls.model_validate(tomllib.loads(text))
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"{where}: not valid TOML ({exc})") from None
+        except ValidationError as exc:
+            raise ParameterError(f"{where}: {format_validation_error(exc)}") from None
+
+    def with_overrides(self, items: list[str] | dict[str, Any]) -> SamplingPolicy:
+        """The policy with each ``key=value`` (values read as YAML scalars; ``null`` switches a rule
+        off) replacing that key and nothing else."""
+        changes = dict(items) if isinstance(items, dict) else dict(_override(item) for item in items)
+        unknown = sorted(set(changes) - set(type(self).model_fields))
+        if unknown:
+            known = ", ".join(type(self).model_fields)
+            raise ParameterError(f"--set {unknown[0]}: not a policy setting; known: {known}")
+        try:
+            return type(self).model_validate({**self.model_dump(), **changes})
+        except ValidationError as exc:
+            raise ParameterError(f"--set: {format_validation_error(exc)}") from None
+
+    def to_toml(self) -> str:
+        """The policy as TOML (unset optional settings left out)."""
+        lines = []
+        for key, value in self.model_dump(exclude_none=True).items():
+            shown = "inf" if value == math.inf else str(value).lower() if isinstance(value, bool) else repr(value)
+            lines.append(f"{key} = {shown}" if not isinstance(value, str) else f'{key} = "{value}"')
+        return "\n".join(lines) + "\n"
+
+
+def _override(item: str) -> tuple[str, Any]:
+    key, eq, value = item.partition("=")
+    if not eq or not key.strip():
+        raise ParameterError(f"--set '{item}': expected key=value")
+    try:
+        parsed = yaml.safe_load(value)
+    except yaml.YAMLError:
+        parsed = value
+    if isinstance(parsed, str) and parsed.strip().lower() in ("inf", "+inf", ".inf"):
+        parsed = math.inf
+    return key.strip(), parsed
+
+
+def resolve_policy(policy: str | Path | SamplingPolicy | None, checkpoint_dir: Path | None = None) -> SamplingPolicy:
+    """A policy object from a preset name, a TOML file or None (the checkpoint's ``sampling.toml``
+    if it has one, else ``default``)."""
+    if isinstance(policy, SamplingPolicy):
+        return policy
+    if policy is None:
+        carried = checkpoint_dir / POLICY_FILE if checkpoint_dir is not None else None
+        if carried is not None and carried.is_file():
+            return SamplingPolicy.load(carried)
+        return SamplingPolicy.preset("default")
+    if str(policy) in PRESETS:
+        return SamplingPolicy.preset(str(policy))
+    return SamplingPolicy.load(Path(policy))
+
+
+@dataclass(frozen=True)
+class WindowStats:
+    """What the per-window rules read, computed once per batch: ``noise_std`` ``(W,)`` the history's
+    σ̂ (metres, at least the rules' floor), ``agents`` ``(W,)`` and ``observed`` ``(W,)`` the share of the
+    real agents' history frames that were observed."""
+
+    noise_std: Tensor
+    agents: Tensor
+    observed: Tensor
+
+
+@dataclass(frozen=True)
+class WindowPlan:
+    """Per-window choices: ``temperature`` ``(W,)`` (None: the policy's for every window), the frame
+    masks ``fitted`` and ``curve`` ``(W,)`` (neither: the observed frame) and ``exact`` ``(W,)`` (None:
+    no window takes the exact Jacobian)."""
+
+    temperature: Tensor | None
+    fitted: Tensor
+    curve: Tensor
+    exact: Tensor | None
+
+
+def plan(policy: SamplingPolicy, stats: WindowStats) -> WindowPlan:
+    """The policy's choices for each window (the class docstrings name the rules)."""
+    noisy = stats.noise_std > policy.noisy_std
+    tau = torch.full(stats.agents.shape, policy.temperature)
+    if policy.solo_temperature is not None:
+        tau = torch.where(stats.agents == 1, policy.solo_temperature, tau)
+    if policy.noisy_temperature is not None:
+        tau = torch.where(noisy, policy.noisy_temperature, tau)
+    temperature = None if bool((tau == policy.temperature).all()) else tau
+    frame = policy.agent_frame
+    none = torch.zeros_like(noisy)
+    if frame == "auto":
+        curvy = (stats.noise_std > policy.curve_std) & ~noisy if policy.curve_std is not None else none
+        fitted, curve = noisy, curvy
+    else:
+        fitted, curve = (~none if frame == "fitted" else none), (~none if frame == "curve" else none)
+    exact = None if policy.exact_observed is None else stats.observed < policy.exact_observed
+    return WindowPlan(temperature, fitted, curve, exact)

@@ -1,0 +1,66 @@
+"""Sampling policies: presets load, overrides change one key, plan() makes the per-window choices."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from gftd_core.host.errors import ParameterError
+from gftd_core.predict.policy import PRESETS, SamplingPolicy, WindowStats, plan, resolve_policy
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_every_preset_loads_and_round_trips_through_toml(name, tmp_path):
+    policy = SamplingPolicy.preset(name)
+    path = tmp_path / "p.toml"
+    path.write_text(policy.to_toml())
+    assert SamplingPolicy.load(path) == policy
+
+
+def test_the_paper_preset_is_algorithm_1():
+    paper = SamplingPolicy.preset("paper")
+    assert (paper.temperature, paper.agent_frame, paper.steps, paper.fast_jacobian) == (1.0, "observed", 100, False)
+    assert paper.jacobian_snr == math.inf and paper.noisy_temperature is None and paper.solo_temperature is None
+
+
+def test_an_override_changes_its_key_and_nothing_else():
+    default = SamplingPolicy.preset("default")
+    changed = default.with_overrides(["temperature=0.5"])
+    assert changed.temperature == 0.5
+    assert changed.model_dump() == {**default.model_dump(), "temperature": 0.5}
+    assert default.with_overrides(["noisy_temperature=null"]).noisy_temperature is None
+    assert default.with_overrides(["jacobian_snr=inf"]).jacobian_snr == math.inf
+
+
+@pytest.mark.parametrize(
+    "item,match",
+    [("tempreature=1", "not a policy setting"), ("temperature=-1", "temperature"), ("steps", "key=value")],
+)
+def test_bad_overrides_are_one_line_errors(item, match):
+    with pytest.raises(ParameterError, match=match) as info:
+        SamplingPolicy.preset("default").with_overrides([item])
+    assert "\n" not in str(info.value)
+
+
+def test_a_checkpoint_carries_its_policy(tmp_path):
+    (tmp_path / "sampling.toml").write_text(SamplingPolicy.preset("paper").to_toml())
+    assert resolve_policy(None, tmp_path) == SamplingPolicy.preset("paper")
+    assert resolve_policy(None, tmp_path / "elsewhere") == SamplingPolicy.preset("default")
+    assert resolve_policy("fast", tmp_path) == SamplingPolicy.preset("fast")
+
+
+def test_plan_applies_each_rule_to_its_windows():
+    stats = WindowStats(
+        noise_std=torch.tensor([0.01, 0.2, 0.06, 0.01]),
+        agents=torch.tensor([3, 3, 3, 1]),
+        observed=torch.tensor([1.0, 1.0, 0.5, 1.0]),
+    )
+    choice = plan(SamplingPolicy.preset("default"), stats)
+    assert choice.temperature.tolist() == [0.75, 1.0, 0.75, 1.0]
+    assert choice.fitted.tolist() == [False, True, False, False]
+    assert choice.curve.tolist() == [False, False, True, False]
+    assert choice.exact.tolist() == [False, False, True, False]
+    paper = plan(SamplingPolicy.preset("paper"), stats)
+    assert paper.temperature is None and not paper.fitted.any() and not paper.curve.any() and paper.exact is None
