@@ -42,3 +42,10 @@ def test_every_context_field_is_documented(owner, cls):
 def test_every_contract_check_is_documented():
     missing = [c.__name__ for c in CHECKS if f"`{c.__name__}`" not in DOC]
     assert not missing, f"docs/plugins.md does not describe contract checks {missing}"
+
+
+def test_readme_shows_the_default_policy_as_it_is():
+    from gftd_core.predict.policy import SamplingPolicy, markdown_table
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert markdown_table(SamplingPolicy.preset("default")) in readme, "README's table of the defaults is stale"

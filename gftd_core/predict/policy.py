@@ -50,19 +50,32 @@ class SamplingPolicy(BaseModel):
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
-    steps: int = Field(ge=1)
-    guidance: str
-    select: str | None = None
-    temperature: float = Field(gt=0, allow_inf_nan=False)
-    noisy_temperature: float | None = Field(None, gt=0, allow_inf_nan=False)
-    solo_temperature: float | None = Field(None, gt=0, allow_inf_nan=False)
-    agent_frame: AgentFrame
-    noisy_std: float = Field(gt=0)
-    curve_std: float | None = Field(None, gt=0)
-    min_snr: float = Field(ge=0)
-    jacobian_snr: float = Field(gt=0)
-    fast_jacobian: bool
-    exact_observed: float | None = Field(None, ge=0, le=1)
+    steps: int = Field(ge=1, description="sampling steps, at most the model's")
+    guidance: str = Field(description="guidance spec, as --guidance")
+    select: str | None = Field(None, description="selector spec, as --select (unset: the samples themselves)")
+    temperature: float = Field(gt=0, allow_inf_nan=False, description="τ of every window but those below")
+    noisy_temperature: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="τ of windows whose history σ̂ exceeds noisy_std (unset: off)"
+    )
+    solo_temperature: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="τ of single-agent windows (unset: off)"
+    )
+    agent_frame: AgentFrame = Field(description="agent frames: auto, observed, fitted (line) or curve (quadratic)")
+    noisy_std: float = Field(gt=0, description="σ̂ (m) above which a window is noisy: line frame, noisy_temperature")
+    curve_std: float | None = Field(
+        None, gt=0, description="σ̂ (m) from which, up to noisy_std, auto takes the curve frame"
+    )
+    min_snr: float = Field(ge=0, description="no guidance at steps with SNR below this")
+    jacobian_snr: float = Field(
+        gt=0, description="SNR from which the guidance holds the denoiser's output fixed (inf: never)"
+    )
+    fast_jacobian: bool = Field(description="guidance through the denoiser's node-path Jacobian, not its exact one")
+    exact_observed: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="windows that observed less than this share of their history take the exact Jacobian",
+    )
 
     @classmethod
     def preset(cls, name: str) -> SamplingPolicy:
@@ -110,6 +123,16 @@ class SamplingPolicy(BaseModel):
             shown = "inf" if value == math.inf else str(value).lower() if isinstance(value, bool) else repr(value)
             lines.append(f"{key} = {shown}" if not isinstance(value, str) else f'{key} = "{value}"')
         return "\n".join(lines) + "\n"
+
+
+def markdown_table(policy: SamplingPolicy) -> str:
+    """The policy as a Markdown table of setting, value and meaning (README's table of the defaults)."""
+    rows = ["| setting | value | meaning |", "|---|---|---|"]
+    for key, info in type(policy).model_fields.items():
+        value = getattr(policy, key)
+        shown = "unset" if value is None else f"`{value}`"
+        rows.append(f"| `{key}` | {shown} | {info.description} |")
+    return "\n".join(rows) + "\n"
 
 
 def _override(item: str) -> tuple[str, Any]:
