@@ -2,7 +2,8 @@
 
 For each of ETH, ZARA1 and ZARA2 takes the test window of 3 to 6 agents that moves most over
 its future, samples K = 20 joint futures with ``rec,goal`` guidance (the Table II
-configuration) and plots history, samples, goals and ground truth; writes
+configuration) and plots them with :func:`gftd_core.predict.plotting.plot_scene` (the goal term
+draws the goals); writes
 ``benchmarks/results/fig3_<scene>.png`` and ``fig3.md``.
 
     python benchmarks/fig3.py
@@ -42,8 +43,9 @@ def main() -> None:
         "# Fig. 3: goal-guided samples",
         "",
         f"`python benchmarks/fig3.py` at {_record.commit()}: K = 20 samples with `{guidance}` "
-        "guidance, goals (stars) at each agent's true final position; history (dots), samples (thin), "
-        "ground truth (red dashed).",
+        "guidance, goals (stars, drawn by the goal term) at each agent's true final position; history solid "
+        "ending in a triangle along the heading, samples faint (darker where they agree), ground truth dashed "
+        "in the agent's colour.",
         "",
     ]
     for scene in SCENES:
@@ -66,6 +68,7 @@ def main() -> None:
             goals,
             window.traj[:, OBS_LEN:],
             title=f"{scene} test, frame {window.frame}: mean endpoint-to-goal distance {reach:.2f} m",
+            guidance=[*terms, *ops],
         )
         lines += [f"![{scene}](benchmarks/results/{name})", ""]
         print(scene, window.frame, f"{reach:.3f} m", flush=True)

@@ -9,12 +9,15 @@ agents with a goal; after the last step the endpoint equals the goal up to the r
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from pydantic import Field
 from torch import Tensor
 
 from gftd_core.plugin import ParameterError, Problem, to_local
 from gftd_guidance.repaint import Repaint, RepaintParams
+from gftd_guidance.terms import draw_goals
 
 
 class GoalPinParams(RepaintParams):
@@ -44,3 +47,7 @@ class GoalPin(Repaint):
         goals = torch.where(rows, prob.goals, torch.zeros_like(prob.goals))  # NaN-safe without a goal
         local = to_local(goals.unsqueeze(-2), prob.extras["origin"], prob.extras["angle"]).squeeze(-2)
         return masked, torch.where(rows, local - offset, torch.zeros_like(local))
+
+    def draw(self, ax: Any, view: Any) -> None:
+        """The goals the final positions are pinned to, as stars."""
+        draw_goals(ax, view, f"goal ({self.name})")

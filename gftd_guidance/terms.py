@@ -8,6 +8,7 @@ translation with the autograd graph intact.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import torch
 from pydantic import Field
@@ -100,6 +101,17 @@ def reachable_goals(prob: Problem, frame: int, max_speed: float) -> Tensor:
     return current + offset * scale.unsqueeze(-1)
 
 
+def draw_goals(ax: Any, view: Any, label: str) -> None:
+    """Stars at the goals of the agents in ``view`` (a ``SceneView``), each in its agent's colour."""
+    shown = {int(a) for a in view.agent_ids}
+    goals = [(agent, xy) for agent, xy in view.goals.items() if int(agent) in shown]
+    if not goals:
+        return
+    xs, ys = zip(*(xy for _, xy in goals), strict=True)
+    colours = [view.colour(agent) for agent, _ in goals]
+    ax.scatter(xs, ys, s=220, marker="*", c=colours, edgecolors="black", linewidths=0.8, zorder=6, label=label)
+
+
 class Goal(Term):
     """L_goal = Σ_i ‖p_i(step) - g_i‖² / (2(s² + (1-ᾱ_t) C_ff)) over agents with a goal (paper Table II).
 
@@ -125,6 +137,10 @@ class Goal(Term):
         residual = (world[:, :, frame] - target).unsqueeze(-2)  # (B, N, 1, 2)
         energy = gaussian_energy(residual, self.tolerance, ctx, rows, (prob.goal_mask & prob.agent_mask)[..., None])
         return energy.sum(-1)
+
+    def draw(self, ax: Any, view: Any) -> None:
+        """The goals the term pulls towards, as stars."""
+        draw_goals(ax, view, f"goal ({self.name} term)")
 
 
 class RepParams(TermParams):

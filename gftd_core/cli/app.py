@@ -85,9 +85,11 @@ def _mount_subcommands() -> None:
     from gftd_core.cli.data import data_app
     from gftd_core.cli.eval import eval_command
     from gftd_core.cli.sample import sample_command
+    from gftd_core.cli.scene import scene_app
     from gftd_core.cli.train import train_command
 
     app.add_typer(data_app, name="data")
+    app.add_typer(scene_app, name="scene")
     app.command("eval")(eval_command)
     app.command("train")(train_command)
     app.command("sample")(sample_command)

@@ -1,10 +1,208 @@
-"""Matplotlib figures of a scene: history, sampled futures, goals, ground truth."""
+"""Matplotlib figures of a scene: one convention for every picture gftd writes.
+
+The convention, stated by each figure's legend: the observed history solid, in the agent's
+colour, ending in a filled triangle at the current position that points along the last step;
+the K sampled futures faint (their opacity scales as 1/K, so where samples agree the colour is
+dark, where they scatter it is pale) with their endpoints as dots; the ground truth dashed in the
+agent's colour, only when it is known; a 1 m scale bar. Agent colours are matplotlib's tab10
+without its red. Nothing else is drawn by the core: goals, obstacles and any other constraint
+are drawn by the guidance terms and condition operators passed as ``guidance``, through their
+optional ``draw(ax, view)`` method (a :class:`~gftd_core.data.view.SceneView`; docs/plugins.md),
+so a goal appears exactly when a goal term or ``goalpin`` guided the samples. The title is the
+caller's, followed by the names of the guidance used.
+
+Matplotlib is imported inside the functions: the CLI imports this module at startup.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from gftd_core.data.view import NEUTRAL, SceneView
+from gftd_core.host.errors import PluginError
+from gftd_core.predict.export import atomic_write
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+"""Agent colours: matplotlib's tab10 without its red (#d62728), cycled."""
+
+FIGSIZE, DPI = (7.0, 7.0), 110
+
+
+def agent_colours(agent_ids: Iterable[int]) -> dict[int, str]:
+    """``{agent id: colour}``, :data:`PALETTE` in the agents' order."""
+    return {int(a): PALETTE[i % len(PALETTE)] for i, a in enumerate(agent_ids)}
+
+
+def guidance_label(guidance: Iterable[Any]) -> str:
+    """``guidance: rec + gauss + goalpin`` from the terms and operators used ('' for none)."""
+    names = [str(getattr(g, "name", None) or type(g).__name__) for g in guidance]
+    return f"guidance: {' + '.join(names)}" if names else ""
+
+
+def sample_alpha(samples: int) -> float:
+    """The opacity of one sample: K overlapping samples are nearly opaque, a lone one pale."""
+    return float(np.clip(3.0 / max(samples, 1), 0.05, 0.6))
+
+
+def heading_marker(observed: np.ndarray) -> tuple[int, int, float] | str:
+    """A triangle marker pointing along the last observed step (a circle without one: standing still)."""
+    step = observed[-1] - observed[-2] if len(observed) > 1 else np.zeros(2)
+    if float(np.hypot(*step)) < 1e-6:
+        return "o"
+    return (3, 0, float(np.degrees(np.arctan2(step[1], step[0]))) - 90.0)
+
+
+@dataclass
+class ScenePlot:
+    """A scene's figure, with the futures unrolled up to a chosen frame (:meth:`show`)."""
+
+    figure: Figure
+    axes: Axes
+    starts: np.ndarray
+    futures: np.ndarray
+    truth: np.ndarray | None
+    samples: list[Any]
+    endpoints: list[Any]
+    truths: list[Any]
+
+    @property
+    def frames(self) -> int:
+        """Future frames F."""
+        return int(self.futures.shape[2])
+
+    def show(self, frames: int) -> list[Any]:
+        """Draw the first ``frames`` future frames of the samples and the truth; returns the changed artists."""
+        for i, start in enumerate(self.starts):
+            paths = [np.vstack([start, f[:frames]]) for f in self.futures[:, i]]
+            self.samples[i].set_segments(paths)
+            self.endpoints[i].set_offsets(self.futures[:, i, frames - 1] if frames else np.empty((0, 2)))
+        for i, line in enumerate(self.truths):
+            if line is not None and self.truth is not None:
+                line.set_data(*np.vstack([self.starts[i], self.truth[i, :frames]]).T)
+        return [*self.samples, *self.endpoints, *(t for t in self.truths if t is not None)]
+
+
+def _draw_history(ax: Axes, view: SceneView) -> np.ndarray:
+    """History lines, heading markers and id labels; returns the current positions ``(N, 2)``."""
+    starts = []
+    for i, agent in enumerate(view.agent_ids):
+        colour, observed = view.colour(agent), view.history[i][view.mask[i]]
+        ax.plot(observed[:, 0], observed[:, 1], "-", color=colour, lw=2, solid_capstyle="round", zorder=3)
+        marker = heading_marker(observed)
+        ax.plot(*observed[-1], marker=marker, ms=9, color=colour, mec="black", mew=0.6, ls="none", zorder=5)
+        label = {"fontsize": 8, "weight": "bold", "color": colour, "zorder": 6}
+        ax.annotate(str(agent), observed[-1], xytext=(6, 6), textcoords="offset points", **label)
+        starts.append(observed[-1])
+    return np.asarray(starts, dtype=float)
+
+
+def _draw_futures(
+    ax: Axes, view: SceneView, starts: np.ndarray, futures: np.ndarray, truth: np.ndarray | None
+) -> dict[str, list]:
+    """Per agent one faint line collection of its samples, their endpoints, and its dashed truth where known."""
+    from matplotlib.collections import LineCollection
+
+    alpha = sample_alpha(futures.shape[0])
+    drawn: dict[str, list] = {"samples": [], "endpoints": [], "truths": []}
+    for i, (agent, start) in enumerate(zip(view.agent_ids, starts, strict=True)):
+        colour = view.colour(agent)
+        paths = [np.vstack([start, f]) for f in futures[:, i]]
+        drawn["samples"].append(ax.add_collection(LineCollection(paths, colors=colour, alpha=alpha, lw=1.0)))
+        ends = futures[:, i, -1]
+        drawn["endpoints"].append(ax.scatter(*ends.T, s=7, color=colour, alpha=min(1.0, 2 * alpha), lw=0))
+        known = truth is not None and bool(np.isfinite(truth[i]).all())
+        line = ax.plot(*np.vstack([start, truth[i]]).T, "--", color=colour, lw=1.4, zorder=4)[0] if known else None
+        drawn["truths"].append(line)
+    return drawn
+
+
+def _draw_guidance(ax: Axes, view: SceneView, guidance: Sequence[Any]) -> None:
+    """Call ``draw(ax, view)`` of every term and operator that has one; a failure names it."""
+    for component in guidance:
+        draw = getattr(component, "draw", None)
+        if not callable(draw):
+            continue
+        try:
+            draw(ax, view)
+        except Exception as exc:
+            name = getattr(component, "name", type(component).__name__)
+            raise PluginError(f"guidance '{name}': draw(ax, view) failed: {type(exc).__name__}: {exc}") from exc
+
+
+def _legend(ax: Axes, samples: int, truth_shown: bool) -> None:
+    """The convention (grey proxies) followed by what the guidance drew, one entry per label."""
+    from matplotlib.lines import Line2D
+
+    alpha = sample_alpha(samples)
+    proxies = [
+        Line2D([], [], color=NEUTRAL, lw=2, label="history (observed)"),
+        Line2D([], [], color=NEUTRAL, marker=(3, 0, -90), ms=8, mec="black", ls="none", label="now, heading"),
+        Line2D([], [], color=NEUTRAL, lw=1, alpha=max(alpha, 0.3), label=f"{samples} samples (dark: agree)"),
+        Line2D([], [], color=NEUTRAL, marker=".", ls="none", label="sample endpoints"),
+    ]
+    if truth_shown:
+        proxies.append(Line2D([], [], color=NEUTRAL, ls="--", lw=1.4, label="ground truth"))
+    handles, labels = ax.get_legend_handles_labels()
+    drawn = {label: handle for handle, label in zip(handles, labels, strict=True) if not label.startswith("_")}
+    labels = [p.get_label() for p in proxies] + list(drawn)
+    ax.legend([*proxies, *drawn.values()], labels, fontsize=7, title="colour: agent (id beside it)", title_fontsize=7)
+
+
+def _scale_bar(ax: Axes) -> None:
+    """A 1 m bar in the lower right corner."""
+    from matplotlib.font_manager import FontProperties
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    font = FontProperties(size=8)
+    ax.add_artist(AnchoredSizeBar(ax.transData, 1.0, "1 m", "lower right", frameon=False, fontproperties=font))
+
+
+def scene_plot(
+    history: np.ndarray,
+    mask: np.ndarray,
+    futures: np.ndarray,
+    agent_ids: np.ndarray,
+    goals: Mapping[int, tuple[float, float]] | None = None,
+    truth: np.ndarray | None = None,
+    title: str = "",
+    guidance: Sequence[Any] = (),
+) -> ScenePlot:
+    """The figure of ``history`` (N, H, 2) with ``mask`` (N, H), ``futures`` (K, N, F, 2), ``truth`` (N, F, 2).
+
+    ``goals`` reach only the guidance's ``draw`` (through the view), ``guidance`` is every term and
+    condition operator that produced ``futures``. The futures are shown in full.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=FIGSIZE, dpi=DPI)
+    FigureCanvasAgg(figure)
+    ax = figure.add_subplot()
+    ids = np.asarray(agent_ids)
+    view = SceneView(ids, np.asarray(history), np.asarray(mask, bool), dict(goals or {}), agent_colours(ids))
+    starts = _draw_history(ax, view)
+    futures, truth = np.asarray(futures), None if truth is None else np.asarray(truth)
+    drawn = _draw_futures(ax, view, starts, futures, truth)
+    plot = ScenePlot(figure, ax, starts, futures, truth, **drawn)
+    _draw_guidance(ax, view, guidance)
+    ax.autoscale_view()
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("\n".join(t for t in (title, guidance_label(guidance)) if t), fontsize=9)
+    _scale_bar(ax)
+    _legend(ax, int(plot.futures.shape[0]), any(t is not None for t in drawn["truths"]))
+    figure.tight_layout()
+    return plot
 
 
 def plot_scene(
@@ -13,41 +211,11 @@ def plot_scene(
     mask: np.ndarray,
     futures: np.ndarray,
     agent_ids: np.ndarray,
-    goals: dict[int, tuple[float, float]] | None = None,
+    goals: Mapping[int, tuple[float, float]] | None = None,
     truth: np.ndarray | None = None,
     title: str = "",
+    guidance: Sequence[Any] = (),
 ) -> Path:
-    """Write a PNG of ``history`` (N, 8, 2), ``futures`` (K, N, 12, 2) and ``truth`` (N, 12, 2)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 7), dpi=110)
-    colours = plt.get_cmap("tab10")
-    for i, agent in enumerate(agent_ids):
-        c = colours(i % 10)
-        obs = history[i][mask[i]]
-        start = obs[-1]
-        for k in range(futures.shape[0]):
-            path_k = np.vstack([start, futures[k, i]])
-            ax.plot(path_k[:, 0], path_k[:, 1], color=c, alpha=0.25, lw=0.8)
-        ax.plot(obs[:, 0], obs[:, 1], "o-", color=c, ms=3, lw=2, label=f"agent {agent}")
-        if truth is not None:
-            gt = np.vstack([start, truth[i]])
-            ax.plot(gt[:, 0], gt[:, 1], "--", color="red", lw=1.2)
-        if goals and int(agent) in goals:
-            ax.plot(*goals[int(agent)], marker="*", color=c, ms=16, mec="black")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(
-        title or "history (dots), sampled futures (thin), ground truth (red dashed), goals (stars)",
-        fontsize=9,
-    )
-    ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    """Write :func:`scene_plot`'s figure to ``path`` (PNG, or the format its suffix names), atomically."""
+    figure = scene_plot(history, mask, futures, agent_ids, goals, truth, title, guidance).figure
+    return atomic_write(Path(path), lambda tmp: figure.savefig(tmp, format=Path(path).suffix[1:] or "png"))

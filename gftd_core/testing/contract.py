@@ -22,6 +22,9 @@ provider, the check and the fix:
 7. ``energy_semantics``: a term with ``step_rule = "energy"`` (docs/guidance.md)
    has a loss ≥ 0 at every step, whose value on the clean sample does not
    depend on the schedule's step (ΠGDM's spread term vanishes there).
+8. ``draws``: a term with a ``draw`` method draws onto a fresh matplotlib Axes
+   without error (:func:`~gftd_core.testing.drawing.check_draw`); a term without
+   one passes.
 
 Parameters come from the caller or, failing that, from the first entry of
 ``json_schema_extra={"examples": [...]}`` in the parameter model's config
@@ -41,6 +44,7 @@ from torch import Tensor
 from gftd_core.host.errors import GftdError, ParameterError
 from gftd_core.host.guidance import Problem, StepContext
 from gftd_core.host.registry import Component
+from gftd_core.testing.drawing import check_draw
 from gftd_core.testing.synthetic import DEFAULT_STEP, SAMPLING_STEPS, context_at, make_step_context
 
 WINDOW_FIELDS = ("weight", "start", "stop")
@@ -284,6 +288,13 @@ def energy_semantics(case: Case) -> None:
     )
 
 
+def draws(case: Case) -> None:
+    """A term that defines ``draw(ax, view)`` draws the synthetic scene onto a fresh Axes without error."""
+    term = case.term()
+    if callable(getattr(term, "draw", None)):
+        check_draw(term, case.context())
+
+
 CHECKS: tuple[Check, ...] = (
     strict_parameters,
     documented,
@@ -292,6 +303,7 @@ CHECKS: tuple[Check, ...] = (
     independent_rows,
     padding_ignored,
     energy_semantics,
+    draws,
 )
 """The contract, in the order :func:`check_guidance_term` runs it."""
 

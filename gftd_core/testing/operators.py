@@ -9,7 +9,9 @@ decoder's history and final-frame maps):
    returns a finite tensor of ``z_prev``'s shape;
 3. ``independent_rows``: changing one row's ``z_prev`` changes no other row's output (the same
    generator seed on both calls);
-4. ``padding_untouched``: padded agents come out as they went in.
+4. ``padding_untouched``: padded agents come out as they went in;
+5. ``draws``: a conditioner with a ``draw(ax, view)`` method draws onto a fresh matplotlib Axes
+   without error (:func:`~gftd_core.testing.drawing.check_draw`).
 
 :func:`check_selector` builds a registered selector and checks ``strict_parameters``,
 ``documented``, an integer ``candidates`` of at least 2, and that ``selector(samples, agent_mask, k)``
@@ -28,6 +30,7 @@ from torch import Tensor
 from gftd_core.host.errors import GftdError, ParameterError
 from gftd_core.host.guidance import StepContext
 from gftd_core.host.registry import Component
+from gftd_core.testing.drawing import check_draw
 from gftd_core.testing.synthetic import DEFAULT_STEP, SAMPLING_STEPS, make_step_context
 
 Build = Callable[[], Any]
@@ -101,7 +104,10 @@ def check_conditioner(component: Component, params: Mapping[str, Any] | None = N
     chosen = dict(params or {})
     try:
         _strict_and_documented(component, chosen)
-        _conditioner_checks(_builder(component, chosen)(), seed)
+        op = _builder(component, chosen)()
+        _conditioner_checks(op, seed)
+        if callable(getattr(op, "draw", None)):
+            check_draw(op, make_step_context(seed=seed))
     except AssertionError as exc:
         raise AssertionError(
             f"conditioner '{component.name}' from {component.provider} breaks the contract: {exc}"

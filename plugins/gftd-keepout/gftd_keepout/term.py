@@ -54,6 +54,12 @@ class Circle(BaseModel):
         center = torch.tensor(self.center, dtype=points.dtype, device=points.device)
         return circle_distance(points, center, self.radius)
 
+    def patch(self, **style: Any) -> Any:
+        """The disc as a matplotlib ``Circle`` patch."""
+        from matplotlib.patches import Circle as CirclePatch
+
+        return CirclePatch(self.center, self.radius, **style)
+
 
 class Polygon(BaseModel):
     """A polygon ``{"points": [[x, y], ...]}`` in world metres: 3 or more vertices, either orientation."""
@@ -75,6 +81,12 @@ class Polygon(BaseModel):
         vertices = torch.tensor(self.points, dtype=points.dtype, device=points.device)
         return polygon_distance(points, vertices)
 
+    def patch(self, **style: Any) -> Any:
+        """The polygon as a closed matplotlib ``Polygon`` patch."""
+        from matplotlib.patches import Polygon as PolygonPatch
+
+        return PolygonPatch(self.points, closed=True, **style)
+
 
 def _shape_tag(value: Any) -> str:
     """``circle`` for a value with a center or radius, else ``polygon`` (picks the error to report)."""
@@ -91,6 +103,9 @@ class ObstacleFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
     obstacles: list[Obstacle] = Field(min_length=1)
 
+
+OBSTACLE_STYLE = {"facecolor": "0.92", "edgecolor": "0.25", "hatch": "////", "linewidth": 1.0, "zorder": 0.5}
+"""How :meth:`Keepout.draw` shows an obstacle: hatched grey, under the trajectories."""
 
 EXAMPLE = {"obstacles": [{"center": [0.0, 0.0], "radius": 1.0}]}
 
@@ -173,3 +188,9 @@ class Keepout(Term):
         active = (intrusion > 0) & prob.agent_mask[..., None, None]
         energy = gaussian_energy(intrusion.unsqueeze(-1), self.tolerance, ctx, rows, active).sum(-1)
         return (energy * prob.agent_mask.to(future.dtype)).sum(-1)
+
+    def draw(self, ax: Any, view: Any) -> None:
+        """The obstacles as hatched patches, with one legend entry."""
+        for n, obstacle in enumerate(self.obstacles):
+            label = f"keep-out ({self.name})" if n == 0 else "_nolegend_"
+            ax.add_patch(obstacle.patch(label=label, **OBSTACLE_STYLE))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -130,3 +131,13 @@ def test_bad_obstacle_files_name_the_file(tmp_path, content, message):
 @pytest.mark.parametrize("params", [None, {"obstacles": [SQUARE], "margin": 0.5}], ids=["example", "square"])
 def test_keepout_meets_the_guidance_contract(params):
     check_guidance_term(REGISTRY.get("keepout"), params)
+
+
+def test_draw_adds_one_hatched_patch_per_obstacle_and_one_legend_entry():
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Polygon
+
+    ax = Figure().add_subplot()
+    _keepout(obstacles=[CIRCLE, SQUARE]).draw(ax, SimpleNamespace())  # keepout reads nothing of the view
+    assert [type(p) for p in ax.patches] == [Circle, Polygon] and all(p.get_hatch() for p in ax.patches)
+    assert ax.get_legend_handles_labels()[1] == ["keep-out (keepout)"]
