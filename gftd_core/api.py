@@ -62,6 +62,8 @@ class SampleResult:
     scene: Scene
     world: np.ndarray
     output: SampleOutput
+    guidance: list[Any] = dataclasses.field(default_factory=list)
+    """The terms and condition operators that produced the samples (what the plot draws)."""
 
     @property
     def futures(self) -> np.ndarray:
@@ -86,6 +88,8 @@ class SampleResult:
             entry = {"id": int(agent), "history": hist, "futures": np.round(self.futures[:, i], 4).tolist()}
             if int(agent) in s.goals:
                 entry["goal"] = list(s.goals[int(agent)])
+            if s.future is not None:
+                entry["truth"] = np.round(s.future[i], 4).tolist()
             agents.append(entry)
         return {
             "scene": s.name,
@@ -102,8 +106,16 @@ class SampleResult:
         return Path(path)
 
     def plot(self, path: Path, title: str = "") -> Path:
+        """A PNG of the scene (:func:`~gftd_core.predict.plotting.plot_scene`: the guidance line is added)."""
         s = self.scene
-        return plot_scene(path, s.history, s.mask, self.futures, s.agent_ids, s.goals, s.future, title)
+        return plot_scene(path, s.history, s.mask, self.futures, s.agent_ids, s.goals, s.future, title, self.guidance)
+
+    def animate(self, path: Path, title: str = "") -> Path:
+        """A GIF of the history, then the samples unrolling frame by frame (:mod:`gftd_core.predict.animation`)."""
+        from gftd_core.predict.animation import animate
+
+        s = self.scene
+        return animate(path, s.history, s.mask, self.futures, s.agent_ids, s.goals, s.future, title, self.guidance)
 
 
 class Sampler:
@@ -191,7 +203,8 @@ class Sampler:
                 f"{scene.name}: {int((~finite).sum())} of {samples} samples hold NaN or inf positions "
                 "(the model's weights or a guidance term or operator produced them)"
             )
-        return SampleResult(scene, world[0].numpy(), out)
+        used = [*self.predictor.sampler.terms, *self.predictor.sampler.conditioners]
+        return SampleResult(scene, world[0].numpy(), out, used)
 
     def _check_memory(self, scene: Scene, samples: int) -> None:
         """Refuse a scene whose estimated memory per guided step exceeds the bound, saying how to proceed."""

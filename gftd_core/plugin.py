@@ -13,6 +13,7 @@ tolerance into an energy that composes with the built-ins (docs/guidance.md). Th
 
 from gftd_core.data.frames import estimate_noise_std
 from gftd_core.data.transforms import to_local, to_world
+from gftd_core.data.view import SceneView
 from gftd_core.data.windows import Window
 from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.errors import DataError, GftdError, ParameterError, PluginError, SamplingError
@@ -55,6 +56,7 @@ __all__ = [
     "Registries",
     "SamplingError",
     "SceneContext",
+    "SceneView",
     "Selector",
     "StepContext",
     "Term",

@@ -30,7 +30,7 @@ LAYERS = {
 """A unit (a sub-package or a top-level module) imports only units of a lower layer, and itself."""
 
 PLUGINS = {"gftd_guidance", "gftd_keepout", "gftd_speedlimit"}
-ONLY_IN = {"typer": {"cli"}, "rich": {"cli"}, "matplotlib": {"predict"}}
+ONLY_IN = {"typer": {"cli"}, "rich": {"cli"}, "matplotlib": {"predict", "testing"}}
 
 
 def unit_of(path: Path) -> str:

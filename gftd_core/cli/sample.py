@@ -13,6 +13,7 @@ from rich.progress import Progress
 from gftd_core.cli.state import registries
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.sampler import SamplerOptions
+from gftd_core.predict.export import spread_summary, spread_text
 from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB
 from gftd_core.predict.policy import SamplingPolicy, resolve_policy
 
@@ -137,6 +138,25 @@ def sampler_options(
     )
 
 
+FORMATS = ("json", "csv", "sgan")
+
+
+def write_samples(result: Any, out: Path, output_format: str) -> Path:
+    """The samples in ``--format``: the JSON document, CSV rows or Social-GAN text files (a folder)."""
+    from gftd_core.predict.export import to_csv, to_sgan
+
+    scene = result.scene
+    if output_format == "json":
+        return result.save_json(out)
+    if output_format == "csv":
+        return to_csv(out, result.futures, scene.agent_ids, scene.frame)
+    if output_format == "sgan":
+        return to_sgan(
+            out.with_suffix(""), result.futures, scene.agent_ids, scene.frame, history=scene.history, mask=scene.mask
+        )
+    raise ParameterError(f"--format '{output_format}': expected one of {', '.join(FORMATS)}")
+
+
 def sample_command(
     ctx: typer.Context,
     scene: Annotated[
@@ -159,7 +179,11 @@ def sample_command(
     select: SelectOption = None,
     policy: PolicyOption = None,
     set_: SetOption = None,
-    out: Annotated[Path, typer.Option(help="JSON output.")] = Path("gftd_sample.json"),
+    out: Annotated[Path, typer.Option(help="Output file (a folder for --format sgan).")] = Path("gftd_sample.json"),
+    output_format: Annotated[
+        str, typer.Option("--format", help="json (scene, samples, losses), csv (sample,agent,frame,x,y) or sgan.")
+    ] = "json",
+    animate: Annotated[Path | None, typer.Option(help="Also write a GIF of the samples unrolling.")] = None,
     plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
     on_nonfinite: Annotated[
@@ -177,6 +201,8 @@ def sample_command(
     from gftd_core.data.scene import load_scene
     from gftd_core.host.spec import build_guidance, merge_entry, parse_spec
 
+    if output_format not in FORMATS:
+        raise ParameterError(f"--format '{output_format}': expected one of {', '.join(FORMATS)}")
     options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
     chosen = cli_policy(
         checkpoint, policy, set_, guidance=guidance, agent_frame=agent_frame, temperature=temperature,
@@ -208,7 +234,10 @@ def sample_command(
     if result.output.skipped_rows:
         skipped = result.output.skipped_rows
         typer.echo(f"note: skipped {skipped} non-finite guidance steps of a sample (--on-nonfinite skip)", err=True)
-    result.save_json(out)
-    png = result.plot(plot or out.with_suffix(".png"), title=f"{path.name}: {chosen.guidance}")
+    written = write_samples(result, out, output_format)
+    png = result.plot(plot or out.with_suffix(".png"), title=path.name)
+    if animate is not None:
+        result.animate(animate, title=path.name)
     summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
-    typer.echo(f"wrote {out} and {png} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary})")
+    spread = spread_text(spread_summary(result.futures, the_scene.agent_ids))
+    typer.echo(f"wrote {written} and {png} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary}; {spread})")
