@@ -31,6 +31,7 @@ from gftd_core.host.loading import Registries
 from gftd_core.host.sampler import SampleOutput, SamplerOptions
 from gftd_core.model.trajectory import TrajectoryModel
 from gftd_core.predict.build import Guidance, build_predictor, is_spec
+from gftd_core.predict.export import atomic_write
 from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB, sampling_memory_bytes
 from gftd_core.predict.plotting import plot_scene
 from gftd_core.predict.policy import AgentFrame, SamplingPolicy, resolve_policy
@@ -102,8 +103,9 @@ class SampleResult:
         }
 
     def save_json(self, path: Path) -> Path:
-        Path(path).write_text(json.dumps(self.to_json(), indent=1))
-        return Path(path)
+        """The JSON document, written atomically (a temporary file renamed into place)."""
+        text = json.dumps(self.to_json(), indent=1)
+        return atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
     def plot(self, path: Path, title: str = "") -> Path:
         """A PNG of the scene (:func:`~gftd_core.predict.plotting.plot_scene`: the guidance line is added)."""
@@ -187,6 +189,8 @@ class Sampler:
         for label, value, low in (("samples", samples, 1), ("seed", seed, None)):
             if not isinstance(value, int) or isinstance(value, bool) or (low is not None and value < low):
                 raise ParameterError(f"{label} must be an integer{' >= 1' if low else ''}, got {value!r}")
+        if not 0 <= seed < 2**63:
+            raise ParameterError(f"seed must be in 0 to 2^63 - 1, got {seed}")
         scene = scene if isinstance(scene, Scene) else load_scene(Path(scene))
         if goals:
             scene = dataclasses.replace(scene, goals={**scene.goals, **_goal_items(goals)})

@@ -118,7 +118,7 @@ def test_on_nonfinite_skip_gives_finite_output(tiny_checkpoint, tmp_path, nan_pl
     assert re.search(r"note: skipped \d+ non-finite guidance steps", err), err
     futures = _futures(skipped)
     assert futures.shape == (2, 3, 12, 2) and np.isfinite(futures).all()
-    code, _, err = run_cli([*plug, *_sample(tiny_checkpoint, plain, scene, "--guidance", "")], capsys)
+    code, _, err = run_cli([*plug, *_sample(tiny_checkpoint, plain, scene, "--guidance", "none")], capsys)
     assert code == 0, err
     assert np.allclose(futures, _futures(plain), atol=1e-6), "every guided row was skipped: no guidance at all"
 
@@ -136,7 +136,7 @@ def test_clip_reaches_the_sampler(tiny_checkpoint, tmp_path, capsys):
     scene = _scene_file(tmp_path)
     outs = {name: tmp_path / f"{name}.json" for name in ("plain", "rec", "clipped")}
     for name, extra in (
-        ("plain", ["--guidance", ""]),
+        ("plain", ["--guidance", "none"]),
         ("rec", ["--guidance", "rec:weight=1"]),
         ("clipped", ["--guidance", "rec:weight=1", "--clip", "1e-9"]),
     ):

@@ -78,6 +78,42 @@ def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
     return goal
 
 
+def parse_goals(texts: list[str]) -> dict[int, tuple[float, float]]:
+    """Every ``--goal AGENT:X,Y``; an agent given two goals is an error, not the last one winning."""
+    goals: dict[int, tuple[float, float]] = {}
+    for text in texts:
+        agent, point = parse_goal(text)
+        if agent in goals:
+            raise ParameterError(f"--goal: agent {agent} is given two goals ({goals[agent]} and {point})")
+        goals[agent] = point
+    return goals
+
+
+def check_outputs(scene: Path, out: Path, plot: Path | None, output_format: str) -> Path:
+    """Refuse, before any sampling, outputs that would fail or destroy something; the PNG path.
+
+    The output may not be the input scene, an existing folder (for JSON and CSV) or under a regular
+    file; the plot must be a ``.png`` other than the output. Missing folders are created, as ``eval`` does.
+    """
+    png = plot or out.with_suffix(".png")
+    if str(out) in ("", ".") or out.name == "":
+        raise ParameterError("--out: give a file name")
+    if out.resolve() == scene.resolve():
+        raise ParameterError(f"--out {out} is the input scene; choose another file")
+    if output_format != "sgan" and out.is_dir():
+        raise ParameterError(f"--out {out} is a folder; give a file name inside it")
+    if png.suffix.lower() != ".png":
+        raise ParameterError(f"--plot {png}: the picture is a PNG; give a name ending in .png")
+    if png.resolve() == out.resolve():
+        raise ParameterError(f"--plot {png} is the same file as --out")
+    for folder in {out.parent, png.parent}:
+        blocker = next((p for p in (folder, *folder.parents) if p.exists()), None)
+        if blocker is not None and not blocker.is_dir():
+            raise ParameterError(f"cannot write under {folder}: {blocker} is a file")
+        folder.mkdir(parents=True, exist_ok=True)
+    return png
+
+
 def reach_notes(terms: list, scene: Any, goals: dict[int, tuple[float, float]]) -> list[str]:
     """One line per goal further from its agent than a goal term's ``max_speed`` reaches in the horizon."""
     from gftd_core.data.scene import HORIZON_S
@@ -109,6 +145,11 @@ def cli_policy(checkpoint: str, policy: str | None, sets: list[str] | None, **sh
 
     if shorthand.get("agent_frame") is not None:
         check_agent_frame(shorthand["agent_frame"])
+    guidance = shorthand.get("guidance")
+    if guidance is not None and not guidance.strip():
+        raise ParameterError("--guidance '': name at least one term (e.g. rec), or none for unguided samples")
+    if guidance is not None and guidance.strip().lower() == "none":
+        shorthand["guidance"] = ""
     chosen = resolve_policy(policy, resolve(checkpoint)).with_overrides(sets or [])
     return chosen.with_overrides({k: v for k, v in shorthand.items() if v is not None})
 
@@ -203,6 +244,8 @@ def sample_command(
 
     if output_format not in FORMATS:
         raise ParameterError(f"--format '{output_format}': expected one of {', '.join(FORMATS)}")
+    if not 0 <= seed < 2**63:
+        raise ParameterError(f"--seed {seed}: expected 0 to 2^63 - 1")
     options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
     chosen = cli_policy(
         checkpoint, policy, set_, guidance=guidance, agent_frame=agent_frame, temperature=temperature,
@@ -214,8 +257,9 @@ def sample_command(
         spec = merge_entry(spec, "gauss", noise_std=noise_std)
     terms, conditioners = build_guidance(spec, regs)
     path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))
+    png = check_outputs(path, out, plot, output_format)
     the_scene = load_scene(path, frame)
-    goals = dict(parse_goal(g) for g in goal or [])
+    goals = parse_goals(goal or [])
     if the_scene.ignored:
         typer.echo(
             f"ignored agents (absent at frame {the_scene.frame}, or seen only there): {the_scene.ignored}",
@@ -235,7 +279,7 @@ def sample_command(
         skipped = result.output.skipped_rows
         typer.echo(f"note: skipped {skipped} non-finite guidance steps of a sample (--on-nonfinite skip)", err=True)
     written = write_samples(result, out, output_format)
-    png = result.plot(plot or out.with_suffix(".png"), title=path.name)
+    png = result.plot(png, title=path.name)
     if animate is not None:
         result.animate(animate, title=path.name)
     summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())

@@ -16,7 +16,7 @@ from functools import cached_property
 from typing import Any, Literal, NamedTuple, Protocol
 
 import torch
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 from torch import Tensor
 
 from gftd_core.host.errors import ParameterError
@@ -181,6 +181,14 @@ class TermParams(BaseModel):
     weight: float = Field(1.0, ge=0, allow_inf_nan=False, description="multiplier of the loss")
     start: float = Field(1.0, ge=0, le=1, description="active from this progress (1 = first step)")
     stop: float = Field(0.0, ge=0, le=1, description="active down to this progress (0 = last step)")
+
+    @field_validator("weight", "start", "stop", mode="before")
+    @classmethod
+    def _number_not_bool(cls, value: Any) -> Any:
+        """``weight=true`` is a mistake, not 1."""
+        if isinstance(value, bool):
+            raise ValueError("expected a number, not true/false")
+        return value
 
 
 class GuidanceTerm(Protocol):

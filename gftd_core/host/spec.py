@@ -2,7 +2,7 @@
 
 Comma-separated entries, each ``name[:param=value[:param=value...]]``, for example
 ``rec,rep:radius=0.4:weight=0.2,goal`` or ``noise:sigma=0.1``; values are read as YAML scalars
-(``0.4``, ``true``, ``null``). A guidance name resolves to a guidance term or, failing that, a
+(:func:`scalar`: ``0.4``, ``true``, ``null``). A guidance name resolves to a guidance term or, failing that, a
 condition operator (``repaint``); each entry's parameters are validated by that plugin's
 parameter model. Options that add to a spec (``--noise-std``) merge into the parsed entries
 (:func:`merge_entry`), never into the string.
@@ -11,8 +11,6 @@ parameter model. Options that add to a spec (``--noise-std``) merge into the par
 from __future__ import annotations
 
 from typing import Any
-
-import yaml
 
 from gftd_core.host.errors import ParameterError, UnknownComponentError
 from gftd_core.host.loading import Registries
@@ -38,12 +36,29 @@ def parse_spec(text: str, option: str = "--guidance") -> Spec:
             key, eq, value = pair.partition("=")
             if not eq or not key.strip():
                 raise ParameterError(f"{option} entry '{raw}': '{pair}' must look like param=value")
-            try:
-                params[key.strip()] = yaml.safe_load(value)
-            except yaml.YAMLError:
-                params[key.strip()] = value
+            if key.strip() in params:
+                raise ParameterError(f"{option} entry '{raw}': '{key.strip()}' given twice")
+            params[key.strip()] = scalar(value)
         entries.append((name.strip(), params))
     return entries
+
+
+def scalar(text: str) -> Any:
+    """A spec value: ``null``, ``true``/``false``, a decimal integer or float (YAML's ``.inf``/``.nan``
+    spellings too), else the text itself.
+
+    Stricter than YAML on purpose: ``0x10`` or ``1e`` stay text, so a parameter model refuses them.
+    """
+    value = text.strip()
+    words = {"null": None, "none": None, "~": None, "true": True, "false": False}
+    if value.lower() in words:
+        return words[value.lower()]
+    for kind in (int, float):
+        try:
+            return kind(value.replace(".inf", "inf").replace(".nan", "nan") if kind is float else value)
+        except ValueError:
+            pass
+    return value
 
 
 def merge_entry(spec: Spec, name: str, **params: Any) -> Spec:

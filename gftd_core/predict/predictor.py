@@ -92,6 +92,8 @@ class DiffusionPredictor:
         self.policy = effective_policy(policy or SamplingPolicy.preset("default"), options, **fields)
         schedule = model.schedule
         steps = min(self.policy.steps, schedule.steps) if steps is None else steps
+        if not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= schedule.steps:
+            raise ParameterError(f"steps {steps!r}: this model samples 1 to {schedule.steps} steps (its schedule)")
         if steps != schedule.steps:
             schedule = schedule.respaced(steps)
         self.sampler = GuidedSampler(
