@@ -195,6 +195,10 @@ def _train(env: Env, *extra: str) -> list[str]:
     return ["train", "--data-root", str(env.data_root), "--out", str(env.tmp / "train_out"), "--no-progress", *extra]
 
 
+def _train_into(env: Env, out: Path) -> list[str]:
+    return ["train", "--data-root", str(env.data_root), "--out", str(out), "--no-progress", "--set", "epochs=1"]
+
+
 def _eval(env: Env, *extra: str) -> list[str]:
     return ["eval", "--data-root", str(env.data_root), "--samples", "2", *extra]
 
@@ -1322,6 +1326,27 @@ CASES = [
         lambda e: lambda: _sampler(e, steps=2.5),
         r"steps 2\.5: this model samples 1 to \d+ steps",
         ParameterError,
+    ),
+    Case(
+        "train-out-holds-a-run",
+        "cli",
+        "train --out a folder holding a run, without --resume or --overwrite",
+        lambda e: _train_into(e, e.file("run/train.log", "x").parent),
+        r"--out .*run holds a run; continue it with --resume or replace it with --overwrite",
+    ),
+    Case(
+        "train-out-is-a-file",
+        "cli",
+        "train --out a regular file",
+        lambda e: _train_into(e, e.file("f.txt", "x")),
+        r"--out .*f\.txt is a file; a run folder is needed",
+    ),
+    Case(
+        "train-locked",
+        "cli",
+        "train --out a folder another live training holds",
+        lambda e: _train_into(e, e.file("busy/.lock", str(os.getppid())).parent),
+        r"--out .*busy: another training \(process \d+\) writes there",
     ),
     Case(
         "api-checkpoint-unknown",

@@ -212,3 +212,36 @@ def test_torchrun_two_cpu_processes(tiny_config, synthetic_root, tmp_path):
     assert meta["epoch"] == 2
     assert "best val loss" in proc.stdout
     assert sys.executable
+
+
+def test_a_run_lock_is_exclusive_released_and_taken_over_when_stale(tmp_path):
+    import subprocess
+    import sys
+
+    from gftd_core.host.errors import ParameterError
+    from gftd_core.train.lock import LOCK, run_lock
+
+    with run_lock(tmp_path / "run") as lock:
+        assert lock.read_text() == str(os.getpid())
+    assert not (tmp_path / "run" / LOCK).exists()
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / "run" / LOCK).write_text(gone.stdout.strip())  # a killed run's lock
+    with run_lock(tmp_path / "run"):
+        pass
+    (tmp_path / "run" / LOCK).write_text(str(os.getppid()))  # a live one
+    with pytest.raises(ParameterError, match="another training"):
+        with run_lock(tmp_path / "run"):
+            pass
+
+
+def test_overwrite_replaces_a_run_and_resume_with_overwrite_is_refused(tmp_path):
+    from gftd_core.cli.train import check_run_folder, clear_run
+    from gftd_core.host.errors import ParameterError
+
+    (tmp_path / "best").mkdir()
+    (tmp_path / "train.log").write_text("old")
+    check_run_folder(tmp_path, resume=False, overwrite=True)
+    clear_run(tmp_path)
+    assert not (tmp_path / "best").exists() and not (tmp_path / "train.log").exists()
+    with pytest.raises(ParameterError, match="choose one"):
+        check_run_folder(tmp_path, resume=True, overwrite=True)

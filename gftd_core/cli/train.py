@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import shutil
 from pathlib import Path
 from typing import Annotated
 
@@ -11,8 +14,13 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from gftd_core.cli.state import registries
-from gftd_core.train.config import load_config
+from gftd_core.host.errors import ParameterError
+from gftd_core.train.config import TrainConfig, load_config
+from gftd_core.train.lock import run_lock
 from gftd_core.train.trainer import Trainer, setup_distributed
+
+RUN_FILES = ("last", "best", "train.log")
+"""What a run leaves in its folder."""
 
 
 def _logger(out: Path) -> logging.Logger:
@@ -34,10 +42,45 @@ def train_command(
     data_root: Annotated[str | None, typer.Option(help="ETH/UCY root (else GFTD_DATA_ROOT).")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override any setting: key=value.")] = None,
     resume: Annotated[bool, typer.Option(help="Continue from out/last if it exists.")] = False,
+    overwrite: Annotated[bool, typer.Option(help="Replace a finished or interrupted run in --out.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
 ) -> None:
     """Train the full-trajectory diffusion model on one leave-one-out split."""
+    check_run_folder(out, resume, overwrite)
     cfg = load_config(config, set_ or [], split=split, epochs=epochs, data_root=data_root)
+    lead = int(os.environ.get("RANK", "0")) == 0
+    with run_lock(out) if lead else contextlib.nullcontext():
+        if overwrite and lead:
+            clear_run(out)
+        try:
+            _train(ctx, cfg, out, resume, progress)
+        except KeyboardInterrupt:
+            typer.echo(f"error: interrupted; continue with --resume --out {out}", err=True)
+            raise typer.Exit(130) from None
+
+
+def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse an ``--out`` that is a file, or holds a run unless ``--resume`` or ``--overwrite`` says what to do."""
+    if resume and overwrite:
+        raise ParameterError("--resume and --overwrite: choose one")
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out} is a file; a run folder is needed")
+    if not resume and not overwrite and any((out / name).exists() for name in RUN_FILES):
+        raise ParameterError(f"--out {out} holds a run; continue it with --resume or replace it with --overwrite")
+
+
+def clear_run(out: Path) -> None:
+    """Remove a previous run's checkpoints and log from ``out``."""
+    for name in RUN_FILES:
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def _train(ctx: typer.Context, cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> None:
+    """The training loop with its log and progress bar."""
     distributed = setup_distributed()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
