@@ -46,6 +46,7 @@ from gftd_core.host.errors import (
 from gftd_core.host.guidance import FunctionTerm
 from gftd_core.host.loading import load_registries
 from gftd_core.model.checkpoint import CheckpointError, load_model, sha256_file
+from gftd_core.model.edge_kernels import check_compile_env
 from gftd_core.train.config import ConfigError, load_config
 from gftd_guidance.terms import Goal, Reconstruction
 
@@ -193,6 +194,24 @@ def _crowd(n: int) -> dict:
 
 def _train(env: Env, *extra: str) -> list[str]:
     return ["train", "--data-root", str(env.data_root), "--out", str(env.tmp / "train_out"), "--no-progress", *extra]
+
+
+QUITTING_PLUGIN = (
+    "import sys\nfrom gftd_core.plugin import hookimpl\n@hookimpl\ndef register_guidance(register):\n    sys.exit(0)\n"
+)
+
+
+def _with_env(name: str, value: str, call: Callable[[], Any]) -> Any:
+    """``call()`` with the environment variable ``name`` set to ``value``, restored afterwards."""
+    before = os.environ.get(name)
+    os.environ[name] = value
+    try:
+        return call()
+    finally:
+        if before is None:
+            del os.environ[name]
+        else:
+            os.environ[name] = before
 
 
 def _train_into(env: Env, out: Path) -> list[str]:
@@ -1347,6 +1366,30 @@ CASES = [
         "train --out a folder another live training holds",
         lambda e: _train_into(e, e.file("busy/.lock", str(os.getppid())).parent),
         r"--out .*busy: another training \(process \d+\) writes there",
+    ),
+    Case(
+        "env-block-unknown-plugin",
+        "api",
+        "GFTD_BLOCK_PLUGINS=nosuch",
+        lambda e: lambda: _with_env("GFTD_BLOCK_PLUGINS", "nosuch", load_registries),
+        r"GFTD_BLOCK_PLUGINS names no plugin called nosuch; plugins: ",
+        PluginError,
+    ),
+    Case(
+        "env-compile-unknown",
+        "api",
+        "GFTD_COMPILE=banana (checked when gftd starts)",
+        lambda e: lambda: _with_env("GFTD_COMPILE", "banana", check_compile_env),
+        r"GFTD_COMPILE=banana: expected 0 \(plain torch\) or 1",
+        ParameterError,
+    ),
+    Case(
+        "plugin-sys-exit-in-hook",
+        "api",
+        "a plugin whose hook calls sys.exit(0)",
+        lambda e: lambda: load_registries(plugins_dirs=[e.plugin_dir(QUITTING_PLUGIN, "quits")]),
+        r"plugin 'quits' raised in register_guidance \(SystemExit: 0\)",
+        PluginError,
     ),
     Case(
         "api-checkpoint-unknown",

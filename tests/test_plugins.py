@@ -47,9 +47,12 @@ def test_a_third_party_distribution_is_found_with_its_version(install_fake_plugi
 
 def test_blocked_plugins_are_skipped(install_fake_plugin, monkeypatch):
     install_fake_plugin("fastplug", "fastplug_mod2", GOOD)
-    monkeypatch.setenv("GFTD_BLOCK_PLUGINS", "fastplug, other")
+    monkeypatch.setenv("GFTD_BLOCK_PLUGINS", "fastplug, keepout")
     assert "fast" not in load_registries().guidance
     assert "fast" not in load_registries(blocked={"fastplug"}).guidance
+    monkeypatch.setenv("GFTD_BLOCK_PLUGINS", "fastplug, other")  # a typo is an error, not a silent no-op
+    with pytest.raises(PluginError, match="names no plugin called other"):
+        load_registries()
 
 
 def test_a_plugin_that_fails_to_import_is_named(install_fake_plugin):

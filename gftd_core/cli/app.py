@@ -7,6 +7,7 @@ typer context.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -21,6 +22,7 @@ from gftd_core import __version__
 from gftd_core.cli.state import CliState, registries
 from gftd_core.host.errors import GftdError
 from gftd_core.host.registry import Component, format_validation_error
+from gftd_core.model.edge_kernels import check_compile_env
 
 app = typer.Typer(
     name="gftd",
@@ -48,6 +50,7 @@ def _main(
         typer.Option("--plugins-dir", help="Also load every *.py file in this folder as a plugin."),
     ] = None,
 ) -> None:
+    check_compile_env()
     ctx.obj = CliState(list(plugins_dir or []))
 
 
@@ -69,7 +72,8 @@ def plugins_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
 ) -> None:
     """List every component by kind with its provider, version and parameters."""
-    regs = registries(ctx)
+    with contextlib.redirect_stdout(sys.stderr):  # a plugin's print() must not corrupt --json
+        regs = registries(ctx)
     rows = [_component_row(c) for kind in regs.by_kind.values() for c in kind]
     if as_json:
         typer.echo(json.dumps(rows, indent=2, default=str))

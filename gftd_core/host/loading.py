@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.metadata as md
 import importlib.util
 import os
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -82,8 +83,11 @@ def new_plugin_manager() -> pluggy.PluginManager:
     return pm
 
 
-def _load_entry_points(pm: pluggy.PluginManager, blocked: set[str], providers: dict[str, Provider]) -> None:
+def _load_entry_points(
+    pm: pluggy.PluginManager, blocked: set[str], providers: dict[str, Provider], seen: set[str]
+) -> None:
     for ep in md.entry_points(group=ENTRY_POINT_GROUP):
+        seen.add(ep.name)
         if ep.name in blocked or pm.has_plugin(ep.name):
             continue
         dist = ep.dist
@@ -91,7 +95,7 @@ def _load_entry_points(pm: pluggy.PluginManager, blocked: set[str], providers: d
         version = dist.version if dist is not None else "unknown"
         try:
             module = ep.load()
-        except Exception as exc:  # any import-time failure of third-party code
+        except (Exception, SystemExit) as exc:  # any import-time failure of third-party code
             raise PluginError(
                 f"plugin '{ep.name}' from {dist_name} {version} failed to import "
                 f"({type(exc).__name__}: {exc}); set {BLOCK_ENV}={ep.name} to skip it"
@@ -137,14 +141,19 @@ def _load_dirs(
     dirs: Iterable[Path],
     blocked: set[str],
     providers: dict[str, Provider],
+    seen: set[str],
 ) -> None:
     for folder in dirs:
         if not folder.is_dir():
-            raise PluginError(f"plugins folder {folder} does not exist")
+            what = "is not a folder" if folder.exists() else "does not exist"
+            raise PluginError(f"plugins folder {folder} {what}")
         for path in sorted(folder.glob("*.py")):
+            seen.add(path.stem)
             if path.stem in blocked or path.stem.startswith("_"):
                 continue
             module = load_plugin_file(path)
+            if not any(hasattr(value, f"{hookspecs.PROJECT}_impl") for value in vars(module).values()):
+                warnings.warn(f"plugin file {path} defines no @hookimpl function: nothing registered", stacklevel=2)
             _register(pm, module, path.stem, providers, Provider(path.stem, str(path), "local"))
 
 
@@ -159,17 +168,24 @@ def get_plugin_manager(
     ``GFTD_PLUGINS_DIR``; ``extra_plugins`` registers in-process objects
     (tests, notebooks). Misspelt hook implementations raise :class:`PluginError`.
     """
+    from_env = blocked is None
     blocked = blocked_from_env() if blocked is None else blocked
     pm = new_plugin_manager()
     providers: dict[str, Provider] = {}
-    _load_entry_points(pm, blocked, providers)
+    seen: set[str] = set()
+    _load_entry_points(pm, blocked, providers, seen)
     dirs = list(plugins_dirs)
     if os.environ.get(PLUGINS_DIR_ENV):
         dirs.append(Path(os.environ[PLUGINS_DIR_ENV]))
-    _load_dirs(pm, dirs, blocked, providers)
+    _load_dirs(pm, dirs, blocked, providers, seen)
     for name, obj in extra_plugins:
+        seen.add(name)
         if name not in blocked:
             _register(pm, obj, name, providers, Provider(name, "in-process", "local"))
+    unknown = sorted(blocked - seen) if from_env else []
+    if unknown:
+        names = ", ".join(sorted(seen))
+        raise PluginError(f"{BLOCK_ENV} names no plugin called {', '.join(unknown)}; plugins: {names}")
     try:
         pm.check_pending()
     except pluggy.PluginValidationError as exc:
@@ -189,7 +205,7 @@ def collect(pm: pluggy.PluginManager, providers: dict[str, Provider]) -> Registr
                 impl.function(register=register)
             except GftdError:
                 raise
-            except Exception as exc:  # any failure inside a plugin's hook
+            except (Exception, SystemExit) as exc:  # any failure inside a plugin's hook, sys.exit() too
                 raise PluginError(
                     f"plugin '{impl.plugin_name}' raised in {hook_name} "
                     f"({type(exc).__name__}: {exc}); set {BLOCK_ENV}={impl.plugin_name} to skip it"

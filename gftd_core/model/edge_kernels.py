@@ -21,6 +21,8 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from gftd_core.host.errors import ParameterError
+
 COMPILE_ENV = "GFTD_COMPILE"
 """Environment variable; ``0`` keeps the edge hidden layer on the eager path."""
 
@@ -66,6 +68,13 @@ def _phi_slope(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor]:
 def _compiled(slope: bool) -> Callable[[Tensor, Tensor], Tensor | tuple[Tensor, Tensor]]:
     """One compiled kernel per variant, so that neither spends its recompilations on the other."""
     return torch.compile(_phi_slope if slope else _phi, dynamic=True)
+
+
+def check_compile_env() -> None:
+    """A one-line error for a ``GFTD_COMPILE`` other than ``0`` or ``1``."""
+    flag = os.environ.get(COMPILE_ENV)
+    if flag is not None and flag not in ("0", "1"):
+        raise ParameterError(f"{COMPILE_ENV}={flag}: expected 0 (plain torch) or 1 (the fused edge kernel)")
 
 
 def fused_enabled(elements: int) -> bool:
