@@ -1,12 +1,20 @@
-"""Build BENCHMARKS.md from benchmarks/results/*.json (never edit BENCHMARKS.md by hand).
+"""Build BENCHMARKS.md and BENCHMARKS_APPENDIX.md from benchmarks/results/*.json (never edit them by hand).
 
-python benchmarks/report.py            # writes ../BENCHMARKS.md
+python benchmarks/report.py            # writes ../BENCHMARKS.md and ../BENCHMARKS_APPENDIX.md
+
+BENCHMARKS.md is what a user reads: the summary on its first screen, one table per paper table entry with the
+current configuration's rows only, the protocol, the commands behind the shown rows and the composition study.
+Everything else (superseded variants, the full command list, the evidence behind each choice, the val and
+held-out sweeps, the studies' own pages) goes to the appendix.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
+from collections import Counter
+from dataclasses import dataclass
 from pathlib import Path
 
 from composition import FAR
@@ -17,7 +25,10 @@ from gftd_core.predict.policy import SamplingPolicy
 from gftd_guidance.terms import GoalParams
 
 RESULTS = Path(__file__).resolve().parent / "results"
-OUT = Path(__file__).resolve().parents[1] / "BENCHMARKS.md"
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "BENCHMARKS.md"
+APPENDIX = ROOT / "BENCHMARKS_APPENDIX.md"
+APPENDIX_LINK = f"[{APPENDIX.name}]({APPENDIX.name})"
 
 PAPER = {  # the paper's Tables I-IV: minJADE / minJFDE, K = 20
     "pred": [(0.505, 0.873), (0.174, 0.297), (0.649, 1.305), (0.340, 0.667), (0.308, 0.620), (0.395, 0.752)],
@@ -120,10 +131,12 @@ TITLES = {
 }
 
 
-PROTOCOL = """## Protocol
+EVIDENCE = """## How each setting was chosen
 
+The evidence written down with each choice, as it stood when the choice was made (docs/choices.md holds the
+current settings and their evidence; BENCHMARKS.md, "Protocol", states the rules and their known exceptions).
 Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-out scene, selected by val
-ε-loss). Every choice was made on `val` (table "Choices made on val" below); `test` only reports:
+ε-loss). Choices were made on `val` (table "Choices made on val" below) unless an entry says otherwise:
 
 - `rec` weight 0.1: the lowest average val minJADE of 0.05 / 0.1 / 0.2; again at the current defaults
   (0.4118 / 0.4099 / 0.4218, `val_fast_rec_*` and `val_fast_jacobian_inf`, 60 windows a split).
@@ -163,9 +176,10 @@ Models: the bundled checkpoints (`gftd_core/checkpoints/<split>/`, one per held-
   it trains on, so it cannot show how a setting transfers to a new scene, which is what every test scene is.
   `benchmarks/holdout.py` retrained the ETH split's model (its bundled configuration, 100 epochs) without
   HOTEL (`eth-hotel`) or without ZARA 01-03 (`eth-zara`) and scored the held-out recordings (table "Choices
-  made on held-out scenes"; the ETH test part is never read). Single-agent windows, 100 per scene
-  (`holdout_*_temperature_fine`): minJADE 0.149 / 0.135 / 0.137 / 0.145 on HOTEL and 0.263 / 0.251 /
-  0.231 / 0.255 on ZARA at 0.75 / 0.9 / 1 / 1.1; windows of 2 agents or more kept 0.75 (2-3 agents:
+  made on held-out scenes"; the ETH split's test part was not scored, but `biwi_hotel` and `crowds_zara01` /
+  `02` are the HOTEL, ZARA1 and ZARA2 splits' test recordings: BENCHMARKS.md, "Protocol"). Single-agent
+  windows, 100 per scene (`holdout_*_temperature_fine`): minJADE 0.149 / 0.135 / 0.137 / 0.145 on HOTEL and
+  0.263 / 0.251 / 0.231 / 0.255 on ZARA at 0.75 / 0.9 / 1 / 1.1; windows of 2 agents or more kept 0.75 (2-3 agents:
   0.161 against 0.179 at 1 on HOTEL, 0.366 against 0.381 on ZARA, `holdout_*_temperature`; 0.6 and 0.5 did
   not beat 0.75 from 2 agents on, `holdout_*_temperature_low`). With the
   rule, 200 held-out windows: pred 0.182 → 0.181 (HOTEL) and 0.379 → 0.369 (ZARA), RePaint 0.192 → 0.182
@@ -312,15 +326,24 @@ def _shown_average(by_split: dict[str, dict]) -> str:
     return "-" if average is None else f"{average[0]:.3f} / {average[1]:.3f}"
 
 
-def summary(rows: list[dict]) -> list[str]:
-    """One line per paper table entry: our headline row's average against the paper's and the target."""
+def _within(ours: tuple[float, float], paper: tuple[float, float]) -> bool:
+    """Within 5 % of the paper: minJADE and minJFDE both at most 1.05 x the paper's."""
+    return ours[0] <= 1.05 * paper[0] and ours[1] <= 1.05 * paper[1]
+
+
+def _meets(ours: tuple[float, float], target: tuple[float, float]) -> bool:
+    return ours[0] <= target[0] and ours[1] <= target[1]
+
+
+def headline_variants(rows: list[dict]) -> list[str]:
+    """One line per paper table entry and headline variant (the summary before the current one): each variant's
+    average against the paper's and the target."""
     out = [
-        "## Summary: test averages against the paper",
+        "## Headline variants against the paper (test averages)",
         "",
-        "The headline rows of each entry, at the current defaults and (`@exact`) with the exact sampler of Alg. 1",
-        "(tables below for every scene and variant), and for Table I with the `kmeans` selector (`@select=...`: the",
-        "means of 20 k-means clusters of 60 samples, beyond Alg. 1); within 5 % means minJADE at most 1.05 x the",
-        "paper's.",
+        "Each entry's current row, its previous defaults (`@rec`, `@T1`), the exact sampler of Alg. 1 (`@exact`)",
+        "and for Table I the `kmeans` selector (`@select=...`: the means of 20 k-means clusters of 60 samples, beyond",
+        "Alg. 1); within 5 % means minJADE and minJFDE both at most 1.05 x the paper's.",
         "",
         "| table | row | ours | paper | within 5 % | target | target met |",
         "|---|---|---|---|---|---|---|",
@@ -329,32 +352,40 @@ def summary(rows: list[dict]) -> list[str]:
         found = [(c, _average({s: r["metrics"] for s, r in _by_split(rows, c).items()})) for c in labels]
         for condition, ours in [(c, avg) for c, avg in found if avg is not None]:
             paper = PAPER[condition.split("@")[0]][-1]
-            near = "yes" if ours[0] <= 1.05 * paper[0] else "no"
-            met = "-" if target is None else ("yes" if ours[0] <= target[0] and ours[1] <= target[1] else "no")
+            near = "yes" if _within(ours, paper) else "no"
+            met = "-" if target is None else ("yes" if _meets(ours, target) else "no")
             goal = "-" if target is None else f"≤ {target[0]:.3f} / {target[1]:.3f}"
             out.append(
                 f"| {table} | `{condition}` | {ours[0]:.3f} / {ours[1]:.3f} | {paper[0]:.3f} / {paper[1]:.3f} | "
                 f"{near} | {goal} | {met} |"
             )
-    out += [
-        "",
-        "Table II: `goal` is the paper's method, the soft attraction term (an energy with a 0.1 m tolerance, "
-        "docs/guidance.md); `goalpin` projects the endpoint onto the goal after every step, so its final error is "
-        "zero by construction: a hard conditioner, not the paper's result.",
-    ]
     return [*out, ""]
 
 
+def _provenance(rows: list[dict]) -> str:
+    """Where a set of test rows was run: samples, windows, dates, machines."""
+    dates = sorted(r["_date"][:10] for r in rows)
+    cores = sorted({r["_machine"]["cpu_count"] for r in rows})
+    processors = sorted({r["_machine"]["processor"] for r in rows})
+    torches = sorted({r["_machine"]["torch"] for r in rows})
+    samples = sorted({r["_samples"] for r in rows})
+    limits = sorted({r["_limit"] or 0 for r in rows})
+    windows = "every test window" if limits == [0] else "window subsets " + ", ".join(f"{x or 'all'}" for x in limits)
+    span = dates[0] if dates[0] == dates[-1] else f"{dates[0]} to {dates[-1]}"
+    return (
+        f"K = {' / '.join(map(str, samples))} joint samples, {windows}; written {span} on "
+        f"{' / '.join(map(str, cores))}-core {' / '.join(processors)} machines, torch {', '.join(torches)}"
+    )
+
+
 def section(name: str, record: dict) -> list[str]:
+    """Every merged test row, every variant (the appendix), and what each condition cost."""
     rows = record["rows"]
     out = [
         f"## {name}: part `{record['part']}`",
         "",
-        f"Command `{record['command']}` at commit {record['commit']} on {record['date']}; "
-        f"{record['machine']['cpu_count']} cores ({record['machine']['processor']}), torch "
-        f"{record['machine']['torch']}; K = {record['samples']}, "
-        f"steps = {record['steps'] or 'model default'}, "
-        f"window subset = {record['limit'] or 'all'}.",
+        f"{_provenance(rows)}. Steps: the model default unless a command sets `--steps`. The commands are listed "
+        'in "Every command behind the test rows" below.',
         "",
         LABELS,
         "",
@@ -383,6 +414,359 @@ def section(name: str, record: dict) -> list[str]:
         peak = max((r.get("peak_rss_mib", 0.0) for r in mine), default=0.0)
         out.append(f"| {cond} | {len(mine)} | {sum(r['seconds'] for r in mine):.0f} | {peak:.0f} |")
     return [*out, ""]
+
+
+def strip_paths(text: str) -> str:
+    """Text without this machine's paths: the repository root's dropped, its parent's made ``../``, and any
+    other absolute path to a benchmark script cut to ``benchmarks/<script>.py``."""
+    text = text.replace(f"{ROOT}/", "").replace(f"{ROOT.parent}/", "../")
+    return re.sub(r"(?<![\w./-])/(?:[\w.-]+/)+(benchmarks/[\w.-]+\.py)", r"\1", text)
+
+
+def clean_command(command: str) -> str:
+    """A recorded command without machine paths (:func:`strip_paths`), and ``python paper.py`` (run from
+    ``benchmarks/``) as ``python benchmarks/paper.py`` where no argument is a relative path (the same command
+    from the repository root)."""
+    command = strip_paths(command)
+    if "./" not in command:
+        command = re.sub(r"^python (\w+\.py)\b", r"python benchmarks/\1", command)
+    return command
+
+
+def shown_commands(rows: list[dict]) -> list[str]:
+    """One bullet per row BENCHMARKS.md shows: the commands that wrote it, without machine paths."""
+    out = []
+    for entry, shown in _shown_entries(rows):
+        commands = dict.fromkeys(clean_command(r["_command"]) for r in _by_split(rows, shown.condition).values())
+        out.append(f"- {entry.table}, {entry.name}, {shown.short}: " + "; ".join(f"`{c}`" for c in commands))
+    return out
+
+
+def _command_list(commands: list[str]) -> list[str]:
+    return [f"- `{c}`" for c in sorted(dict.fromkeys(commands))]
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One entry of a paper table as BENCHMARKS.md shows it."""
+
+    table: str
+    name: str
+    base: str
+    target: tuple[float, float] | None = None  # issue 7's target minJADE / minJFDE
+    current: str | None = None  # the row's label where it is not ``base``: the row that stands for the defaults
+    extra: str | None = None  # one more row shown beside the current one
+    extra_label: str = ""
+    note: str = ""
+
+    @property
+    def label(self) -> str:
+        return self.current or self.base
+
+
+ENTRIES = [
+    Entry("I", "GFTD", "pred", (0.385, 0.741)),
+    Entry("I", "GFTD + RePaint", "repaint", (0.380, 0.735)),
+    Entry(
+        "II",
+        "goal (soft term)",
+        "goal",
+        (0.150, 0.100),
+        extra="goalpin",
+        extra_label="gftd `rec,goalpin`: hard projection, final error zero by construction",
+        note="`goal`, the soft attraction term (an energy with a 0.1 m tolerance, docs/guidance.md), is the paper's "
+        "method and the row compared with the paper. `goalpin` projects each endpoint onto its goal after every "
+        "step: a hard projection whose final error is zero by construction, shown for reference, not as the "
+        "paper's result.",
+    ),
+    Entry("III", "σ = 0.05", "noise0.05"),
+    Entry("III", "σ = 0.15", "noise0.15", (0.560, 1.000)),
+    Entry("IV", "25 % missing", "missing0.25"),
+    Entry("IV", "50 % missing", "missing0.5"),
+    Entry(
+        "IV",
+        "75 % missing",
+        "missing0.75",
+        (0.420, 0.790),
+        current=f"missing0.75{OLD_FRAMES}",
+        note="The `default` row ran under the auto frame's previous thresholds: with 75 % of the history missing no "
+        "window keeps the 4 observed frames the noise estimate needs, so no window reaches either threshold and "
+        "the two rules sample the same (a partial rerun under the current ones reproduced ETH, HOTEL and ZARA1 to "
+        "the digit).",
+    ),
+]
+"""What BENCHMARKS.md shows of each paper table entry; those with a target make up the summary."""
+
+ENTRY_TITLES = {
+    "I": "Table I (trajectory prediction)",
+    "II": "Table II (controllable generation, goal = true final position)",
+    "III": "Table III (noisy history)",
+    "IV": "Table IV (missing history)",
+}
+MAX_METHOD_ROWS = 5
+"""At most this many method rows per table on BENCHMARKS.md (constant velocity and the paper included)."""
+
+
+def _tags(label: str) -> list[str]:
+    return label.split("@")[1:]
+
+
+def _algorithm1_previous(rows: list[dict], base: str) -> str | None:
+    """The run closest to Algorithm 1 as published (the ``paper`` preset) among rows from before the preset:
+    temperature 1 and the exact sampler (``@T1@exact``), the observed frame preferred, then the most scenes."""
+    labels = {r["condition"] for r in rows if r["condition"].split("@")[0] == base}
+    found = [c for c in labels if {"T1", "exact"} <= set(_tags(c))]
+    found = [c for c in found if not any(t.startswith(("select=", "policy=")) for t in _tags(c))]
+    if not found:
+        return None
+    return min(found, key=lambda c: ("observed" not in _tags(c), -len(_by_split(rows, c)), len(c)))
+
+
+def _algorithm1_shown(rows: list[dict], label: str) -> str:
+    """An ``@T1@exact`` row's name on BENCHMARKS.md."""
+    return f"Algorithm 1 (previous runs: {_algorithm1_details(rows, label)})"
+
+
+def _algorithm1_details(rows: list[dict], label: str) -> str:
+    """What an ``@T1@exact`` row ran with, in words: where it differs from the ``paper`` preset."""
+    by = _by_split(rows, label)
+    first = next(iter(by.values()))
+    frame = "observed frame" if "observed" in _tags(label) else "auto frame (previous thresholds)"
+    steps = {r.get("_steps") for r in by.values()} - {None}
+    steps = f"{'/'.join(map(str, sorted(steps)))} steps" if steps else f"{SamplingPolicy.preset('default').steps} steps"
+    scenes = "" if len(by) == len(SPLITS) else f", {len(by)} of {len(SPLITS)} scenes"
+    return f"T 1, exact Jacobian, {frame}, {steps}, `{first['guidance']}`{scenes}"
+
+
+@dataclass(frozen=True)
+class Shown:
+    """One method row of a BENCHMARKS.md table: what it is called there and in short, and its condition."""
+
+    label: str
+    short: str
+    condition: str
+
+
+def _shown_rows(rows: list[dict], entry: Entry) -> list[Shown]:
+    """The method rows of one entry's table; constant velocity and the paper's row are added by
+    :func:`entry_table`."""
+    present = {r["condition"] for r in rows}
+    if entry.label not in present:
+        return []
+    guidance = next(iter(_by_split(rows, entry.label).values()))["guidance"]
+    out = [Shown(f"gftd, `default` policy (`{guidance}`)", "`default`", entry.label)]
+    preset = f"{entry.base}@policy=paper"
+    if preset in present:
+        out.append(Shown("gftd, `paper` preset (Algorithm 1 as published)", "`paper` preset", preset))
+    selector = KMEANS.split("=", 1)[1]
+    if f"{entry.label}{KMEANS}" in present:
+        out.append(Shown(f"gftd, `default` + selector `{selector}`", "`default` + selector", entry.label + KMEANS))
+    if entry.extra and entry.extra in present:
+        extra = Shown(entry.extra_label, f"`{entry.extra}`", entry.extra)
+    else:
+        previous = None if preset in present else _algorithm1_previous(rows, entry.base)
+        extra = (
+            None
+            if previous is None
+            else Shown(_algorithm1_shown(rows, previous), "Algorithm 1 (previous runs)", previous)
+        )
+    if extra and len(out) + 3 <= MAX_METHOD_ROWS:
+        out.append(extra)
+    return out
+
+
+def _shown_entries(rows: list[dict]) -> list[tuple[Entry, Shown]]:
+    """Every method row the BENCHMARKS.md tables show, in table order."""
+    return [(e, shown) for e in ENTRIES for shown in _shown_rows(rows, e)]
+
+
+def _shown_conditions(rows: list[dict]) -> list[str]:
+    """Every condition a BENCHMARKS.md table shows, in table order."""
+    return list(dict.fromkeys(shown.condition for _, shown in _shown_entries(rows)))
+
+
+def entry_table(rows: list[dict], entry: Entry) -> list[str]:
+    """One paper table entry: the current rows, constant velocity on the same input, the paper."""
+    shown = _shown_rows(rows, entry)
+    if not shown:
+        return []
+    current = _by_split(rows, entry.label)
+    corruption = next(iter(current.values()))["corruption"]
+    out = [
+        f"### {ENTRY_TITLES[entry.table]}: {entry.name}",
+        "",
+        "| method | " + " | ".join(s.upper() for s in SPLITS) + " | AVG |",
+        "|---" * 7 + "|",
+    ]
+    out += [_line(row.label, _by_split(rows, row.condition), "metrics") for row in shown]
+    out.append(_line(f"constant velocity{f' (input: {corruption})' if corruption else ''}", current, "cv"))
+    paper = PAPER[entry.base]
+    out.append("| paper | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in paper) + " |")
+    return [*out, "", *([entry.note, ""] if entry.note else [])]
+
+
+def _test_runs(by_split: dict[str, dict], base: str) -> str:
+    """A shown row's test runs per scene as its records state them; ``not recorded`` where they do not."""
+    counts = {s: r["_runs"] for s, r in by_split.items()}
+    known = {s: n for s, n in counts.items() if n is not None}
+    if not known:
+        return "many, not recorded per row" if base == "pred" else "not recorded"
+    common = Counter(known.values()).most_common(1)[0][0]
+    odd = [f"{s.upper()} {n}" for s, n in known.items() if n != common]
+    text = f"{common} a scene" + (f" ({', '.join(odd)})" if odd else "")
+    unknown = [s.upper() for s in counts if s not in known]
+    return text + (f"; not recorded for {', '.join(unknown)}" if unknown else "")
+
+
+def provenance_table(rows: list[dict]) -> list[str]:
+    """Where each shown row comes from: records, commits, dates and test runs."""
+    out = [
+        "| table | row | records (`benchmarks/results/`) | commit | date | test runs |",
+        "|---|---|---|---|---|---|",
+    ]
+    for entry, shown in _shown_entries(rows):
+        by = _by_split(rows, shown.condition)
+        records = ", ".join(f"`{n}`" for n in sorted({r["_record"] for r in by.values()}))
+        commits = ", ".join(sorted({r["_commit"] for r in by.values()}))
+        dates = sorted({r["_date"][:10] for r in by.values()})
+        span = dates[0] if len(dates) == 1 else f"{dates[0]} to {dates[-1]}"
+        out.append(
+            f"| {entry.table}, {entry.name} | {shown.short} | {records} | {commits} | {span} | "
+            f"{_test_runs(by, entry.base)} |"
+        )
+    shown = [_by_split(rows, row.condition) for _, row in _shown_entries(rows)]
+    recorded = sum(all(r["_runs"] is not None for r in by.values()) for by in shown)
+    dirty = sum(any(r["_commit"].endswith("+dirty") for r in by.values()) for by in shown)
+    out += [
+        "",
+        f"Of these {len(shown)} rows, {recorded} {'records its' if recorded == 1 else 'record their'} test runs and "
+        f"{dirty} ran, for some scene, from code with uncommitted changes: most rows predate the protocol above "
+        "(issue 21 asks for one recorded test run per headline row).",
+    ]
+    return out
+
+
+def _cell(by_split: dict[str, dict], key: str = "metrics") -> str:
+    return _shown_average({s: r[key] for s, r in by_split.items()})
+
+
+def summary(rows: list[dict]) -> list[str]:
+    """The first screen: each paper table's headline entry, averaged over the five scenes."""
+    entries = [e for e in ENTRIES if e.target is not None and _by_split(rows, e.label)]
+    averages = {e.base: _average({s: r["metrics"] for s, r in _by_split(rows, e.label).items()}) for e in entries}
+    selected = {
+        e.base: _average({s: r["metrics"] for s, r in _by_split(rows, e.label + KMEANS).items()}) for e in entries
+    }
+    previous = {e.base: _algorithm1_previous(rows, e.base) for e in entries}
+    preset = {e.base: _by_split(rows, f"{e.base}@policy=paper") for e in entries}
+
+    def line(label: str, cells: list[str]) -> str:
+        return f"| {label} | " + " | ".join(cells) + " |"
+
+    def verdict(values: dict, test, reference) -> list[str]:
+        return [
+            "-" if values[e.base] is None else ("yes" if test(values[e.base], reference(e)) else "no") for e in entries
+        ]
+
+    paper = lambda e: PAPER[e.base][-1]  # noqa: E731
+    out = [
+        "## Summary: test, average of the five scenes",
+        "",
+        "minJADE / minJFDE in metres (lower is better), K = 20. One column per paper table: its headline entry "
+        "(the others are in the tables below).",
+        "",
+        line("", [f"{e.table}: {e.name}" for e in entries]),
+        "|---" * (len(entries) + 1) + "|",
+        line("**gftd, `default` policy**", [_cell(_by_split(rows, e.label)) for e in entries]),
+        line("within 5 % of the paper?", verdict(averages, _within, paper)),
+        line("target met?", verdict(averages, _meets, lambda e: e.target)),
+    ]
+    if any(v is not None for v in selected.values()):
+        out += [
+            line(
+                f"gftd, `default` + selector `{KMEANS.split('=', 1)[1]}`",
+                [_cell(_by_split(rows, e.label + KMEANS)) for e in entries],
+            ),
+            line("within 5 % of the paper?", verdict(selected, _within, paper)),
+            line("target met?", verdict(selected, _meets, lambda e: e.target)),
+        ]
+    if any(preset.values()):
+        out.append(line("gftd, `paper` preset (Algorithm 1 as published)", [_cell(preset[e.base]) for e in entries]))
+    if any(previous.values()):
+        cells = ["-" if previous[e.base] is None else _cell(_by_split(rows, previous[e.base])) for e in entries]
+        out.append(line("Algorithm 1 (previous runs, see the note below)", cells))
+    out += [
+        line("constant velocity", [_cell(_by_split(rows, e.label), "cv") for e in entries]),
+        line("paper", [f"{paper(e)[0]:.3f} / {paper(e)[1]:.3f}" for e in entries]),
+        line("target (issue 7)", [f"≤ {e.target[0]:.3f} / {e.target[1]:.3f}" for e in entries]),
+        "",
+        "Within 5 %: minJADE and minJFDE both at most 1.05 x the paper's. The selector returns the means of 20 "
+        "k-means clusters of 60 joint samples (`gftd_core/predict/selection.py`), not Algorithm 1's K = 20 samples. "
+        "Table II's headline is `goal`, the paper's soft goal term; `goalpin` (a hard projection, final error zero "
+        "by construction) is not compared. `-`: no record with all five scenes.",
+        "",
+        _preset_line(rows, entries, previous),
+        "",
+    ]
+    return out
+
+
+def _preset_line(rows: list[dict], entries: list[Entry], previous: dict) -> str:
+    """What the summary says about the ``paper`` preset: its rows, or that it has not run on test."""
+    policy = SamplingPolicy.preset("paper")
+    jacobian = "fast" if policy.fast_jacobian else "exact"
+    snr = f"{policy.min_snr:g}".replace("e-0", "e-")
+    described = (
+        f"temperature {policy.temperature:g}, the {jacobian} Jacobian at every step down to SNR {snr}, "
+        f"the {policy.agent_frame} agent frame, {policy.steps} steps, `{policy.guidance}` guidance"
+    )
+    missing = [e for e in entries if not _by_split(rows, f"{e.base}@policy=paper")]
+    if not missing:
+        return f"The `paper` preset (`--policy paper`, `gftd_core/policies/paper.toml`): {described}."
+    text = (
+        f"Rows under the `paper` preset (`--policy paper`, `gftd_core/policies/paper.toml`, Algorithm 1 as "
+        f"published: {described}) have not been run on test yet"
+        + ("" if len(missing) == len(entries) else f" for {', '.join(e.name for e in missing)}")
+        + "."
+    )
+    shown = [e for e in entries if previous[e.base] and len(_by_split(rows, previous[e.base])) == len(SPLITS)]
+    if shown:
+        text += (
+            " The closest records are earlier test runs of the exact sampler at temperature 1 (`@T1@exact` rows), "
+            'shown as "Algorithm 1 (previous runs)" and differing from the preset as stated: '
+            + "; ".join(f"{e.name}: {_algorithm1_details(rows, previous[e.base])}" for e in shown)
+            + "."
+        )
+    return text
+
+
+PROTOCOL = """## Protocol
+
+- **Data and models.** ETH/UCY, five leave-one-scene-out splits; each split's bundled checkpoint
+  (`gftd_core/checkpoints/<split>/`), selected by val ε-loss. minJADE / minJFDE: the best of K = 20 joint samples
+  (`gftd_core/eval/metrics.py`); AVG is the plain mean over the five scenes, as in the paper.
+- **Choices.** Every setting is chosen on a split's `val` part, or on held-out data that is not a test recording.
+  Every ETH/UCY recording except `crowds_zara03` and `uni_examples` is some split's test recording. The evidence
+  for each value: docs/choices.md, and in the appendix "How each setting was chosen".
+- **Test.** The test part is run once per shipped configuration, at the end of a piece of work, from committed
+  code, and each record states how many times each of its test rows was run (`test_runs`). The table below shows
+  it for every row on this page, and "not recorded" where a record has no such count. A commit marked `+dirty`
+  had uncommitted changes when the row ran.
+- **Known exceptions.**
+  - The single-agent temperature rule (`solo_temperature` = 1, in every `default` row) was chosen on held-out
+    recordings, `biwi_hotel` and `crowds_zara01`-`03`, that include the HOTEL, ZARA1 and ZARA2 test recordings
+    (docs/choices.md); re-choosing it on val or on a recording that is no split's test recording is open.
+  - Table I `pred` rows were scored on test many times in earlier sessions, mostly from uncommitted code; the
+    count is not recorded per row (issue 21).
+  - The ETH model's `speed_ramp` augmentation was an idea taken from the ETH test futures (the `along_track_test`
+    diagnostic); the value was then chosen on ETH val under a rule fixed beforehand (appendix, "How each setting
+    was chosen").
+  - Diagnostics in the appendix that read the test part (`seeds*`, `along_track_test*`, `diag_test_eth_*`)
+    chose nothing.
+- **Table II.** `goal`, the soft attraction term, is the paper's method and the row compared with the paper;
+  `goalpin` is a hard projection (each endpoint put on its goal after every step), so its final error is zero by
+  construction.
+"""
 
 
 def _temperature(row: dict) -> float | str:
@@ -456,9 +840,26 @@ def _guidance_label(row: dict) -> str:
     return tag if untagged else ""
 
 
+def _policy_name(row: dict, record: dict) -> str | None:
+    """The named policy a row was sampled under, where its record says (rows from before policies: None)."""
+    policy = row.get("policy", record.get("policy"))
+    return policy if isinstance(policy, str) else None
+
+
+def _runs(row: dict, record: dict) -> int | None:
+    """How many times a test row was run, where its record says (``test_runs``: a number, or one per split)."""
+    runs = row.get("test_runs", record.get("test_runs"))
+    return runs.get(row["split"]) if isinstance(runs, dict) else runs
+
+
 def merged(part: str) -> dict | None:
-    """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins."""
-    records = [json.loads(p.read_text()) for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
+    """All ``paper_<part>*.json`` records merged: rows by condition and split, newest wins.
+
+    Each row keeps where it came from: ``_record`` (the file's stem), ``_commit``, ``_date``, ``_machine``,
+    ``_command`` and ``_runs`` (its ``test_runs`` count or None). A row under a named policy other than
+    ``default`` is tagged ``@policy=<name>`` and gets no legacy tags (the policy says what it ran with).
+    """
+    records = [{**json.loads(p.read_text()), "_name": p.stem} for p in sorted(RESULTS.glob(f"paper_{part}*.json"))]
     records = [rec for rec in records if any(r["table"] in TITLES for r in rec["rows"])]  # Fig. 4: its own page
     if not records:
         return None
@@ -467,12 +868,21 @@ def merged(part: str) -> dict | None:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
         for r in rec["rows"]:
+            r.update(
+                _record=rec["_name"], _commit=rec["commit"], _date=rec["date"], _machine=rec["machine"],
+                _command=r.get("command", rec["command"]), _runs=_runs(r, rec), _samples=rec["samples"],
+                _limit=rec["limit"], _steps=rec.get("steps"),
+            )  # fmt: skip
+            policy = _policy_name(r, rec)
+            if policy not in (None, "default"):
+                r["condition"] += "" if f"@policy={policy}" in r["condition"] else f"@policy={policy}"
+                continue
             r["condition"] = _without_current_guidance_tag(r)
             r["condition"] += _legacy_label(r, r.get("agent_frame", rec.get("agent_frame")))
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
     newest = max(records, key=lambda x: x["date"])
-    commands = sorted({r.get("command", rec["command"]) for rec in records for r in rec["rows"]})
-    return {**newest, "command": "`; `".join(commands), "rows": list(rows.values())}
+    commands = sorted({clean_command(r["_command"]) for rec in records for r in rec["rows"]})
+    return {**newest, "commands": commands, "rows": list(rows.values())}
 
 
 RULES = (("noisy_temperature", "noisy"), ("solo_temperature", "single agents"))
@@ -539,7 +949,9 @@ def holdout_choices() -> list[str]:
         "## Choices made on held-out scenes",
         "",
         "Each tag's model is the split's bundled configuration retrained without the named recordings, "
-        "scored on them (their `train` and `val` files); the split's own `test` part is never read.",
+        "scored on them (their `train` and `val` files). The ETH split's own `test` part is not scored, but every "
+        "held-out recording except `crowds_zara03` is another split's test recording (`biwi_hotel`: HOTEL, "
+        '`crowds_zara01` / `02`: ZARA1 / ZARA2), so these are not val choices (BENCHMARKS.md, "Protocol").',
         "",
         "| run | held out | condition | guidance | agent frame | T | windows | minJADE / minJFDE | constant velocity |",
         "|---" * 9 + "|",
@@ -667,17 +1079,26 @@ def composition() -> list[str]:
         out += [
             f"### {steps} steps",
             "",
-            f"Command `{record['command']}` at commit {record['commit']} on {record['date']}.",
+            f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']}.",
             "",
             *composition_table(record),
             "",
         ]
+    if (RESULTS / "composition_val_50_before.json").exists():
+        out += [f'The same benchmark before issue 19\'s terms: {APPENDIX_LINK}, "Composition before issue 19".', ""]
+    return out
+
+
+def composition_before() -> list[str]:
+    """The composition benchmark run on the code before issue 19 (the appendix)."""
     before = RESULTS / "composition_val_50_before.json"
+    out = []
     if before.exists():
         record = json.loads(before.read_text())
         out += [
-            "### Before: the previous terms (an unsquared goal norm and a constant step), 50 steps",
+            "## Composition before issue 19: the previous terms (an unsquared goal norm and a constant step), 50 steps",
             "",
+            'Columns and targets as in BENCHMARKS.md, "Composition". '
             f"`{record['command']}` at commit {record['commit']}, {record['date']}: `benchmarks/composition.py` "
             "copied into a checkout of that commit (the code before issue 19) as `composition_before.py`, without "
             "the `SamplerOptions(line_search=...)` argument that code lacks.",
@@ -688,28 +1109,138 @@ def composition() -> list[str]:
     return out
 
 
-def main() -> None:
+FIG4 = "fig4"
+"""The study page (``benchmarks/fig4.py``) shown with the paper tables on BENCHMARKS.md."""
+
+
+def fig4() -> tuple[list[str], list[str]]:
+    """Fig. 4's page for BENCHMARKS.md (its table and plot, without its inline command) and its commands."""
+    page = RESULTS / f"{FIG4}.md"
+    if not page.exists():
+        return [], []
+    body = [line for line in page.read_text().splitlines()[1:] if not line.startswith("From `")]
+    source = RESULTS / "paper_test_fig4_defaults.json"
+    commands, caption = [], ""
+    if source.exists():
+        record = json.loads(source.read_text())
+        rows = [r for r in record["rows"] if r["condition"].startswith("fig4_")]
+        commands = [clean_command(r.get("command", record["command"])) for r in rows]
+        caption = (
+            f" Test, {record['limit'] or 'every'} windows a scene, K = {record['samples']}, at the defaults of "
+            f"{record['date'][:10]} (commit {record['commit']}; test runs: not recorded); plotted by "
+            "`python benchmarks/fig4.py`."
+        )
+    title = ["### Fig. 4: minJADE / minJFDE against history noise σ (average of the scenes)", "", caption.strip()]
+    lines = [line for i, line in enumerate([*title, *body, ""]) if line or i == 0 or [*title, *body][i - 1]]
+    return lines, commands
+
+
+def _header(title: str, rows: list[dict]) -> list[str]:
     lines = [
-        "# gftd benchmarks",
+        f"# {title}",
         "",
         "Generated by `python benchmarks/report.py` from `benchmarks/results/*.json`; "
         "every number below was written by a committed script (minJADE / minJFDE in metres, "
         "best of K joint samples, as defined in `gftd_core/eval/metrics.py`).",
+    ]
+    if rows:
+        lines += ["", f"Test rows: {_provenance(rows)}."]
+    return [*lines, ""]
+
+
+def benchmarks(record: dict | None) -> list[str]:
+    """BENCHMARKS.md: the summary, the protocol, one table per paper table entry, the commands, composition."""
+    rows = [] if record is None else record["rows"]
+    shown = [r for r in rows if r["condition"] in set(_shown_conditions(rows))]
+    lines = _header("gftd benchmarks", shown)
+    lines += [
+        "Contents: [summary](#summary-test-average-of-the-five-scenes) · [paper tables](#paper-tables-test) · "
+        "[protocol](#protocol) · [commands](#commands) · "
+        "[composition](#composition-guidance-terms-together-at-their-defaults-val) · "
+        f"everything else (superseded rows, the full command list, the evidence behind each choice, the val and "
+        f"held-out sweeps, the studies) in {APPENDIX_LINK}.",
         "",
     ]
-    lines.append(PROTOCOL)
-    record = merged("test")
-    if record is not None:
-        lines += summary(record["rows"])
+    figure, figure_commands = fig4()
+    if rows:
+        lines += summary(rows)
+        lines += [
+            "## Paper tables (test)",
+            "",
+            "Only the current configuration's rows: the `default` policy, the `kmeans` selector where it ran, and at "
+            f'most one more row; every other variant is in {APPENDIX_LINK}, "All test rows".',
+            "",
+        ]
+        for entry in ENTRIES:
+            lines += entry_table(rows, entry)
+    lines += figure
+    lines += [*PROTOCOL.splitlines(), ""]
+    if rows:
+        lines += ["Where the rows on this page come from:", "", *provenance_table(rows), ""]
+    lines += [
+        "## Commands",
+        "",
+        "The commands that wrote the rows shown above, by row, as recorded (paths relative to the repository "
+        "root). A command from before an option existed ran with that time's defaults; the row's name in its table "
+        f"says how they differ from today's. Every command behind the test records: {APPENDIX_LINK}.",
+        "",
+        *shown_commands(rows),
+        *([f"- Fig. 4: {'; '.join(f'`{c}`' for c in dict.fromkeys(figure_commands))}"] if figure_commands else []),
+        "- this report: `cd benchmarks && python report.py`",
+        "",
+    ]
     lines += composition()
+    return lines
+
+
+def appendix(record: dict | None) -> list[str]:
+    """BENCHMARKS_APPENDIX.md: everything BENCHMARKS.md leaves out."""
+    rows = [] if record is None else record["rows"]
+    lines = _header("gftd benchmarks: appendix", [])
+    lines += [
+        "The rows, commands, evidence and studies that [BENCHMARKS.md](BENCHMARKS.md) leaves out; the protocol "
+        "and its known exceptions are there. Sections: all test rows with every superseded variant and what each "
+        "cost; the headline variants against the paper; every command behind the test records; notes on test runs; "
+        "how each setting was chosen; the val and held-out sweeps; composition before issue 19; then one section "
+        "per study (`benchmarks/results/*.md`).",
+        "",
+    ]
     if record is not None:
-        lines += section("paper tables, test", record)
+        lines += section("All test rows", record)
+        lines += headline_variants(rows)
+        lines += ["## Every command behind the test rows", "", *_command_list(record["commands"]), ""]
+        notes = {r["_record"]: r for r in rows}
+        notes = sorted({n for n in notes})
+        lines += _run_notes(notes)
+    lines += [*EVIDENCE.splitlines(), ""]
     lines += val_choices()
     lines += holdout_choices()
+    lines += composition_before()
     for path in sorted(RESULTS.glob("*.md")):
-        lines += [f"## {path.stem}", "", *path.read_text().splitlines()[1:], ""]
-    OUT.write_text("\n".join(lines) + "\n")
-    print(f"wrote {OUT}")
+        if path.stem == FIG4:  # on BENCHMARKS.md
+            continue
+        body = [strip_paths(line) for line in path.read_text().splitlines()[1:]]
+        lines += [f"## {path.stem}", "", *body, ""]
+    return lines
+
+
+def _run_notes(names: list[str]) -> list[str]:
+    """The hand-written ``test_runs_note`` of each test record that has one."""
+    out = []
+    for name in names:
+        record = json.loads((RESULTS / f"{name}.json").read_text())
+        if record.get("test_runs_note"):
+            runs = record["test_runs"]
+            runs = ", ".join(f"{k.upper()} {v}" for k, v in runs.items()) if isinstance(runs, dict) else runs
+            out.append(f"- `{name}`: test runs {runs}. {record['test_runs_note']}")
+    return ["## Notes on test runs", "", *out, ""] if out else []
+
+
+def main() -> None:
+    record = merged("test")
+    OUT.write_text("\n".join(benchmarks(record)) + "\n")
+    APPENDIX.write_text("\n".join(appendix(record)) + "\n")
+    print(f"wrote {OUT} and {APPENDIX}")
 
 
 if __name__ == "__main__":

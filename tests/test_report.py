@@ -1,0 +1,91 @@
+"""benchmarks/report.py: BENCHMARKS.md's first screen holds the summary, its tables stay short, no machine paths."""
+
+from __future__ import annotations
+
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+report = pytest.importorskip("report")
+
+
+@pytest.fixture(scope="module")
+def record():
+    found = report.merged("test")
+    if found is None:
+        pytest.skip("no committed test records")
+    return found
+
+
+@pytest.fixture(scope="module")
+def page(record) -> list[str]:
+    return report.benchmarks(record)
+
+
+def _tables(lines: list[str], start: str, end: str) -> list[list[str]]:
+    """The method rows of every table between the headings ``start`` and ``end``."""
+    body = lines[lines.index(start) : lines.index(end)]
+    tables, current = [], None
+    for line in body:
+        if line.startswith("| method |"):
+            current = []
+            tables.append(current)
+        elif line.startswith("|---"):
+            continue
+        elif current is not None and line.startswith("| "):
+            current.append(line)
+        else:
+            current = None
+    return tables
+
+
+def test_the_summary_is_on_the_first_screen(page):
+    first = page[:40]
+    heading = next(i for i, line in enumerate(first) if line.startswith("## Summary"))
+    assert any("`default` policy" in line for line in first[heading:])
+    assert any(line.startswith("| target") for line in first[heading:]), "the summary table ends past line 40"
+    assert page[0] == "# gftd benchmarks" and any(line.startswith("Test rows: K = ") for line in first)
+
+
+def test_no_paper_table_has_more_than_five_method_rows(page):
+    tables = _tables(page, "## Paper tables (test)", "## Protocol")
+    assert tables, "no paper table on BENCHMARKS.md"
+    assert all(len(rows) <= report.MAX_METHOD_ROWS for rows in tables), [len(r) for r in tables]
+    assert all(rows[-1].startswith("| paper |") for rows in tables)
+
+
+def test_no_superseded_label_on_the_paper_tables(page):
+    tables = _tables(page, "## Paper tables (test)", "## Protocol")
+    assert not any(tag in row for rows in tables for row in rows for tag in ("@curve-off", "@J4", "@fullJ", "@rec"))
+
+
+def test_no_machine_paths(record, page):
+    text = "\n".join(page + report.appendix(record))
+    assert str(ROOT) not in text and f"{ROOT.parent}/" not in text
+
+
+def test_every_test_row_is_in_the_appendix(record):
+    text = "\n".join(report.appendix(record))
+    missing = {r["condition"] for r in record["rows"]} - set(re.findall(r"^\| gftd `[^`]*` \(([^)]*)\)", text, re.M))
+    assert not missing
+
+
+def test_within_five_percent_needs_both_metrics():
+    assert report._within((0.40, 0.78), (0.395, 0.752))
+    assert not report._within((0.40, 0.80), (0.395, 0.752))
+    assert not report._within((0.42, 0.70), (0.395, 0.752))
+
+
+def test_commands_lose_machine_paths():
+    command = f"python {ROOT}/benchmarks/paper.py --part test --name x"
+    assert report.clean_command(command) == "python benchmarks/paper.py --part test --name x"
+    assert report.clean_command("python /elsewhere/repo/benchmarks/paper.py --name x") == (
+        "python benchmarks/paper.py --name x"
+    )
+    assert report.clean_command("python paper.py --name x") == "python benchmarks/paper.py --name x"
+    kept = "python paper.py --checkpoint ../runs/{split}/best"
+    assert report.clean_command(kept) == kept
