@@ -15,6 +15,7 @@ nothing else (:meth:`SamplingPolicy.with_overrides`).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from importlib import resources
@@ -79,11 +80,10 @@ class SamplingPolicy(BaseModel):
 
     @classmethod
     def preset(cls, name: str) -> SamplingPolicy:
-        """A shipped preset by name (:data:`PRESETS`)."""
+        """A shipped preset by name (:data:`PRESETS`), read once per process (policies are frozen)."""
         if name not in PRESETS:
             raise ParameterError(f"policy '{name}': expected a file or one of {', '.join(PRESETS)}")
-        text = (resources.files("gftd_core") / "policies" / f"{name}.toml").read_text()
-        return cls._parse(text, f"policy '{name}'")
+        return _shipped(name)
 
     @classmethod
     def load(cls, path: Path) -> SamplingPolicy:
@@ -123,6 +123,13 @@ class SamplingPolicy(BaseModel):
             shown = "inf" if value == math.inf else str(value).lower() if isinstance(value, bool) else repr(value)
             lines.append(f"{key} = {shown}" if not isinstance(value, str) else f'{key} = "{value}"')
         return "\n".join(lines) + "\n"
+
+
+@functools.cache
+def _shipped(name: str) -> SamplingPolicy:
+    """The parsed preset file ``gftd_core/policies/<name>.toml``."""
+    text = (resources.files("gftd_core") / "policies" / f"{name}.toml").read_text()
+    return SamplingPolicy._parse(text, f"policy '{name}'")
 
 
 def markdown_table(policy: SamplingPolicy) -> str:
