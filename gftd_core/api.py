@@ -28,6 +28,7 @@ from gftd_core.data.scene import Scene, load_scene
 from gftd_core.host.errors import ParameterError, ResourceError, SamplingError
 from gftd_core.host.guidance import ConditionOperator, as_terms
 from gftd_core.host.loading import Registries
+from gftd_core.host.runtime import generator_for
 from gftd_core.host.sampler import SampleOutput, SamplerOptions
 from gftd_core.model.trajectory import TrajectoryModel
 from gftd_core.predict.build import Guidance, build_predictor, is_spec
@@ -79,7 +80,7 @@ class SampleResult:
     @property
     def traces(self) -> dict[str, np.ndarray]:
         """Each term's loss per guided step and sample ``(steps, K)`` (when recorded)."""
-        return {k: v.numpy() for k, v in self.output.traces.items()}
+        return {k: v.cpu().numpy() for k, v in self.output.traces.items()}
 
     def to_json(self) -> dict[str, Any]:
         s = self.scene
@@ -130,6 +131,13 @@ class Sampler:
     the checkpoint's ``sampling.toml``, else ``default``) for every other setting; ``agent_frame``
     overrides the policy's. Built by :func:`~gftd_core.predict.build.build_predictor`, as the CLI and
     the benchmarks build theirs.
+
+    ``device``: where the model samples, ``cpu`` (None, the default), ``cuda``, ``cuda:N``, ``mps`` or
+    ``auto`` (:func:`~gftd_core.host.runtime.resolve_device`; a device the machine lacks is a
+    :class:`~gftd_core.host.errors.DeviceError`). The noise is drawn from a CPU generator seeded with
+    ``seed`` and moved to the device, so a seed gives the same samples on every device up to float
+    rounding; the results come back as NumPy arrays on the host. A kept ``Sampler`` answers later
+    calls on new scenes with no reloading and no recompiling.
     """
 
     def __init__(
@@ -144,6 +152,7 @@ class Sampler:
         agent_frame: AgentFrame | None = None,
         selector: Selector | str | None = None,
         policy: SamplingPolicy | str | Path | None = None,
+        device: str | torch.device | None = None,
     ) -> None:
         if not is_spec(guidance):
             _check_weights(guidance)
@@ -153,9 +162,10 @@ class Sampler:
         settings = {} if agent_frame is None else {"agent_frame": agent_frame}
         self.predictor = build_predictor(
             checkpoint, guidance, conditioners=conditioners, steps=steps, options=options, select=selector,
-            registries=registries, policy=policy, **settings,
+            registries=registries, policy=policy, device=device, **settings,
         )  # fmt: skip
         self.model = self.predictor.model
+        self.device = self.predictor.device
 
     @classmethod
     def from_policy(
@@ -199,8 +209,9 @@ class Sampler:
         self._check_memory(scene, samples if selector is None else selector.candidates)
         with torch.random.fork_rng(devices=[]):
             world, out = self.predictor.sample(
-                scene.to_batch(), samples, torch.Generator().manual_seed(seed), g, gm, progress
+                scene.to_batch(), samples, generator_for(self.device, seed), g, gm, progress
             )
+        world = world.cpu()
         finite = torch.isfinite(world[0]).flatten(1).all(dim=1)
         if not bool(finite.all()):
             raise SamplingError(

@@ -13,8 +13,10 @@ from gftd_core.host.registry import Registrar
 @hookimpl
 def register_datasets(register: Registrar) -> None:
     from gftd_core.data.ethucy import EthUcyDataset, EthUcyParams
+    from gftd_core.data.folder import FolderDataset, FolderParams
 
     register("eth_ucy", EthUcyDataset, EthUcyParams)
+    register("folder", FolderDataset, FolderParams, description="a folder of your own .txt / .ndjson tracks")
 
 
 @hookimpl

@@ -80,7 +80,8 @@ class GaussianLikelihood(Term):
         (``Problem.noise_std``), at least ``floor``; a problem without an estimate gets one here."""
         prob = ctx.problem
         if self.noise_std is not None:
-            return torch.full((prob.agent_mask.shape[0],), max(self.noise_std, self.floor))
+            rows = prob.agent_mask.shape[0]
+            return torch.full((rows,), max(self.noise_std, self.floor), device=prob.agent_mask.device)
         if prob.noise_std is not None:
             return prob.noise_std.clamp_min(self.floor)
         mask = prob.history_mask & prob.agent_mask.unsqueeze(-1)

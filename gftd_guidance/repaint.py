@@ -75,7 +75,7 @@ class Repaint:
         if self.ridge == 0:
             return torch.linalg.pinv(masked)
         gram = masked @ masked.transpose(-1, -2)
-        eye = torch.eye(gram.shape[-1], dtype=gram.dtype)
+        eye = torch.eye(gram.shape[-1], dtype=gram.dtype, device=gram.device)
         return masked.transpose(-1, -2) @ torch.linalg.inv(gram + self.ridge**2 * eye)
 
     def apply(self, z_prev: Tensor, ctx: StepContext) -> Tensor:
@@ -83,7 +83,8 @@ class Repaint:
             return z_prev
         masked, pinv, target = self._setup(ctx.problem)
         a_bar = ctx.schedule.alpha_bars_prev[ctx.i]
-        noise = torch.randn(z_prev.shape, generator=ctx.generator, dtype=z_prev.dtype)
+        where = ctx.generator.device if ctx.generator is not None else z_prev.device  # the same draws on any device
+        noise = torch.randn(z_prev.shape, generator=ctx.generator, dtype=z_prev.dtype, device=where).to(z_prev.device)
         noised = a_bar.sqrt() * target + (1 - a_bar).sqrt() * (masked @ noise.unsqueeze(-1)).squeeze(-1)
         residual = noised - (masked @ z_prev.unsqueeze(-1)).squeeze(-1)
         return z_prev + self.mix * (pinv @ residual.unsqueeze(-1)).squeeze(-1)

@@ -218,6 +218,14 @@ def _train_into(env: Env, out: Path) -> list[str]:
     return ["train", "--data-root", str(env.data_root), "--out", str(out), "--no-progress", "--set", "epochs=1"]
 
 
+_BAD_NDJSON = '{"track": {"f": 0, "p": 1, "x": 0, "y": 0}}\n{"track"\n'
+
+
+def _walker_text(step: int, unit: float = 1.0) -> str:
+    """Social-GAN text of one walker at 1.3 m/s, ``step`` frame ids (25 a second) apart, ``unit`` per metre."""
+    return "".join(f"{k * step} 1 {1.3 * k * step / 25 * unit:.3f} 0.0\n" for k in range(30))
+
+
 def _eval(env: Env, *extra: str) -> list[str]:
     return ["eval", "--data-root", str(env.data_root), "--samples", "2", *extra]
 
@@ -683,9 +691,9 @@ CASES = [
     Case(
         "missing-required-option",
         "cli",
-        "gftd data stats without --split",
-        lambda e: ["data", "stats"],
-        r"gftd data stats: Missing option '--split'",
+        "gftd data fetch without --sha256",
+        lambda e: ["data", "fetch"],
+        r"gftd data fetch: Missing option '--sha256'",
     ),
     # checkpoints
     Case(
@@ -1004,7 +1012,7 @@ CASES = [
         "cli",
         "--split mars",
         lambda e: _train(e, "--split", "mars"),
-        r"config: split: Input should be 'eth', 'hotel', 'univ', 'zara1' or 'zara2'",
+        r"config: split: Input should be 'eth', 'hotel', 'univ', 'zara1', 'zara2' or 'all'",
     ),
     Case(
         "train-resume-other-config",
@@ -1099,6 +1107,48 @@ CASES = [
         "gftd data stats --split mars",
         lambda e: ["data", "stats", "--split", "mars", "--data-root", str(e.data_root)],
         r"--split 'mars': expected one of eth, hotel, univ, zara1, zara2 or all",
+    ),
+    Case(
+        "data-stats-nothing",
+        "cli",
+        "gftd data stats without a folder or --split",
+        lambda e: ["data", "stats"],
+        r"gftd data stats: give a folder \(gftd data stats DIR\) or --split NAME",
+    ),
+    Case(
+        "data-folder-empty",
+        "cli",
+        "gftd eval --data on an empty folder",
+        lambda e: ["eval", "--data", str(e.file("mine/README.md", "notes").parent)],
+        r"mine: no track files; expected \.txt \(Social-GAN text\) or \.ndjson",
+    ),
+    Case(
+        "data-folder-unknown-extension",
+        "cli",
+        "gftd eval --data with a .csv file",
+        lambda e: ["eval", "--data", str(e.file("mine/tracks.csv", "0,1,2,3\n").parent)],
+        r"mine/tracks\.csv: unknown extension '\.csv'; expected \.txt",
+    ),
+    Case(
+        "data-ndjson-bad-line",
+        "cli",
+        "gftd eval --data with a broken .ndjson line",
+        lambda e: ["eval", "--data", str(e.file("mine/a.ndjson", _BAD_NDJSON))],
+        r"a\.ndjson:2: not valid JSON",
+    ),
+    Case(
+        "data-pixels",
+        "cli",
+        "gftd eval --data on pixel coordinates",
+        lambda e: ["eval", "--data", str(e.file("mine/px.txt", _walker_text(step=10, unit=40.0)))],
+        r"px\.txt: coordinates look like pixels, not metres: .*; pass --scale METRES_PER_UNIT",
+    ),
+    Case(
+        "data-too-coarse",
+        "cli",
+        "gftd data stats on a 1 fps file",
+        lambda e: ["data", "stats", str(e.file("mine/slow.txt", _walker_text(step=25)))],
+        r"slow\.txt: frame step 25 .* is 1 fps, too coarse to resample to 2\.5 fps .*pass --fps RATE",
     ),
     Case(
         "data-verify-no-sums",

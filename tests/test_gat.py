@@ -8,6 +8,7 @@ import torch.nn.functional as F
 from pydantic import ValidationError
 from torch import Tensor
 
+from gftd_core.data.edges import edge_features
 from gftd_core.host.denoiser import SceneContext
 from gftd_core.model import edge_kernels
 from gftd_core.model.gat import GATDenoiser, GATParams, Mish
@@ -238,3 +239,21 @@ def test_fast_jacobian_gives_the_same_values_and_drops_only_the_edge_path() -> N
             layer.edge_msg.weight.zero_()
     cond = model.prepare(ctx, 3)
     assert torch.allclose(grad(model)[1], grad(model.forward_fast_jacobian)[1], atol=1e-12)
+
+
+def test_agents_beyond_the_radius_change_nothing_and_those_within_do() -> None:
+    torch.manual_seed(0)
+    model = GATDenoiser(latent_dim=4, hidden=16, layers=2, time_embed_dim=8, radius=5.0).eval()
+    origin = torch.tensor([[[0.0, 0.0], [1.0, 0.5], [2.0, -1.0]]])
+    angle = torch.tensor([[0.3, -0.2, 1.0]])
+    z, t = torch.randn(2, 3, 4), torch.tensor([10, 400])
+    alone = model(
+        z, t, model.prepare(SceneContext(edge_features(origin, angle), torch.ones(1, 3, dtype=torch.bool)), 2)
+    )
+    for far, changes in ((40.0, False), (3.0, True)):
+        more = torch.cat([origin, torch.tensor([[[far, 0.0]]])], dim=1)
+        ctx = SceneContext(
+            edge_features(more, torch.cat([angle, torch.zeros(1, 1)], 1)), torch.ones(1, 4, dtype=torch.bool)
+        )
+        out = model(torch.cat([z, torch.randn(2, 1, 4)], 1), t, model.prepare(ctx, 2))[:, :3]
+        assert (not torch.equal(out, alone)) == changes

@@ -56,6 +56,7 @@ def test_plan_applies_each_rule_to_its_windows():
         noise_std=torch.tensor([0.01, 0.2, 0.06, 0.01]),
         agents=torch.tensor([3, 3, 3, 1]),
         observed=torch.tensor([1.0, 1.0, 0.5, 1.0]),
+        alone=torch.tensor([False, False, False, True]),
     )
     choice = plan(SamplingPolicy.preset("default"), stats)
     assert choice.temperature.tolist() == [0.75, 1.0, 0.75, 1.0]

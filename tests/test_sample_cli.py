@@ -91,8 +91,9 @@ def test_other_user_errors_are_one_line(tiny_checkpoint, tmp_path, capsys, sgan_
 # -- end to end ------------------------------------------------------------------------------------
 
 
-def _check_output(path: Path, agents: list[int], samples: int = 3) -> dict:
-    """The JSON written by ``gftd sample``: per agent the history and K futures of 12 points."""
+def _check_output(path: Path, agents: list[int], samples: int = 3, png: Path | None = None) -> dict:
+    """The JSON written by ``gftd sample``: per agent the history and K futures of 12 points; the PNG
+    only where ``--plot`` asked for one (``png``)."""
     doc = json.loads(path.read_text())
     assert doc["samples"] == samples
     assert [a["id"] for a in doc["agents"]] == agents
@@ -100,16 +101,21 @@ def _check_output(path: Path, agents: list[int], samples: int = 3) -> dict:
         assert len(agent["history"]) == 8 and agent["history"][-1] is not None
         assert len(agent["futures"]) == samples
         assert all(len(f) == 12 and all(len(p) == 2 for p in f) for f in agent["futures"])
-    assert path.with_suffix(".png").stat().st_size > 10_000
+    if png is None:
+        assert not path.with_suffix(".png").exists(), "no picture is drawn unless --plot asks"
+    else:
+        assert png.stat().st_size > 10_000
     return doc
 
 
 def test_sample_the_bundled_demo_scene(tiny_checkpoint, tmp_path, capsys):
     """No scene argument: the demo scene; JSON with per-term losses per sample, and the PNG."""
     out = tmp_path / "demo.json"
-    code, stdout, _ = run_cli(_sample_args(tiny_checkpoint, out, "--guidance", "rec,rep:radius=0.4:weight=0.2"), capsys)
-    assert code == 0 and "wrote" in stdout
-    doc = _check_output(out, [1, 2, 3, 4])
+    png = tmp_path / "demo.png"
+    args = _sample_args(tiny_checkpoint, out, "--guidance", "rec,rep:radius=0.4:weight=0.2", "--plot", str(png))
+    code, stdout, _ = run_cli(args, capsys)
+    assert code == 0 and "wrote" in stdout and str(png) in stdout
+    doc = _check_output(out, [1, 2, 3, 4], png=png)
     assert sorted(doc["losses"]) == ["rec", "rep"] and all(len(v) == 3 for v in doc["losses"].values())
     assert doc["agents"][0]["goal"] == [3.5, 1.0]
     assert doc["scene"] == "demo_scene.json" and doc["ignored_agents"] == []
@@ -144,7 +150,7 @@ def test_sample_a_social_gan_text_scene_reports_absent_agents(tiny_checkpoint, t
     )
     assert code == 0
     assert "ignored agents (absent at frame 390, or seen only there): [2]" in err
-    doc = _check_output(out, [1, 3, 4])
+    doc = _check_output(out, [1, 3, 4], png=tmp_path / "walk.png")
     assert doc["frame"] == 390 and doc["ignored_agents"] == [2]
     assert list(doc["losses"]) == ["gauss"]  # the default policy's guidance
 

@@ -8,21 +8,91 @@ typer context.
 from __future__ import annotations
 
 import contextlib
+import importlib
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from pydantic import ValidationError
 from rich.console import Console
 from rich.table import Table
+from typer.core import TyperCommand, TyperGroup
 
 from gftd_core import __version__
 from gftd_core.cli.state import CliState, registries
 from gftd_core.host.errors import GftdError
 from gftd_core.host.registry import Component, format_validation_error
-from gftd_core.model.edge_kernels import check_compile_env
+from gftd_core.host.runtime import check_compile_env
+
+LAZY_COMMANDS: dict[str, tuple[str, str, str]] = {
+    "data": (
+        "gftd_core.cli.data",
+        "data_app",
+        "Inspect, verify and fetch the ETH/UCY data (Social-GAN leave-one-out split).",
+    ),
+    "scene": (
+        "gftd_core.cli.scene",
+        "scene_app",
+        "Write a JSON scene to stdout: the bundled demo, or one from Social-GAN text.",
+    ),
+    "eval": (
+        "gftd_core.cli.eval",
+        "eval_command",
+        "Evaluate a predictor with minJADE/minJFDE (K samples), minADE/minFDE and collision rate.",
+    ),
+    "train": ("gftd_core.cli.train", "train_command", "Train the full-trajectory diffusion model."),
+    "sample": (
+        "gftd_core.cli.sample",
+        "sample_command",
+        "Sample K joint futures of a scene under the chosen guidance.",
+    ),
+}
+"""Sub-commands imported only when run (name -> module, attribute, the line ``gftd --help`` shows)."""
+
+
+class LazyGroup(TyperGroup):
+    """The ``gftd`` group with its sub-commands imported on first use.
+
+    ``gftd eval`` imports :mod:`gftd_core.cli.eval` (and torch) when it runs; ``gftd --help`` lists
+    every command from :data:`LAZY_COMMANDS` without importing any of them, and ``gftd plugins``
+    imports none of them (it still imports torch through the plugins it lists). A command's own
+    ``--help`` imports its module, as running it does.
+    """
+
+    _listing = False
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        return [*super().list_commands(ctx), *(n for n in LAZY_COMMANDS if n not in self.commands)]
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        if cmd_name in self.commands or cmd_name not in LAZY_COMMANDS:
+            return super().get_command(ctx, cmd_name)
+        module, attribute, short = LAZY_COMMANDS[cmd_name]
+        if self._listing:  # the group's help: the short line, no import
+            return TyperCommand(name=cmd_name, help=short, callback=lambda: None)
+        self.commands[cmd_name] = load_command(cmd_name, getattr(importlib.import_module(module), attribute))
+        return self.commands[cmd_name]
+
+    def format_help(self, ctx: Any, formatter: Any) -> None:
+        self._listing = True
+        try:
+            super().format_help(ctx, formatter)
+        finally:
+            self._listing = False
+
+
+def load_command(name: str, target: Any) -> Any:
+    """The click command of a sub-command: a ``typer.Typer`` group, or a command function."""
+    if not isinstance(target, typer.Typer):
+        single = typer.Typer(pretty_exceptions_enable=False, add_completion=False)
+        single.command(name)(target)
+        target = single
+    command = typer.main.get_command(target)
+    command.name = name
+    return command
+
 
 app = typer.Typer(
     name="gftd",
@@ -30,6 +100,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    cls=LazyGroup,
 )
 
 
@@ -85,21 +156,6 @@ def plugins_command(
     Console(width=200).print(table)
 
 
-def _mount_subcommands() -> None:
-    from gftd_core.cli.data import data_app
-    from gftd_core.cli.eval import eval_command
-    from gftd_core.cli.sample import sample_command
-    from gftd_core.cli.scene import scene_app
-    from gftd_core.cli.train import train_command
-
-    app.add_typer(data_app, name="data")
-    app.add_typer(scene_app, name="scene")
-    app.command("eval")(eval_command)
-    app.command("train")(train_command)
-    app.command("sample")(sample_command)
-
-
-_mount_subcommands()
 
 
 # typer's usage errors: click's classes in older typer, a vendored copy in newer; found by name.

@@ -3,20 +3,25 @@
 Under ``torchrun --nproc-per-node N`` the batches are sharded across the
 processes and the per-window values gathered: the printed metrics equal a
 single process's with the same seed.
+
+``--data DIR`` scores a folder of the user's own recordings instead of a split
+(:mod:`gftd_core.data.folder`): every file, a row per file, ``--limit`` drawn evenly across files
+under ``--seed``. With ``--split``, ``--limit N`` stays the first N windows in file then frame
+order: ``benchmarks/behaviour.py`` and ``benchmarks/headline_check.py`` compare against that.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
-import torch
 import torch.distributed as dist
 import typer
 
-from gftd_core.cli.data import DataRootOption, print_metrics
+from gftd_core.cli.data import DataRootOption, FpsOption, ScaleOption, print_metrics
 from gftd_core.cli.sample import (
     AgentFrameOption,
+    DeviceOption,
     FastJacobianOption,
     JacobianOption,
     PolicyOption,
@@ -24,15 +29,20 @@ from gftd_core.cli.sample import (
     SetOption,
     StepsOption,
     TemperatureOption,
+    ThreadsOption,
     cli_policy,
     sampler_options,
 )
 from gftd_core.cli.state import registries as cli_registries
+from gftd_core.data.folder import draw_even, load_folder, require_windows
 from gftd_core.data.root import SPLITS
+from gftd_core.eval.breakdown import metrics_by_file
 from gftd_core.eval.evaluation import Predictor, evaluate, export_harness, save_predictions
 from gftd_core.host.errors import ParameterError, UnknownComponentError
 from gftd_core.host.loading import Registries
+from gftd_core.host.runtime import resolve_device, set_threads
 from gftd_core.host.spec import build_corruptions
+from gftd_core.model.checkpoint import bundled_names
 from gftd_core.predict.baselines import ConstantVelocity
 from gftd_core.predict.policy import SamplingPolicy
 from gftd_core.train.trainer import setup_distributed
@@ -52,8 +62,10 @@ def make_predictor(
     fast_jacobian: bool | None = None,
     select: str | None = None,
     policy: SamplingPolicy | None = None,
+    device: Any = None,
 ) -> Predictor:
-    """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance`` under ``policy``)."""
+    """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance`` under ``policy``, on
+    ``device``: a name or :class:`torch.device`, None the CPU)."""
     if method == "cv":
         return ConstantVelocity()
     if method != "gftd":
@@ -64,16 +76,25 @@ def make_predictor(
     settings = {} if agent_frame is None else {"agent_frame": agent_frame}
     return build_predictor(
         checkpoint, guidance, steps=steps, options=options, select=select, registries=registries, policy=policy,
-        **settings,
+        device=device, **settings,
     )  # fmt: skip
 
 
 def eval_command(
     ctx: typer.Context,
-    split: Annotated[str, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)}")] = "eth",
+    split: Annotated[
+        str | None, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)} (default eth)")
+    ] = None,
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="a folder (searched recursively) or file of your own .txt / .ndjson tracks"),
+    ] = None,
+    fps: FpsOption = None,
+    scale: ScaleOption = None,
     method: Annotated[str, typer.Option("--method", help="gftd (a checkpoint) or cv (constant velocity)")] = "cv",
     checkpoint: Annotated[
-        str | None, typer.Option(help="bundled model name or folder (default: the split's bundled model)")
+        str | None,
+        typer.Option(help="bundled model name or folder (default: the split's model; with --data the 'all' model)"),
     ] = None,
     guidance: Annotated[
         str | None, typer.Option(help="guidance for --method gftd, e.g. rec,repaint (default: the policy's)")
@@ -94,19 +115,33 @@ def eval_command(
         list[str] | None, typer.Option("--corrupt", help="corruption, e.g. noise:sigma=0.15 (repeatable)")
     ] = None,
     batch_size: Annotated[int, typer.Option("--batch-size", min=1, help="windows per batch")] = 64,
-    limit: Annotated[int | None, typer.Option(min=1, help="evaluate only the first N windows")] = None,
-    threads: Annotated[int | None, typer.Option(min=1, help="torch threads")] = None,
+    limit: Annotated[
+        int | None,
+        typer.Option(min=1, help="N windows: the first N of --split; with --data drawn evenly across files (--seed)"),
+    ] = None,
+    threads: ThreadsOption = None,
+    device: DeviceOption = "cpu",
     save_npz: Annotated[Path | None, typer.Option("--save-npz", help="write predictions (.npz)")] = None,
     harness_dir: Annotated[
         Path | None, typer.Option("--export-harness", help="write the joint-metrics harness layout here")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the metrics as JSON")] = False,
+    by_file: Annotated[
+        bool | None, typer.Option("--by-file/--no-by-file", help="per-file rows (default: on with --data)")
+    ] = None,
 ) -> None:
     """Evaluate a predictor with minJADE/minJFDE (K samples), minADE/minFDE and collision rate."""
-    if split not in SPLITS:
+    if data is not None and split is not None:
+        raise ParameterError("--data and --split: choose one (--data evaluates every file of a folder)")
+    if data is None and (fps is not None or scale is not None):
+        raise ParameterError("--fps and --scale apply to --data (ETH/UCY is 2.5 fps, in metres)")
+    split = split or "eth"
+    if data is None and split not in SPLITS:
         raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
-    if threads:
-        torch.set_num_threads(threads)
+    if data is not None and method == "gftd" and checkpoint is None:
+        checkpoint = default_data_checkpoint()
+    set_threads(threads)
+    where = resolve_device(device)  # a device this machine lacks: one line, before any work
     regs = cli_registries(ctx)
     chosen = None
     if method == "gftd":
@@ -116,13 +151,20 @@ def eval_command(
         )  # fmt: skip
     predictor = make_predictor(
         method, checkpoint or split, chosen.guidance if chosen else "", steps, regs,
-        select=chosen.select if chosen else None, policy=chosen,
+        select=chosen.select if chosen else None, policy=chosen, device=where,
     )  # fmt: skip
     corruption = [c for spec in corrupt or [] for c in build_corruptions(spec, regs)] or None
-    source = regs.dataset.create("eth_ucy", root=str(data_root) if data_root else None, split=split)
-    windows = source.windows(part)[:limit]
+    if data is None:
+        source = regs.dataset.create("eth_ucy", root=str(data_root) if data_root else None, split=split)
+        windows = source.windows(part)[:limit]  # first N: the benchmark scripts' subsets rely on it
+    else:
+        folder = load_folder(data, fps=fps, scale=scale)
+        require_windows(folder)
+        for note in folder.notes:
+            typer.echo(f"note: {note}", err=True)
+        windows = draw_even([f.windows for f in folder.files], limit, seed)
     keep = save_npz is not None or harness_dir is not None
-    distributed = setup_distributed()
+    distributed = setup_distributed(where)
     shard = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
     result = evaluate(
         predictor,
@@ -138,7 +180,10 @@ def eval_command(
         dist.destroy_process_group()
         if shard[0] != 0:
             return
-    info = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
+    if data is None:
+        info: dict[str, Any] = dict(method=method, split=split, part=part, corruption=list(corrupt or []))
+    else:
+        info = dict(method=method, data=str(data), fps=fps, scale=scale, limit=limit, corruption=list(corrupt or []))
     if method == "gftd":
         settings = {**predictor.policy.model_dump(), "steps": predictor.sampler.schedule.steps}
         info.update(checkpoint=checkpoint or split, policy=policy or "checkpoint's or default", **settings)
@@ -147,4 +192,23 @@ def eval_command(
         save_predictions(result, save_npz)
     if harness_dir is not None:
         export_harness(result, harness_dir, method)
-    print_metrics(result.metrics, result.info, as_json)
+    files = metrics_by_file(result) if (by_file if by_file is not None else data is not None) else None
+    print_metrics(result.metrics, result.info, as_json, files)
+
+
+DATA_CHECKPOINT = "all"
+"""The model ``--data`` evaluates by default: trained on every ETH/UCY recording's train and val parts."""
+DATA_FALLBACK = "univ"
+"""The bundled model taken while ``all`` is not installed (the best zero-shot one on other sites, issue 22)."""
+
+
+def default_data_checkpoint() -> str:
+    """``all`` when bundled, else :data:`DATA_FALLBACK` with a one-line note on stderr."""
+    if DATA_CHECKPOINT in bundled_names():
+        return DATA_CHECKPOINT
+    typer.echo(
+        f"note: the bundled '{DATA_CHECKPOINT}' model is not installed; using '{DATA_FALLBACK}' "
+        "(pass --checkpoint NAME_OR_FOLDER to choose)",
+        err=True,
+    )
+    return DATA_FALLBACK

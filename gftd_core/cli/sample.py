@@ -1,4 +1,4 @@
-"""``gftd sample``: guided joint futures for one scene, as JSON and a PNG."""
+"""``gftd sample``: guided joint futures for one scene, as JSON (and a PNG with ``--plot``)."""
 
 from __future__ import annotations
 
@@ -62,7 +62,19 @@ SelectOption = Annotated[
     str | None,
     typer.Option(help="Summarise more drawn samples by the K returned, e.g. kmeans:candidates=60 (default: none)."),
 ]
-"""Options of both ``gftd sample`` and ``gftd eval``."""
+DeviceOption = Annotated[
+    str,
+    typer.Option(
+        "--device", help="Where the model runs: cpu, cuda, cuda:N, mps or auto (CUDA, else MPS, else CPU)."
+    ),
+]
+ThreadsOption = Annotated[
+    int | None,
+    typer.Option(
+        "--threads", min=1, help="CPU threads for torch (default: usable cores / processes; docs/choices.md)."
+    ),
+]
+"""Options of ``gftd sample``, ``gftd eval`` (and ``gftd train``: the last two)."""
 
 
 def parse_goal(text: str) -> tuple[int, tuple[float, float]]:
@@ -89,24 +101,25 @@ def parse_goals(texts: list[str]) -> dict[int, tuple[float, float]]:
     return goals
 
 
-def check_outputs(scene: Path, out: Path, plot: Path | None, output_format: str) -> Path:
-    """Refuse, before any sampling, outputs that would fail or destroy something; the PNG path.
+def check_outputs(scene: Path, out: Path, plot: Path | None, output_format: str) -> Path | None:
+    """Refuse, before any sampling, outputs that would fail or destroy something; the PNG path (None
+    without ``--plot``: no picture is drawn, which saves matplotlib's 1-2 s).
 
     The output may not be the input scene, an existing folder (for JSON and CSV) or under a regular
     file; the plot must be a ``.png`` other than the output. Missing folders are created, as ``eval`` does.
     """
-    png = plot or out.with_suffix(".png")
+    png = plot
     if str(out) in ("", ".") or out.name == "":
         raise ParameterError("--out: give a file name")
     if out.resolve() == scene.resolve():
         raise ParameterError(f"--out {out} is the input scene; choose another file")
     if output_format != "sgan" and out.is_dir():
         raise ParameterError(f"--out {out} is a folder; give a file name inside it")
-    if png.suffix.lower() != ".png":
+    if png is not None and png.suffix.lower() != ".png":
         raise ParameterError(f"--plot {png}: the picture is a PNG; give a name ending in .png")
-    if png.resolve() == out.resolve():
+    if png is not None and png.resolve() == out.resolve():
         raise ParameterError(f"--plot {png} is the same file as --out")
-    for folder in {out.parent, png.parent}:
+    for folder in {out.parent} | ({png.parent} if png is not None else set()):
         blocker = next((p for p in (folder, *folder.parents) if p.exists()), None)
         if blocker is not None and not blocker.is_dir():
             raise ParameterError(f"cannot write under {folder}: {blocker} is a file")
@@ -225,7 +238,7 @@ def sample_command(
         str, typer.Option("--format", help="json (scene, samples, losses), csv (sample,agent,frame,x,y) or sgan.")
     ] = "json",
     animate: Annotated[Path | None, typer.Option(help="Also write a GIF of the samples unrolling.")] = None,
-    plot: Annotated[Path | None, typer.Option(help="PNG output (default: next to the JSON).")] = None,
+    plot: Annotated[Path | None, typer.Option(help="Also draw the scene and samples as this PNG.")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
     on_nonfinite: Annotated[
         str, typer.Option(help="Non-finite guidance gradient: raise (an error naming the term) or skip its rows.")
@@ -236,12 +249,17 @@ def sample_command(
     max_memory_gib: Annotated[
         float, typer.Option(help="Refuse scenes whose estimated memory per guided step exceeds this (GiB).")
     ] = DEFAULT_MAX_MEMORY_GIB,
+    device: DeviceOption = "cpu",
+    threads: ThreadsOption = None,
 ) -> None:
     """Sample K joint futures of a scene under the chosen guidance."""
     from gftd_core.api import Sampler
     from gftd_core.data.scene import load_scene
+    from gftd_core.host.runtime import resolve_device, set_threads
     from gftd_core.host.spec import build_guidance, merge_entry, parse_spec
 
+    set_threads(threads)
+    where = resolve_device(device)  # a device this machine lacks: one line, before any work
     if output_format not in FORMATS:
         raise ParameterError(f"--format '{output_format}': expected one of {', '.join(FORMATS)}")
     if not 0 <= seed < 2**63:
@@ -268,8 +286,9 @@ def sample_command(
     if goals and not any(getattr(c, "uses_goals", False) for c in [*terms, *conditioners]):
         typer.echo("note: --goal has no effect without a goal term (e.g. --guidance rec,goal)", err=True)
     sampler = Sampler(
-        checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, selector=chosen.select, policy=chosen
-    )
+        checkpoint, terms, conditioners, steps, options, regs, max_memory_gib, selector=chosen.select, policy=chosen,
+        device=where,
+    )  # fmt: skip
     with Progress(disable=not progress, transient=True) as bar:
         task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))
@@ -279,9 +298,9 @@ def sample_command(
         skipped = result.output.skipped_rows
         typer.echo(f"note: skipped {skipped} non-finite guidance steps of a sample (--on-nonfinite skip)", err=True)
     written = write_samples(result, out, output_format)
-    png = result.plot(png, title=path.name)
+    drawn = "" if png is None else f" and {result.plot(png, title=path.name)}"
     if animate is not None:
         result.animate(animate, title=path.name)
     summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
     spread = spread_text(spread_summary(result.futures, the_scene.agent_ids))
-    typer.echo(f"wrote {written} and {png} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary}; {spread})")
+    typer.echo(f"wrote {written}{drawn} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary}; {spread})")

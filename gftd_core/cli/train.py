@@ -7,14 +7,17 @@ import logging
 import os
 import shutil
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import torch
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from gftd_core.cli.data import FpsOption, ScaleOption
+from gftd_core.cli.sample import DeviceOption, ThreadsOption
 from gftd_core.cli.state import registries
 from gftd_core.host.errors import ParameterError
+from gftd_core.host.runtime import resolve_device, set_threads
 from gftd_core.train.config import TrainConfig, load_config
 from gftd_core.train.lock import run_lock
 from gftd_core.train.trainer import Trainer, setup_distributed
@@ -40,23 +43,45 @@ def train_command(
     out: Annotated[Path, typer.Option(help="Run folder: last/, best/, train.log.")] = Path("runs/train"),
     epochs: Annotated[int | None, typer.Option(help="Override the number of epochs.")] = None,
     data_root: Annotated[str | None, typer.Option(help="ETH/UCY root (else GFTD_DATA_ROOT).")] = None,
+    data: Annotated[
+        Path | None, typer.Option("--data", help="your own data: a folder with train/ and val/ (.txt / .ndjson)")
+    ] = None,
+    fps: FpsOption = None,
+    scale: ScaleOption = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="Override any setting: key=value.")] = None,
     resume: Annotated[bool, typer.Option(help="Continue from out/last if it exists.")] = False,
     overwrite: Annotated[bool, typer.Option(help="Replace a finished or interrupted run in --out.")] = False,
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
+    device: DeviceOption = "cpu",
+    threads: ThreadsOption = None,
 ) -> None:
-    """Train the full-trajectory diffusion model on one leave-one-out split."""
+    """Train the full-trajectory diffusion model on one leave-one-out split, or on --data DIR/train."""
     check_run_folder(out, resume, overwrite)
-    cfg = load_config(config, set_ or [], split=split, epochs=epochs, data_root=data_root)
+    fields = {"data_root": data_root, **data_fields(data, fps, scale, split, data_root)}
+    cfg = load_config(config, set_ or [], split=split, epochs=epochs, **fields)
     lead = int(os.environ.get("RANK", "0")) == 0
     with run_lock(out) if lead else contextlib.nullcontext():
         if overwrite and lead:
             clear_run(out)
         try:
-            _train(ctx, cfg, out, resume, progress)
+            _train(ctx, cfg, out, resume, progress, device, threads)
         except KeyboardInterrupt:
             typer.echo(f"error: interrupted; continue with --resume --out {out}", err=True)
             raise typer.Exit(130) from None
+
+
+def data_fields(
+    data: Path | None, fps: float | None, scale: float | None, split: str | None, data_root: str | None
+) -> dict[str, Any]:
+    """The configuration fields of ``--data DIR`` (the ``folder`` dataset); checks the options fit."""
+    if data is None:
+        if fps is not None or scale is not None:
+            raise ParameterError("--fps and --scale apply to --data (ETH/UCY is 2.5 fps, in metres)")
+        return {}
+    if split is not None or data_root is not None:
+        raise ParameterError("--data DIR trains on DIR/train and DIR/val: drop --split and --data-root")
+    params = {key: value for key, value in (("fps", fps), ("scale", scale)) if value is not None}
+    return {"dataset": "folder", "data_root": str(data), "dataset_params": params}
 
 
 def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:
@@ -79,14 +104,23 @@ def clear_run(out: Path) -> None:
             path.unlink()
 
 
-def _train(ctx: typer.Context, cfg: TrainConfig, out: Path, resume: bool, progress: bool) -> None:
-    """The training loop with its log and progress bar."""
-    distributed = setup_distributed()
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+def _train(
+    ctx: typer.Context,
+    cfg: TrainConfig,
+    out: Path,
+    resume: bool,
+    progress: bool,
+    device: str = "cpu",
+    threads: int | None = None,
+) -> None:
+    """The training loop with its log and progress bar, on ``device`` with ``threads`` (else the
+    configuration's ``threads``, else the default) CPU threads."""
+    where = resolve_device(device)  # under torchrun a bare cuda is cuda:LOCAL_RANK
+    distributed = setup_distributed(where)
+    set_threads(threads or cfg.threads)
     regs = registries(ctx)
-    source = regs.dataset.create(cfg.dataset, root=cfg.data_root, split=cfg.split)
-    trainer = Trainer(cfg, source.windows("train"), source.windows("val"), regs, out)
+    source = regs.dataset.create(cfg.dataset, root=cfg.data_root, split=cfg.split, **cfg.dataset_params)
+    trainer = Trainer(cfg, source.windows("train"), source.windows("val"), regs, out, device=where)
     log = _logger(out) if trainer.rank == 0 else logging.getLogger("gftd.train.worker")
     if resume and trainer.resume():
         log.info("resumed at epoch %d", trainer.state.epoch)

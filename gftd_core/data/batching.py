@@ -20,7 +20,7 @@ import torch
 from torch import Tensor
 
 from gftd_core.data.edges import edge_features
-from gftd_core.data.transforms import heading_from_history, to_local
+from gftd_core.data.transforms import facing_nearest, heading_from_history, to_local
 from gftd_core.data.windows import CURRENT, OBS_LEN, SEQ_LEN, Window
 
 Corruption = Callable[[Tensor, Tensor, torch.Generator], tuple[Tensor, Tensor]]
@@ -148,7 +148,7 @@ def collate(
         history, hmask = apply_corruption(clean.clone(), hmask, corruption, generator)
     history, hmask = history * agent_mask[..., None, None], hmask & agent_mask.unsqueeze(-1)
     origin = history[:, :, CURRENT]
-    angle = heading_from_history(history, hmask) * agent_mask.to(dtype)
+    angle = facing_nearest(heading_from_history(history, hmask), history, hmask, agent_mask) * agent_mask.to(dtype)
     return Batch(world, history, hmask, agent_mask, origin, angle, windows)
 
 

@@ -1,7 +1,8 @@
 """The ``eth_ucy`` scene source: Social-GAN leave-one-out ETH/UCY (paper §V-A).
 
 For held-out scene ``split``: train on ``split/train``, select on
-``split/val``, report on ``split/test``.
+``split/val``, report on ``split/test``. Split ``all`` (the model for users outside the benchmark)
+trains on every recording's train part and selects on every val part; it has no test part.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from gftd_core.data.windows import Window, load_part
 from gftd_core.host.errors import DataError, ParameterError
 from gftd_core.host.registry import format_validation_error
 
-Split = Literal["eth", "hotel", "univ", "zara1", "zara2"]
+Split = Literal["eth", "hotel", "univ", "zara1", "zara2", "all"]
 
 
 class EthUcyParams(BaseModel):

@@ -32,12 +32,12 @@ def _poly_fit(history: Tensor, mask: Tensor, degree: int) -> tuple[Tensor, Tenso
     frame) and the residual sum of squares ``(...)``. Unobserved frames are never read.
     """
     h = history.shape[-2]
-    s = torch.arange(h, dtype=torch.float64) - (h - 1)
+    s = torch.arange(h, dtype=torch.float64, device=history.device) - (h - 1)
     basis = torch.stack([s**p for p in range(degree + 1)], -1)  # (H, degree + 1)
     m = mask.to(torch.float64)
     x = torch.where(mask.unsqueeze(-1), history, torch.zeros_like(history)).to(torch.float64)
     weighted = basis * m.unsqueeze(-1)
-    gram = weighted.transpose(-1, -2) @ basis + 1e-9 * torch.eye(degree + 1, dtype=torch.float64)
+    gram = weighted.transpose(-1, -2) @ basis + 1e-9 * torch.eye(degree + 1, dtype=torch.float64, device=history.device)
     coef = torch.linalg.solve(gram, weighted.transpose(-1, -2) @ x)
     rss = (((basis @ coef) - x) ** 2).sum(-1).mul(m).sum(-1)
     return coef, rss

@@ -50,6 +50,15 @@ class TrajectoryPCA:
         self.std = std.to(torch.float64)
         self.explained = explained.to(torch.float64) if explained is not None else None
 
+    def to(self, device: torch.device | str) -> TrajectoryPCA:
+        """Move the PCA's tensors to ``device`` in place (float32 on MPS, which has no float64); returns ``self``."""
+        device = torch.device(device)
+        dtype = torch.float32 if device.type == "mps" else torch.float64
+        self.mean, self.components, self.std = (x.to(device, dtype) for x in (self.mean, self.components, self.std))
+        if self.explained is not None:
+            self.explained = self.explained.to(device, dtype)
+        return self
+
     @property
     def k(self) -> int:
         return int(self.components.shape[0])
@@ -95,7 +104,7 @@ class TrajectoryPCA:
 
         Rows are frame-major ``[x_f0, y_f0, x_f1, ...]`` for ``f`` in ``frames``.
         """
-        cols = torch.tensor([2 * f + c for f in frames for c in (0, 1)], dtype=torch.long)
+        cols = torch.tensor([2 * f + c for f in frames for c in (0, 1)], dtype=torch.long, device=self.mean.device)
         matrix = (self.components[:, cols] * self.std[:, None]).T
         return matrix.clone(), self.mean[cols].clone()
 

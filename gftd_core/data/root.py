@@ -18,6 +18,8 @@ from gftd_core.host.errors import DataError
 ENV_VAR = "GFTD_DATA_ROOT"
 SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 PARTS = ("train", "val", "test")
+EVERY_SCENE = "all"
+"""The split of the model for everyone else: the train and val parts of every recording, no test."""
 
 
 def default_data_root() -> Path:
@@ -56,3 +58,22 @@ def part_folder(root: str | PathLike[str], split: str, part: str) -> Path:
     if not folder.is_dir():
         raise DataError(f"data folder {folder} does not exist (is {root} an ETH/UCY data root?)")
     return folder
+
+
+def part_files(root: str | PathLike[str], split: str, part: str) -> list[Path]:
+    """The ``.txt`` files of ``root/split/part``, in name order.
+
+    ``split`` :data:`EVERY_SCENE` is the union of the five splits' ``part`` folders, one file per
+    name (a recording's train or val file is the same file in every split that holds it); it has no
+    ``test`` part, since every recording is some split's test scene.
+    """
+    if split == EVERY_SCENE:
+        if part == "test":
+            raise DataError(f"split '{EVERY_SCENE}' has no test part: its train and val parts hold every recording")
+        folders = [part_folder(root, name, part) for name in SPLITS]
+    else:
+        folders = [part_folder(root, split, part)]
+    unique = {p.name: p for folder in reversed(folders) for p in folder.iterdir() if p.suffix == ".txt" and p.is_file()}
+    if not unique:
+        raise DataError(f"data folder {folders[0]} holds no .txt files")
+    return [unique[name] for name in sorted(unique)]

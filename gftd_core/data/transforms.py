@@ -10,7 +10,10 @@ only (frames 0..7, honouring a missing-frame mask), never from the future:
    :data:`HEADING_THRESHOLD` (0.05 m, i.e. 0.125 m/s over one 0.4 s step, well
    below walking speed and above annotation jitter) gives the heading.
 2. Standing agents (no such displacement): the longest available displacement.
-3. No displacement at all (one available frame, or exactly still): angle 0.
+3. No displacement at all (one available frame, or exactly still): angle 0 here;
+   :func:`facing_nearest` gives such an agent in a scene the direction of its nearest
+   neighbour instead, so that no heading is tied to the world frame's +x (a rotated scene
+   then gives rotated predictions).
 
 :func:`to_local` and :func:`to_world` are exact inverses, differentiable in
 every argument and broadcast over leading dimensions.
@@ -83,3 +86,28 @@ def heading_from_history(history: Tensor, mask: Tensor | None = None, threshold:
     d = torch.gather(disp, -2, chosen[..., None, None].expand(*chosen.shape, 1, 2)).squeeze(-2)
     d = torch.where(usable.unsqueeze(-1), d, torch.tensor([1.0, 0.0], dtype=d.dtype, device=d.device))
     return torch.atan2(d[..., 1], d[..., 0])
+
+
+def still(history: Tensor, mask: Tensor) -> Tensor:
+    """``(...)`` bool: agents with no nonzero displacement between available history frames."""
+    prev = _previous_available(mask)
+    prev_pos = torch.gather(history, -2, prev.clamp_min(0).unsqueeze(-1).expand(history.shape))
+    moving = (mask & (prev >= 0)) & ((history - prev_pos).detach().abs().sum(-1) > 0)
+    return ~moving.any(dim=-1)
+
+
+def facing_nearest(angle: Tensor, history: Tensor, mask: Tensor, agent_mask: Tensor) -> Tensor:
+    """``angle`` ``(W, N)`` with each :func:`still` agent turned towards its nearest other agent.
+
+    ``history`` ``(W, N, H, 2)``, ``mask`` ``(W, N, H)``, ``agent_mask`` ``(W, N)``; the current
+    position is the last frame. A still agent alone in its window keeps its angle.
+    """
+    origin = history[..., -1, :].detach()
+    rel = origin.unsqueeze(-3) - origin.unsqueeze(-2)  # [w, i, j] = p_j - p_i
+    dist = torch.linalg.vector_norm(rel, dim=-1)
+    others = agent_mask.unsqueeze(-2) & ~torch.eye(dist.shape[-1], dtype=torch.bool, device=dist.device)
+    dist = torch.where(others, dist, torch.full_like(dist, math.inf))
+    nearest = dist.argmin(dim=-1, keepdim=True)
+    d = torch.gather(rel, -2, nearest.unsqueeze(-1).expand(*nearest.shape, 2)).squeeze(-2)
+    turn = still(history, mask) & agent_mask & torch.isfinite(dist.min(dim=-1).values)
+    return torch.where(turn, torch.atan2(d[..., 1], d[..., 0]), angle)

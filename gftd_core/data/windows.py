@@ -20,9 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gftd_core.data.root import part_folder
+from gftd_core.data.root import part_files
 from gftd_core.data.sgan import read_sgan_file
-from gftd_core.host.errors import DataError
 
 OBS_LEN = 8
 """Observed frames per window, the current frame included (index ``CURRENT``)."""
@@ -136,12 +135,8 @@ def load_file(path: str | PathLike[str]) -> list[Window]:
 
 
 def load_part(root: str | PathLike[str], split: str, part: str) -> list[Window]:
-    """All windows of ``root/split/part/*.txt``, files in name order."""
-    folder = part_folder(root, split, part)
-    files = sorted(p for p in folder.iterdir() if p.suffix == ".txt" and p.is_file())
-    if not files:
-        raise DataError(f"data folder {folder} holds no .txt files")
+    """All windows of ``root/split/part/*.txt``, files in name order (:func:`part_files`)."""
     windows: list[Window] = []
-    for path in files:
+    for path in part_files(root, split, part):
         windows.extend(load_file(path))
     return windows

@@ -11,7 +11,10 @@ Determinism: a corruption is applied to each window with its own generator
 seeded from ``(seed, window index)``, so the corrupted observation does not
 depend on the batch size or on the method; the predictor gets one generator
 per batch, seeded from ``(seed, batch index)``, so sharding batches across
-processes gives the same samples as one process.
+processes gives the same samples as one process. That generator is a CPU one
+(:func:`~gftd_core.host.runtime.generator_for`) whatever device the predictor
+samples on, and predictions are scored on the host: a seed gives the same
+metrics on every device, up to float rounding.
 
 Speed: batches hold at most :data:`EVAL_MAX_AGENTS` padded agents. A guided step keeps
 ``(B, N, N, H)`` edge tensors alive; past a few tens of MB each they no longer stay in cache
@@ -35,6 +38,7 @@ from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
 from gftd_core.eval.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_errors
 from gftd_core.host.errors import DataError, SamplingError
+from gftd_core.host.runtime import generator_for
 
 EVAL_MAX_AGENTS = 64
 """Padded agent slots per evaluation batch (``len(batch) × largest N``; a lone window always fits).
@@ -82,7 +86,7 @@ def _check_prediction(pred: Tensor, batch: Batch, samples: int) -> Tensor:
     expected = (batch.size, samples, batch.max_agents, PRED_LEN, 2)
     if tuple(pred.shape) != expected:
         raise ValueError(f"predictor returned shape {tuple(pred.shape)}, expected {expected}")
-    pred = pred.detach()
+    pred = pred.detach().cpu()  # scored on the host, whatever device the predictor sampled on
     if not torch.isfinite(pred[batch.agent_mask.unsqueeze(1).expand(pred.shape[:3])]).all():
         raise SamplingError(f"predictor returned non-finite positions for a batch of {batch.size} windows")
     return pred
@@ -116,10 +120,12 @@ def _gather(per_window: dict[str, np.ndarray]) -> None:
     import torch.distributed as dist
 
     if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
+        nccl = dist.get_backend() == "nccl"  # NCCL reduces GPU tensors only
         for key, value in per_window.items():
             tensor = torch.from_numpy(value)
+            tensor = tensor.cuda() if nccl else tensor
             dist.all_reduce(tensor)
-            per_window[key] = tensor.numpy()
+            per_window[key] = tensor.cpu().numpy()
 
 
 def evaluate(
@@ -166,7 +172,7 @@ def evaluate(
             corruption,
             seeds=None if seeds is None else [seeds[i] for i in chunk],
         )
-        generator = torch.Generator().manual_seed(batch_seeds[b] % 2**63)
+        generator = generator_for(getattr(predictor, "device", None), batch_seeds[b] % 2**63)
         pred = _check_prediction(predictor.predict(batch, samples, generator), batch, samples)
         for key, value in _score(pred, batch, radius).items():
             per_window[key][chunk] = value.numpy()

@@ -40,6 +40,11 @@ class Denoiser(nn.Module, ABC):
 
     latent_dim: int
 
+    @property
+    def interaction_radius(self) -> float | None:
+        """Metres beyond which agents do not see each other (None: every pair does)."""
+        return None
+
     def prepare(self, context: SceneContext, samples: int) -> Any:
         """Step-independent work for ``samples`` rows per window (default: none)."""
         return (context, samples)

@@ -39,3 +39,7 @@ class DataError(GftdError):
 
 class ResourceError(GftdError):
     """A request would exceed a resource bound (the sampling memory bound, say)."""
+
+
+class DeviceError(GftdError):
+    """A device was asked for that this machine lacks (``--device cuda`` without CUDA, say)."""

@@ -150,6 +150,30 @@ def _unweighted(term: Term, loss: Tensor) -> Tensor:
     return loss / term.weight if term.weight else loss
 
 
+class AgentNoise:
+    """The sampler's Gaussian noise, one stream per agent (Alg. 1 lines 1 and 4).
+
+    Each agent draws from its own generator, seeded from one draw of the caller's ``generator``, so
+    an agent's noise does not depend on how many agents the scene holds: appending an agent leaves
+    the others' draws unchanged (``tests/test_invariance.py``).
+    """
+
+    def __init__(self, agents: int, generator: torch.Generator | None, device: torch.device) -> None:
+        # The streams live where the caller's generator does (a CPU one from generator_for: the same
+        # noise for a model on any device); the draws are moved to ``device``.
+        self.where = generator.device if generator is not None else torch.device(device)
+        base = int(torch.randint(0, 2**62, (1,), generator=generator, device=self.where))
+        self.streams = [torch.Generator(device=self.where).manual_seed(base + i) for i in range(agents)]
+        self.device = device
+
+    def draw(self, rows: int, dim: int) -> Tensor:
+        """``(rows, agents, dim)`` standard normal values, on ``device``."""
+        if not self.streams:
+            return torch.zeros(rows, 0, dim, device=self.device)
+        draws = [torch.randn(rows, dim, generator=g, device=self.where) for g in self.streams]
+        return torch.stack(draws, dim=1).to(self.device)
+
+
 def unique_names(terms: Sequence[Any]) -> list[str]:
     """Term names for traces and losses; repeats get ``#2``, ``#3``, ..."""
     seen: dict[str, int] = {}
@@ -206,7 +230,8 @@ class GuidedSampler:
         n, d = context.mask.shape[1], self.denoiser.latent_dim
         tau = self._row_temperature(temperature, windows, samples)
         exact_rows = None if exact is None or not bool(exact.any()) else exact.repeat_interleave(samples)
-        z = torch.randn(windows * samples, n, d, generator=generator) * tau
+        noise = AgentNoise(n, generator, context.mask.device)
+        z = noise.draw(windows * samples, d) * tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
@@ -214,7 +239,7 @@ class GuidedSampler:
                 ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
                 z = self._corrected(ctx, cond)
             ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
-            z_prev = self._ancestral_step(ctx, generator, tau)
+            z_prev = self._ancestral_step(ctx, noise, tau)
             if self._guided(i):
                 delta, losses, bad = self._guidance(ctx, cond)
                 z_prev = z_prev + delta
@@ -251,7 +276,7 @@ class GuidedSampler:
         need_grad, free = self._guided(i), self._jacobian_free(i)
         z = z.detach().requires_grad_(need_grad)
         t = int(self.schedule.timesteps[i])
-        steps = torch.full((z.shape[0],), t, dtype=torch.long)
+        steps = torch.full((z.shape[0],), t, dtype=torch.long, device=z.device)
         graph = need_grad and (not free or exact_rows is not None)
         with torch.set_grad_enabled(graph):
             eps = self._epsilon(z, steps, cond, free, exact_rows) if graph else self.denoiser(z, steps, cond)
@@ -329,7 +354,7 @@ class GuidedSampler:
             raise SamplingError(f"temperature: expected {windows} positive finite values per window")
         return temperature.float().repeat_interleave(samples).view(-1, 1, 1)
 
-    def _ancestral_step(self, ctx: StepContext, generator: torch.Generator | None, tau: Tensor | float) -> Tensor:
+    def _ancestral_step(self, ctx: StepContext, noise: AgentNoise, tau: Tensor | float) -> Tensor:
         """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + τσ_t ε' (Alg. 1 lines 3–4, temperature τ)."""
         s, i = self.schedule, ctx.i
         z, eps = ctx.z_t.detach(), ctx.eps.detach()
@@ -337,7 +362,7 @@ class GuidedSampler:
         if i == 0:
             return mean
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
-        return mean + tau * var.sqrt() * torch.randn(z.shape, generator=generator)
+        return mean + tau * var.sqrt() * noise.draw(z.shape[0], z.shape[2])
 
     def _posterior_step(self, i: int) -> float:
         """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""

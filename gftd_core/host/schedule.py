@@ -114,6 +114,12 @@ class NoiseSchedule:
         trained = self.timesteps[keep]
         return NoiseSchedule.from_betas(1 - ab / ab_prev, timesteps=trained)
 
+    def to(self, device: torch.device | str) -> NoiseSchedule:
+        """The same schedule with every tensor on ``device`` (training indexes it with device timesteps;
+        the sampler keeps it on the CPU, whose 0-d values combine with tensors on any device)."""
+        moved = {f: getattr(self, f).to(device) for f in self.__dataclass_fields__}
+        return NoiseSchedule(**moved)
+
     def q_sample(self, x0: Tensor, t: Tensor, noise: Tensor) -> Tensor:
         """Forward noising q(x_t | x_0) = N(√ᾱ_t x_0, (1-ᾱ_t) I); ``t`` per batch row."""
         shape = (-1,) + (1,) * (x0.ndim - 1)

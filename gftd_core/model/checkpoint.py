@@ -149,8 +149,20 @@ def first_reason(exc: Exception) -> str:
     return (lines[1] if len(lines) > 1 else lines[0] if lines else type(exc).__name__)[:300]
 
 
-def load_model(name_or_path: str | Path, registries: Registries) -> tuple[TrajectoryModel, dict[str, Any]]:
-    """Load a checkpoint into a :class:`TrajectoryModel` (eval mode) and its metadata."""
+def load_model(
+    name_or_path: str | Path, registries: Registries, device: str | torch.device | None = None
+) -> tuple[TrajectoryModel, dict[str, Any]]:
+    """Load a checkpoint into a :class:`TrajectoryModel` (eval mode) and its metadata.
+
+    ``device`` is torch's ``map_location``: ``cpu``, ``cuda``, ``cuda:N``, ``mps`` or ``auto``
+    (:func:`~gftd_core.host.runtime.resolve_device`; None: the CPU). The weights are read and checked on
+    the CPU (safetensors, never unpickled) and the model is then moved there whole: the denoiser's
+    weights and the PCA (:meth:`TrajectoryModel.to`). A device the machine lacks is a one-line
+    :class:`~gftd_core.host.errors.DeviceError` before anything is read.
+    """
+    from gftd_core.host.runtime import resolve_device
+
+    target = resolve_device(device)
     folder = resolve(name_or_path)
     meta = read_json(folder / "model.json")
     if meta.get("format") != FORMAT:
@@ -196,4 +208,5 @@ def load_model(name_or_path: str | Path, registries: Registries) -> tuple[Trajec
     if nonfinite:
         raise CheckpointError(f"{folder / 'model.safetensors'}: weights {', '.join(nonfinite[:3])} hold NaN or inf")
     denoiser.eval()
-    return TrajectoryModel(denoiser, pca, schedule), meta
+    model = TrajectoryModel(denoiser, pca, schedule)
+    return (model.to(target) if target.type != "cpu" else model), meta

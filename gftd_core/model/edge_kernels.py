@@ -5,10 +5,15 @@ of a sampling step: about a dozen passes over ``B·N²·H`` values, one per torc
 :func:`torch.compile` fuses them into one vectorised loop: on the 2-core development machine a
 guided window of 26 agents, K = 20, 50 steps takes 0.92 s instead of 1.04 s
 (``benchmarks/results/speed.md``, columns "guided" and "guided, eager edge layer"). Compiling
-costs seconds once per process (inductor's on-disk cache makes later processes quicker), so only
-tensors of at least :data:`FUSE_MIN_ELEMENTS` take the fused kernel. ``GFTD_COMPILE=0`` turns it off; a failed
-compilation (no working C++ compiler, say) warns once and falls back to the eager path. Both
-paths compute the same closed forms, equal to float32 rounding.
+costs seconds (tracing, then inductor's C++ build), so only tensors of at least
+:data:`FUSE_MIN_ELEMENTS` take the fused kernel, and only once the process has pushed
+:data:`COMPILE_AFTER_ELEMENTS` values through the eager path: a single ``gftd sample`` (a few hundred
+million values) never pays for a compilation it cannot earn back, an evaluation compiles after its
+first few large windows. The compiled code lands in inductor's on-disk cache, which
+:func:`~gftd_core.host.runtime.configure_compile_cache` keeps in a persistent per-user folder, so it is
+built once per machine and later processes only trace. ``GFTD_COMPILE=1`` compiles at the first large
+call, ``GFTD_COMPILE=0`` never; a failed compilation (no working C++ compiler, say) warns once and falls
+back to the eager path. Both paths compute the same closed forms, equal to float32 rounding.
 """
 
 from __future__ import annotations
@@ -21,13 +26,23 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
-from gftd_core.host.errors import ParameterError
+from gftd_core.host.runtime import COMPILE_ENV, check_compile_env, configure_compile_cache
 
-COMPILE_ENV = "GFTD_COMPILE"
-"""Environment variable; ``0`` keeps the edge hidden layer on the eager path."""
+__all__ = ["COMPILE_ENV", "check_compile_env", "fused_enabled", "mish_with_slope", "mish_slope", "tanh_softplus"]
 
 FUSE_MIN_ELEMENTS = 1 << 20
 """Edge hidden layers with at least this many values use the fused kernel (UNIV-sized scenes)."""
+
+COMPILE_AFTER_ELEMENTS = 3 << 30
+"""With ``GFTD_COMPILE`` unset, the eager edge-layer values a process computes before it compiles.
+
+The fused kernel saves about 0.7 ns a value (0.12 s on a 26-agent window at K = 20, 50 guided steps:
+about 170 million values, ``benchmarks/results/speed.md``); compiling costs about 4 s cold and 1-2 s
+from inductor's cache on the 2-core machine. 3·2³⁰ ≈ 3.2 billion values, about 2 s of savings
+forgone, is where compiling starts to pay: about 19 such windows, where one ``gftd sample`` is one."""
+
+_eager_work: list[int] = [0]
+"""Edge-layer values this process computed on the eager path (what :data:`COMPILE_AFTER_ELEMENTS` counts)."""
 
 EDGE_BLOCK = 1 << 16
 """Elements per block of the eager path's elementwise passes (256 KiB of float32)."""
@@ -67,14 +82,23 @@ def _phi_slope(edge_pre: Tensor, node_part: Tensor) -> tuple[Tensor, Tensor]:
 @functools.cache
 def _compiled(slope: bool) -> Callable[[Tensor, Tensor], Tensor | tuple[Tensor, Tensor]]:
     """One compiled kernel per variant, so that neither spends its recompilations on the other."""
+    configure_compile_cache()
     return torch.compile(_phi_slope if slope else _phi, dynamic=True)
 
 
-def check_compile_env() -> None:
-    """A one-line error for a ``GFTD_COMPILE`` other than ``0`` or ``1``."""
-    flag = os.environ.get(COMPILE_ENV)
-    if flag is not None and flag not in ("0", "1"):
-        raise ParameterError(f"{COMPILE_ENV}={flag}: expected 0 (plain torch) or 1 (the fused edge kernel)")
+def worth_compiling(elements: int) -> bool:
+    """Whether a fused-eligible call of ``elements`` values compiles now (else it runs eager, counted).
+
+    ``GFTD_COMPILE=1``: always. Unset: once :data:`COMPILE_AFTER_ELEMENTS` eager values were computed in
+    this process, or when a kernel was compiled already (``_compiled`` cached).
+    """
+    built = getattr(_compiled, "cache_info", None)
+    if os.environ.get(COMPILE_ENV) == "1" or (built is not None and built().currsize):
+        return True
+    if _eager_work[0] >= COMPILE_AFTER_ELEMENTS:
+        return True
+    _eager_work[0] += elements
+    return False
 
 
 def fused_enabled(elements: int) -> bool:
@@ -114,7 +138,8 @@ def mish_with_slope(
     """
     windows, samples, n, _, hid = node_part.shape
     if fused is None:
-        fused = fused_enabled(windows * samples * n * n * hid)
+        elements = windows * samples * n * n * hid
+        fused = fused_enabled(elements) and worth_compiling(elements)
     if fused:
         try:
             out = _compiled(slope)(edge_pre, node_part)

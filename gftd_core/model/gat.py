@@ -20,7 +20,9 @@ feed-forward blocks that are two-layer Mish MLPs with post-layer-norm. With
 
 Graph: ``edges[w, i, j]`` is agent ``j`` seen from agent ``i`` (:mod:`gftd_core.data.edges`);
 agent ``i`` attends over every real agent ``j`` of its window, itself included (the self loop
-keeps each real agent's softmax well defined). Pairs with a padding agent get zero attention,
+keeps each real agent's softmax well defined), or, with ``radius``, over those within that
+distance: a far agent then changes nothing of the others' ε, whatever its distance (the paper's
+dense graph is ``radius=None``). Pairs with a padding agent get zero attention,
 so padding never reaches a real agent; a padding agent gets zero attention too and a finite,
 meaningless output. Padding latents are read as 0 and their edges as 0, so non-finite garbage
 there is harmless.
@@ -95,6 +97,9 @@ class GATParams(BaseModel):
     edge_dim: int = Field(6, ge=1, description="size of the edge features E^{ij}")
     time_embed_dim: int = Field(64, ge=2, description="size T of the sinusoidal time embedding; even")
     max_timesteps: int = Field(1000, ge=1, description="trained timesteps; t must lie in [0, this)")
+    radius: float | None = Field(
+        None, gt=0, description="interaction radius in metres: farther pairs get no attention (None: every pair)"
+    )
 
     @model_validator(mode="after")
     def _check_sizes(self) -> GATParams:
@@ -110,7 +115,8 @@ class GATCondition:
     """What :meth:`GATDenoiser.prepare` returns: step-independent tensors for ``W`` windows.
 
     ``edge_pre``: ``(W, N, N, H)`` ``W_e E^{ij} + b_1``; ``pad_pairs``: ``(W, 1, 1, N, N)`` bool,
-    ``True`` where ``i`` or ``j`` is padding; ``real``: ``(W, 1, N, 1)`` bool agent mask;
+    ``True`` where ``i`` or ``j`` is padding or the pair lies beyond the radius;
+    ``real``: ``(W, 1, N, 1)`` bool agent mask;
     ``logit_vec`` ``(H, L·h)`` and ``logit_bias`` ``(L·h,)``: folded edge-logit terms of all
     layers (layer-major); ``messages``: per layer ``(M (h, H/h, H), V b_2 (H,))``.
     """
@@ -403,6 +409,7 @@ class GATDenoiser(Denoiser):
         edge_dim: int = 6,
         time_embed_dim: int = 64,
         max_timesteps: int = 1000,
+        radius: float | None = None,
     ) -> None:
         super().__init__()
         self.params = GATParams(
@@ -413,6 +420,7 @@ class GATDenoiser(Denoiser):
             edge_dim=edge_dim,
             time_embed_dim=time_embed_dim,
             max_timesteps=max_timesteps,
+            radius=radius,
         )
         self.latent_dim = latent_dim
         self.time_mlp = mlp(time_embed_dim, time_embed_dim, time_embed_dim)
@@ -421,6 +429,10 @@ class GATDenoiser(Denoiser):
         self.edge_out = nn.Linear(hidden, hidden)
         self.layers = nn.ModuleList(GATLayer(hidden, heads) for _ in range(layers))
         self.head = mlp(hidden, hidden, latent_dim)
+
+    @property
+    def interaction_radius(self) -> float | None:
+        return self.params.radius
 
     def prepare(self, context: SceneContext, samples: int) -> GATCondition:
         """Step-independent work: ``W_e E + b_1`` per window, masks and the folded edge terms."""
@@ -434,6 +446,8 @@ class GATDenoiser(Denoiser):
         weight = self.edge_in.weight
         real = mask.to(device=weight.device, dtype=torch.bool)
         pad_pairs = ~(real[:, :, None] & real[:, None, :])
+        if self.params.radius is not None:  # E^{ij}[0] is the distance (gftd_core.data.edges)
+            pad_pairs = pad_pairs | (edges[..., 0].to(weight.device) > self.params.radius)
         clean = edges.to(weight).masked_fill(pad_pairs[..., None], 0.0)
         logits = [layer.fold_logits(self.edge_out) for layer in self.layers]
         return GATCondition(

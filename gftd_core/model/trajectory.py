@@ -37,6 +37,28 @@ class TrajectoryModel:
         latent = self.pca.encode(batch.local_world()).float()
         return latent * batch.agent_mask.unsqueeze(-1)
 
+    @property
+    def device(self) -> torch.device:
+        """Where the denoiser's weights are (the CPU for a denoiser without parameters)."""
+        first = next(iter(self.denoiser.parameters()), None) if hasattr(self.denoiser, "parameters") else None
+        return first.device if first is not None else torch.device("cpu")
+
+    def to(self, device: torch.device | str) -> TrajectoryModel:
+        """The model on ``device``, in place: the denoiser's weights and the PCA's tensors move; the
+        schedule stays on the CPU (the sampler reads its values as 0-d tensors and floats, which combine
+        with tensors on any device and never wait for one). Returns ``self``."""
+        device = torch.device(device)
+        if hasattr(self.denoiser, "to"):
+            self.denoiser.to(device)
+        self.pca.to(device)
+        return self
+
+    def batch_on_device(self, batch: Batch) -> Batch:
+        """``batch`` with its tensors (and cached edge features) on the model's device."""
+        from gftd_core.host.runtime import move_tensors
+
+        return move_tensors(batch, self.device)
+
     @staticmethod
     def context(batch: Batch) -> SceneContext:
         return SceneContext(edges=batch.edges, mask=batch.agent_mask)

@@ -12,8 +12,11 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from gftd_core.host.guidance import ConditionOperator, Term
 from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.runtime import resolve_device
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.host.spec import Spec, build_guidance, build_selector
 from gftd_core.model.checkpoint import load_model, resolve
@@ -36,6 +39,7 @@ def build_predictor(
     select: str | Selector | None = None,
     registries: Registries | None = None,
     policy: str | Path | SamplingPolicy | None = None,
+    device: str | torch.device | None = None,
     **settings: Any,
 ) -> DiffusionPredictor:
     """A predictor for ``checkpoint`` under ``guidance`` and a sampling policy.
@@ -43,11 +47,15 @@ def build_predictor(
     A spec's condition operators (``repaint``) join ``conditioners``; ``select`` is a selector or its
     spec (``kmeans:candidates=60``); ``policy`` a preset name, a TOML file or a policy (None: the
     checkpoint's ``sampling.toml``, else ``default``); ``settings`` override single policy settings
-    (``agent_frame="observed"``, ...). Registries are loaded only where a name needs them.
+    (``agent_frame="observed"``, ...); ``device`` where the model samples (``cpu``, ``cuda``, ``mps``,
+    ``auto``; None: a checkpoint on the CPU, a loaded model where it is). Registries are loaded only
+    where a name needs them.
     """
     needs_names = is_spec(guidance) or isinstance(select, str)
     regs = registries or (load_registries() if needs_names or not isinstance(checkpoint, TrajectoryModel) else None)
-    model = checkpoint if isinstance(checkpoint, TrajectoryModel) else load_model(checkpoint, regs)[0]
+    model = checkpoint if isinstance(checkpoint, TrajectoryModel) else load_model(checkpoint, regs, device)[0]
+    if isinstance(checkpoint, TrajectoryModel) and device is not None:
+        model = model.to(resolve_device(device))
     folder = None if isinstance(checkpoint, TrajectoryModel) else resolve(checkpoint)
     chosen = resolve_policy(policy, folder)
     terms: Any = guidance

@@ -173,12 +173,15 @@ def resolve_policy(policy: str | Path | SamplingPolicy | None, checkpoint_dir: P
 @dataclass(frozen=True)
 class WindowStats:
     """What the per-window rules read, computed once per batch: ``noise_std`` ``(W,)`` the history's
-    σ̂ (metres, at least the rules' floor), ``agents`` ``(W,)`` and ``observed`` ``(W,)`` the share of the
-    real agents' history frames that were observed."""
+    σ̂ (metres, at least the rules' floor), ``agents`` ``(W,)``, ``observed`` ``(W,)`` the share of the
+    real agents' history frames that were observed, and ``alone`` ``(W,)`` bool: no two agents within
+    the model's interaction radius (a single agent, with the dense graph), the windows the solo rule
+    reads, so an agent too far away to interact does not change a walker's temperature."""
 
     noise_std: Tensor
     agents: Tensor
     observed: Tensor
+    alone: Tensor
 
 
 @dataclass(frozen=True)
@@ -196,9 +199,9 @@ class WindowPlan:
 def plan(policy: SamplingPolicy, stats: WindowStats) -> WindowPlan:
     """The policy's choices for each window (the class docstrings name the rules)."""
     noisy = stats.noise_std > policy.noisy_std
-    tau = torch.full(stats.agents.shape, policy.temperature)
+    tau = torch.full(stats.agents.shape, policy.temperature, device=stats.agents.device)
     if policy.solo_temperature is not None:
-        tau = torch.where(stats.agents == 1, policy.solo_temperature, tau)
+        tau = torch.where(stats.alone, policy.solo_temperature, tau)
     if policy.noisy_temperature is not None:
         tau = torch.where(noisy, policy.noisy_temperature, tau)
     temperature = None if bool((tau == policy.temperature).all()) else tau

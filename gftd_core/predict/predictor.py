@@ -49,13 +49,21 @@ def check_agent_frame(value: str) -> AgentFrame:
     return value  # type: ignore[return-value]
 
 
-def window_stats(batch: Batch) -> tuple[WindowStats, Tensor]:
-    """The rules' statistics of a batch, and the raw σ̂ ``(W,)`` (no floor) the terms read."""
+def window_stats(batch: Batch, radius: float | None = None) -> tuple[WindowStats, Tensor]:
+    """The rules' statistics of a batch, and the raw σ̂ ``(W,)`` (no floor) the terms read.
+
+    ``radius``: the denoiser's interaction radius (None: every pair interacts).
+    """
     raw = estimate_noise_std(batch.history, batch.history_mask, floor=0.0)
     seen = (batch.history_mask & batch.agent_mask[:, :, None]).sum((1, 2))
-    frames = batch.agent_mask.sum(1) * batch.history_mask.shape[-1]
-    observed = seen / frames.clamp_min(1)
-    return WindowStats(raw.clamp_min(NOISE_FLOOR), batch.agent_mask.sum(1), observed), raw
+    agents = batch.agent_mask.sum(1)
+    observed = seen / (agents * batch.history_mask.shape[-1]).clamp_min(1)
+    pairs = batch.agent_mask[:, :, None] & batch.agent_mask[:, None, :]
+    pairs &= ~torch.eye(pairs.shape[-1], dtype=torch.bool, device=pairs.device)
+    if radius is not None:
+        pairs &= torch.cdist(batch.origin, batch.origin) <= radius
+    alone = ~pairs.flatten(1).any(dim=1)
+    return WindowStats(raw.clamp_min(NOISE_FLOOR), agents, observed, alone), raw
 
 
 class DiffusionPredictor:
@@ -107,6 +115,16 @@ class DiffusionPredictor:
         self.last: SampleOutput | None = None
 
     @property
+    def radius(self) -> float | None:
+        """The denoiser's interaction radius in metres (None: every pair of agents interacts)."""
+        return getattr(self.model.denoiser, "interaction_radius", None)
+
+    @property
+    def device(self) -> torch.device:
+        """Where the model samples (:meth:`TrajectoryModel.to`); batches are moved there, results stay there."""
+        return self.model.device
+
+    @property
     def agent_frame(self) -> AgentFrame:
         return self.policy.agent_frame
 
@@ -119,11 +137,15 @@ class DiffusionPredictor:
         goal_mask: Tensor | None = None,
         progress: Callable[[int], None] | None = None,
     ) -> tuple[Tensor, SampleOutput]:
-        """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output (all candidates drawn)."""
+        """World trajectories ``(W, K, N, 20, 2)`` and the raw sampler output (all candidates drawn), on
+        the model's device: ``batch`` and the goals are moved there first (:attr:`device`)."""
         drawn = samples if self.selector is None else self.selector.candidates
         if drawn < samples:  # before any sampling, not after
             raise ParameterError(f"selector: {samples} samples asked of {drawn} candidates (raise its candidates)")
-        stats, raw = window_stats(batch)  # once: the rules and the terms read them
+        device = self.device
+        batch = self.model.batch_on_device(batch)
+        goals, goal_mask = (None if x is None else x.to(device) for x in (goals, goal_mask))
+        stats, raw = window_stats(batch, self.radius)  # once: the rules and the terms read them
         choices = plan(self.policy, stats)
         batch = self.framed(batch, choices)
         problem = self.model.problem(batch, goals, goal_mask, noise_std=raw)
@@ -137,7 +159,7 @@ class DiffusionPredictor:
 
     def plan(self, batch: Batch) -> WindowPlan:
         """The policy's per-window choices for ``batch``."""
-        return plan(self.policy, window_stats(batch)[0])
+        return plan(self.policy, window_stats(batch, self.radius)[0])
 
     def framed(self, batch: Batch, choices: WindowPlan | None = None) -> Batch:
         """``batch`` in the agent frames the plan chose: fitted lines, fitted quadratics or the observed ones."""

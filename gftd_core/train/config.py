@@ -38,9 +38,11 @@ class TrainConfig(BaseModel):
     """Everything that defines a training run (paper §V Implementation Details)."""
 
     model_config = ConfigDict(extra="forbid")
-    split: Literal["eth", "hotel", "univ", "zara1", "zara2"] = "eth"
+    split: Literal["eth", "hotel", "univ", "zara1", "zara2", "all"] = "eth"
     dataset: str = "eth_ucy"
     data_root: str | None = None
+    dataset_params: dict[str, Any] = Field(default_factory=dict)
+    """More parameters of the dataset (``folder``: ``fps``, ``scale``; ``gftd train --data DIR --fps F``)."""
     pca_k: int = Field(8, ge=1, le=40)
     diffusion_steps: int = Field(100, ge=2)
     schedule: Literal["linear", "cosine"] = "cosine"

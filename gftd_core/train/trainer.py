@@ -8,6 +8,12 @@ a cosine learning-rate decay, an EMA of the weights, periodic validation on
 ``(seed, epoch, rank)``, so no stream state is lost). Runs unchanged under
 ``torchrun`` with DistributedDataParallel, each rank taking every
 ``world``-th batch.
+
+Devices: ``Trainer(..., device=)`` puts the denoiser, its EMA, the optimiser state and every batch on
+one device (``cpu``, ``cuda``, ``mps``, ``auto``; :func:`~gftd_core.host.runtime.resolve_device`). The
+augmentation, shuffling, timesteps and noise are still drawn from the CPU generators above and moved
+there, so a seed makes the same run on every device up to float rounding; :func:`setup_distributed`
+chooses the process-group backend from that device (NCCL for CUDA, gloo otherwise).
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from gftd_core.data.pca import TrajectoryPCA, local_trajectories
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
 from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.loading import Registries
+from gftd_core.host.runtime import distributed_backend, resolve_device
 from gftd_core.host.schedule import NoiseSchedule
 from gftd_core.model.checkpoint import (
     FORMAT,
@@ -149,22 +156,33 @@ class Trainer:
     """One training run writing ``out/last``, ``out/best`` and ``out/train.log``."""
 
     def __init__(
-        self, config: TrainConfig, train: list[Window], val: list[Window], registries: Registries, out: Path
+        self,
+        config: TrainConfig,
+        train: list[Window],
+        val: list[Window],
+        registries: Registries,
+        out: Path,
+        device: str | torch.device | None = None,
     ) -> None:
         self.config, self.train, self.val, self.out = config, train, val, Path(out)
         self.rank, self.world = _rank_world()
+        self.device = resolve_device(device)
         torch.manual_seed(config.seed)
         self.pca = fit_pca(train, config.pca_k)
-        self.model = build_model(config, self.pca, registries)
-        self.loss = DiffusionLoss(self.model.denoiser, self.model.schedule, config.min_snr_gamma)
+        self.model = build_model(config, self.pca, registries).to(self.device)
+        schedule = self.model.schedule.to(self.device)  # the loss indexes it with device timesteps
+        self.loss = DiffusionLoss(self.model.denoiser, schedule, config.min_snr_gamma)
         self.step_loss: nn.Module = self.loss
         if self.world > 1:
-            self.step_loss = nn.parallel.DistributedDataParallel(self.loss)
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            self.step_loss = nn.parallel.DistributedDataParallel(self.loss, device_ids=ids)
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay)
         self.ema = {k: v.detach().clone() for k, v in self.model.denoiser.state_dict().items()}
         self.state = TrainState()
         self.hashes = {"train": data_hash(train), "val": data_hash(val)}
-        self._val_batches = [collate([val[i] for i in b]) for b in bucket_batches(val, 64, max_agents=2048)]
+        self._val_batches = [
+            self.model.batch_on_device(collate([val[i] for i in b])) for b in bucket_batches(val, 64, max_agents=2048)
+        ]
 
     # -- one epoch ---------------------------------------------------------------
     def batches(self, epoch: int) -> list[list[int]]:
@@ -180,10 +198,12 @@ class Trainer:
         return chunks[self.rank : usable : self.world]
 
     def _noise(self, z0: Tensor, gen: torch.Generator) -> tuple[Tensor, Tensor]:
-        t = torch.randint(0, self.model.schedule.steps, (z0.shape[0],), generator=gen)
-        return t, torch.randn(z0.shape, generator=gen)
+        """Timesteps and ε of one batch, drawn from the CPU generator ``gen`` and moved to ``z0``'s device."""
+        t = torch.randint(0, self.model.schedule.steps, (z0.shape[0],), generator=gen, device=gen.device)
+        return t.to(z0.device), torch.randn(z0.shape, generator=gen, device=gen.device).to(z0.device)
 
     def train_step(self, batch: Batch, gen: torch.Generator, progress: float) -> float:
+        batch = self.model.batch_on_device(batch)
         z0 = self.model.encode(batch)
         t, noise = self._noise(z0, gen)
         for group in self.opt.param_groups:
@@ -305,7 +325,7 @@ class Trainer:
 
     def _load_train_state(self, info: dict[str, Any], tensors: dict[str, Tensor]) -> None:
         self.model.denoiser.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        ema = {k[4:]: v.clone() for k, v in tensors.items() if k.startswith("ema.")}
+        ema = {k[4:]: v.to(self.device, copy=True) for k, v in tensors.items() if k.startswith("ema.")}
         if ema.keys() != self.ema.keys() or any(ema[k].shape != v.shape for k, v in self.ema.items()):
             raise ValueError("the EMA weights do not fit the model")
         self.ema = ema
@@ -347,9 +367,17 @@ class Trainer:
         return self.state
 
 
-def setup_distributed() -> bool:
-    """Initialise the process group when launched by ``torchrun`` (WORLD_SIZE > 1)."""
+def setup_distributed(device: str | torch.device | None = None) -> bool:
+    """Initialise the process group when launched by ``torchrun`` (WORLD_SIZE > 1).
+
+    The backend follows ``device``, the device this process computes on (None: the CPU): NCCL for
+    CUDA, with this process's GPU made current, gloo for the CPU and MPS. CUDA merely being present
+    does not choose NCCL, whose collectives take GPU tensors only.
+    """
     if int(os.environ.get("WORLD_SIZE", "1")) <= 1 or dist.is_initialized():
         return False
-    dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    backend = distributed_backend(device)
+    if backend == "nccl":
+        torch.cuda.set_device(torch.device(device))
+    dist.init_process_group(backend)
     return True
