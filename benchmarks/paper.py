@@ -110,13 +110,17 @@ def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredicto
         fast_jacobian=args.fast_jacobian,
     )
     one_temperature = cond.temperature is not None
-    return build_predictor(
+    predictor = build_predictor(
         args.checkpoint.format(split=split), cond.guidance, steps=args.steps, options=options,
         select=args.select, registries=regs, policy=DEFAULT, agent_frame=args.agent_frame,
         noisy_temperature=None if one_temperature else args.noisy_temperature,
         solo_temperature=None if one_temperature else args.solo_temperature,
         curve_std=args.curve_std, noisy_std=args.noisy_std,
     )  # fmt: skip
+    if args.dense:  # the paper's graph: every pair of agents, whatever the model's interaction radius
+        denoiser = predictor.model.denoiser
+        denoiser.params = denoiser.params.model_copy(update={"radius": None})
+    return predictor
 
 
 def split_windows(split: str, args, regs) -> list:
@@ -223,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="guidance through the denoiser's cheaper node-path Jacobian (default: predictor's)",
     )  # fmt: skip
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--dense", action="store_true", help="the paper's dense graph (no interaction radius)")
     frames = ["auto", "observed", "fitted", "curve"]
     parser.add_argument("--agent-frame", default="auto", choices=frames, help="agent frames")
     parser.add_argument(

@@ -2,6 +2,7 @@
 
     python scripts/bundle_checkpoints.py [--runs runs] [--val benchmarks/results/paper_val.json]
     python scripts/bundle_checkpoints.py --splits eth --run eth=runs/eth_speed1.5   # replace one model
+    python scripts/bundle_checkpoints.py --refresh-radius   # the cards' radius note, from each model.json
 
 The card is generated from the run's own files (model.json, last/train.json,
 train.log) and from benchmark results, never written by hand.
@@ -14,7 +15,7 @@ import json
 import shutil
 from pathlib import Path
 
-from gftd_core.data.root import SPLITS
+from gftd_core.data.root import EVERY_SCENE, SPLITS
 
 ROOT = Path(__file__).resolve().parents[1]
 DEST = ROOT / "gftd_core" / "checkpoints"
@@ -52,16 +53,41 @@ def _val_rows(split: str, results: list[Path]) -> list[str]:
     ]
 
 
+def _purpose(split: str, meta: dict) -> str:
+    chosen = f"(epoch {meta['epoch']}, val loss {meta['val_loss']:.4f})"
+    if split == EVERY_SCENE:
+        return (
+            "The model for scenes outside the benchmark (`gftd sample`'s default for them): trained on the train "
+            f"part of every ETH/UCY recording, best checkpoint chosen by the EMA ε-loss on every val part {chosen}. "
+            "It has seen the first 80 % of every benchmark test recording, so it is never scored on a test part."
+        )
+    return (
+        f"Leave-one-out model for held-out scene **{split}**: trained on `{split}/train`, best checkpoint chosen by "
+        f"the EMA ε-loss on `{split}/val` {chosen}; never saw `{split}/test`."
+    )
+
+
+def _radius(meta: dict) -> list[str]:
+    sampled = meta["denoiser"]["params"].get("radius")
+    trained = meta["config"]["denoiser"]["params"].get("radius")
+    if sampled == trained:
+        return []
+    return [
+        f"Trained with the paper's dense graph; samples with an interaction radius of {sampled} m (agents farther "
+        "apart do not attend to each other; chosen on val and the stress suite, docs/choices.md, issue 22).",
+        "",
+    ]
+
+
 def card(split: str, meta: dict, train: dict, speed: dict | None, results: list[Path]) -> str:
     cfg, history = meta["config"], train["history"]
     wall = sum(h["seconds"] for h in history)
     lines = [
         f"# gftd model card: `{split}`",
         "",
-        f"Leave-one-out model for held-out scene **{split}**: trained on `{split}/train`, best checkpoint chosen by "
-        f"the EMA ε-loss on `{split}/val` (epoch {meta['epoch']}, val loss {meta['val_loss']:.4f}); never saw "
-        f"`{split}/test`.",
+        _purpose(split, meta),
         "",
+        *_radius(meta),
         "## Configuration",
         "",
         "```json",
@@ -90,14 +116,30 @@ def card(split: str, meta: dict, train: dict, speed: dict | None, results: list[
     return "\n".join(lines)
 
 
+def refresh_radius(split: str) -> None:
+    """Rewrite a bundled card's interaction-radius paragraph from its ``model.json`` (the run may be gone)."""
+    out = DEST / split
+    meta = json.loads((out / "model.json").read_text())
+    blocks = (out / "MODEL_CARD.md").read_text().split("\n\n")
+    blocks = [b for b in blocks if not b.startswith("Trained with the paper's dense graph")]
+    note = _radius(meta)
+    (out / "MODEL_CARD.md").write_text("\n\n".join([*blocks[:2], *note[:1], *blocks[2:]]))
+    print(f"refreshed {split}'s card")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", default=str(ROOT / "runs"))
     parser.add_argument("--val", action="append", default=[], help="paper.py result files with val rows")
     parser.add_argument("--splits", default=",".join(SPLITS), help="which bundled models to replace")
     parser.add_argument("--run", action="append", default=[], help="SPLIT=DIR: a run other than RUNS/SPLIT")
+    parser.add_argument("--refresh-radius", action="store_true", help="only rewrite the cards' radius paragraph")
     args = parser.parse_args()
-    runs = {split: Path(args.runs) / split for split in SPLITS} | {
+    if args.refresh_radius:
+        for split in args.splits.split(","):
+            refresh_radius(split)
+        return
+    runs = {split: Path(args.runs) / split for split in (*SPLITS, EVERY_SCENE)} | {
         split: Path(folder) for split, folder in (item.split("=", 1) for item in args.run)
     }
     speed_path = ROOT / "benchmarks" / "results" / "train_speed.json"
