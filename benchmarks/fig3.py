@@ -21,7 +21,7 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.host.loading import load_registries
 from gftd_core.host.spec import build_guidance
 from gftd_core.model.checkpoint import load_model
-from gftd_core.predict.plotting import plot_scene
+from gftd_core.predict.plotting import PlotInput, plot_scene
 from gftd_core.predict.predictor import DiffusionPredictor
 
 SCENES = ("eth", "zara1", "zara2")
@@ -59,8 +59,7 @@ def main() -> None:
         reach = np.linalg.norm(future[:, :, -1] - window.traj[None, :, -1], axis=-1).mean()
         goals = {int(a): tuple(window.traj[i, -1]) for i, a in enumerate(window.agent_ids)}
         name = f"fig3_{scene}.png"
-        plot_scene(
-            _record.RESULTS / name,
+        shown = PlotInput(
             window.traj[:, :OBS_LEN],
             np.ones((window.n_agents, OBS_LEN), dtype=bool),
             future,
@@ -70,6 +69,7 @@ def main() -> None:
             title=f"{scene} test, frame {window.frame}: mean endpoint-to-goal distance {reach:.2f} m",
             guidance=[*terms, *ops],
         )
+        plot_scene(_record.RESULTS / name, shown)
         lines += [f"![{scene}](benchmarks/results/{name})", ""]
         print(scene, window.frame, f"{reach:.3f} m", flush=True)
     (_record.RESULTS / "fig3.md").write_text("\n".join(lines))

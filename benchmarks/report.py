@@ -19,6 +19,7 @@ from pathlib import Path
 
 from composition import FAR
 from paper import CONDITIONS
+from stress import judge
 
 from gftd_core.data.root import SPLITS
 from gftd_core.predict.policy import SamplingPolicy
@@ -1157,6 +1158,7 @@ def benchmarks(record: dict | None) -> list[str]:
         "Contents: [summary](#summary-test-average-of-the-five-scenes) · [paper tables](#paper-tables-test) · "
         "[protocol](#protocol) · [commands](#commands) · "
         "[composition](#composition-guidance-terms-together-at-their-defaults-val) · "
+        "[stress suite](#stress-suite-other-sites-kinds-of-scene-val) · "
         f"everything else (superseded rows, the full command list, the evidence behind each choice, the val and "
         f"held-out sweeps, the studies) in {APPENDIX_LINK}.",
         "",
@@ -1190,7 +1192,68 @@ def benchmarks(record: dict | None) -> list[str]:
         "",
     ]
     lines += composition()
+    lines += stress()
     return lines
+
+
+STRESS_RECORDS = ("stress_r10", "stress_all")
+"""The stress suite's records of the shipped models (``benchmarks/stress.py``); ``stress_dense`` is before."""
+
+
+def _stress_cell(case: dict) -> str:
+    ours, cv = case["gftd"]["min_jade"], case["cv"]["min_jade"]
+    return f"{ours:.3f} ({1 - ours / cv:+.1%})"
+
+
+def stress() -> list[str]:
+    """The stress suite (issue 22): minJADE per model and case, with the gain over constant velocity."""
+    records = [
+        json.loads((RESULTS / f"{n}.json").read_text()) for n in STRESS_RECORDS if (RESULTS / f"{n}.json").exists()
+    ]
+    models = {name: row for record in records for name, row in record["models"].items()}
+    if not models:
+        return []
+    cases = list(next(iter(models.values()))["cases"])
+    lines = [
+        "## Stress suite: other sites' kinds of scene (val)",
+        "",
+        "`benchmarks/stress.py` transforms each model's val windows the way other recordings differ from ETH/UCY "
+        "(its docstring defines the cases) and scores the default policy, K = 20: minJADE in m and, in brackets, "
+        "the gain over constant velocity on the same scenes (target ≥ 15 %; and within 5 % of `plain` on the far, "
+        "far-standing and rotated cases). Commands: "
+        + "; ".join(f"`{clean_command(r['command'])}` ({r['date'][:10]}, commit {r['commit']})" for r in records)
+        + ".",
+        "",
+        "| case | " + " | ".join(f"`{m}`" for m in models) + " |",
+        "|---|" + "---|" * len(models),
+    ]
+    verdicts = {name: judge(row) for name, row in models.items()}
+    for case in cases:
+        cells = [
+            (_stress_cell(row["cases"][case]) + ("" if verdicts[name][case] else " **missed**"))
+            if case in row["cases"]
+            else "-"
+            for name, row in models.items()
+        ]
+        lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    lines += ["", *_stress_before(), ""]
+    return lines
+
+
+def _stress_before() -> list[str]:
+    path = RESULTS / "stress_dense.json"
+    if not path.exists():
+        return []
+    record = json.loads(path.read_text())
+    parts = []
+    for model, row in record["models"].items():
+        cells = ", ".join(f"{case} {_stress_cell(c)}" for case, c in row["cases"].items())
+        parts.append(f"`{model}`: {cells}")
+    return [
+        "Before issue 22 (the dense graph, `--radius 0`; the same windows, minJADE and gain over constant velocity): "
+        + "; ".join(parts)
+        + f". Command: `{clean_command(record['command'])}`."
+    ]
 
 
 def appendix(record: dict | None) -> list[str]:

@@ -197,6 +197,8 @@ def judge(row: dict) -> dict[str, bool]:
 
 def markdown(record: dict) -> str:
     lines = [
+        "# Stress suite",
+        "",
         f"Stress suite (`{record['command']}`, commit {record['commit']}, {record['date']}): "
         f"minJADE / minJFDE in m, K = {SAMPLES}, {record['guidance'] or 'the policy'}'s guidance; "
         f"target: ≥ {TARGET_GAIN:.0%} better than constant velocity on every case, within "

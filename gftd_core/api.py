@@ -34,7 +34,7 @@ from gftd_core.model.trajectory import TrajectoryModel
 from gftd_core.predict.build import Guidance, build_predictor, is_spec
 from gftd_core.predict.export import atomic_write
 from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB, sampling_memory_bytes
-from gftd_core.predict.plotting import plot_scene
+from gftd_core.predict.plotting import PlotInput, plot_scene
 from gftd_core.predict.policy import AgentFrame, SamplingPolicy, resolve_policy
 from gftd_core.predict.selection import Selector
 
@@ -47,6 +47,36 @@ def _goal_items(goals: dict) -> dict[int, Any]:
             raise ParameterError(f"goals: keys must be agent ids (integers), got {key!r}")
         items[int(key)] = tuple(value) if isinstance(value, (list, tuple, np.ndarray)) else value
     return items
+
+
+def _refuse(label: str, expected: str, value: Any) -> None:
+    raise ParameterError(f"{label}: expected {expected}, got {value!r:.60}")
+
+
+def _check_sampler_args(options: Any, registries: Any, selector: Any, policy: Any, conditioners: Any) -> None:
+    """Refuse arguments of :class:`Sampler` of the wrong kind, naming the argument."""
+    if options is not None and not isinstance(options, SamplerOptions):
+        _refuse("options", "a SamplerOptions or None", options)
+    if registries is not None and not isinstance(registries, Registries):
+        _refuse("registries", "a Registries (load_registries()) or None", registries)
+    is_selector = callable(selector) and isinstance(getattr(selector, "candidates", None), int)
+    if selector is not None and not isinstance(selector, str) and not is_selector:
+        _refuse("selector", "a selector (callable, with integer 'candidates'), its spec or None", selector)
+    if policy is not None and not isinstance(policy, (str, Path, SamplingPolicy)):
+        _refuse("policy", "a SamplingPolicy, a preset name, a TOML file or None", policy)
+    if isinstance(conditioners, (str, bytes)) or not isinstance(conditioners, Sequence):
+        _refuse("conditioners", "a list of condition operators", conditioners)
+    for op in conditioners:
+        if not (hasattr(op, "name") and callable(getattr(op, "apply", None))):
+            _refuse("conditioners", "condition operators (name and apply(z, ctx))", op)
+
+
+def _check_sample_args(goals: Any, progress: Any) -> None:
+    """Refuse arguments of :meth:`Sampler.sample` of the wrong kind, naming the argument."""
+    if goals is not None and not isinstance(goals, dict):
+        _refuse("goals", "a dict {agent id: (x, y)} or None", goals)
+    if progress is not None and not callable(progress):
+        _refuse("progress", "a callable taking the number of steps done, or None", progress)
 
 
 def _check_weights(guidance: Any) -> None:
@@ -108,17 +138,37 @@ class SampleResult:
         text = json.dumps(self.to_json(), indent=1)
         return atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
+    def plot_input(self, title: str = "") -> PlotInput:
+        """What every picture of this result shows: the scene (its truth when known), the samples, the
+        guidance that produced them, and ``title`` as the first title line."""
+        s = self.scene
+        return PlotInput(s.history, s.mask, self.futures, s.agent_ids, s.goals, s.future, title, self.guidance)
+
     def plot(self, path: Path, title: str = "") -> Path:
         """A PNG of the scene (:func:`~gftd_core.predict.plotting.plot_scene`: the guidance line is added)."""
-        s = self.scene
-        return plot_scene(path, s.history, s.mask, self.futures, s.agent_ids, s.goals, s.future, title, self.guidance)
+        return plot_scene(path, self.plot_input(title))
 
     def animate(self, path: Path, title: str = "") -> Path:
         """A GIF of the history, then the samples unrolling frame by frame (:mod:`gftd_core.predict.animation`)."""
         from gftd_core.predict.animation import animate
 
-        s = self.scene
-        return animate(path, s.history, s.mask, self.futures, s.agent_ids, s.goals, s.future, title, self.guidance)
+        return animate(path, self.plot_input(title))
+
+    def animate_denoising(self, path: Path, title: str = "") -> Path:
+        """A GIF of x̂0 of the first samples over the reverse diffusion steps, the guidance of each step in
+        its title (:func:`~gftd_core.predict.animation.animate_denoising`).
+
+        Needs x̂0 recorded while sampling: ``Sampler(..., options=SamplerOptions(record_x0=4))``
+        (recording changes no sampled value). With a selector the recorded samples are the first
+        drawn candidates, not the K returned.
+        """
+        from gftd_core.predict.animation import animate_denoising
+
+        if self.output.denoising is None:
+            raise ParameterError(
+                "animate_denoising: x̂0 was not recorded; sample with options=SamplerOptions(record_x0=4)"
+            )
+        return animate_denoising(path, self.plot_input(title), self.output.denoising)
 
 
 class Sampler:
@@ -142,7 +192,7 @@ class Sampler:
 
     def __init__(
         self,
-        checkpoint: str | Path | TrajectoryModel = "eth",
+        checkpoint: str | Path | TrajectoryModel = "all",
         guidance: Guidance = None,
         conditioners: Sequence[ConditionOperator] = (),
         steps: int | None = None,
@@ -156,7 +206,9 @@ class Sampler:
     ) -> None:
         if not is_spec(guidance):
             _check_weights(guidance)
-        if max_memory_gib is not None and not (math.isfinite(max_memory_gib) and max_memory_gib > 0):
+        _check_sampler_args(options, registries, selector, policy, conditioners)
+        memory_ok = isinstance(max_memory_gib, numbers.Real) and not isinstance(max_memory_gib, bool)
+        if max_memory_gib is not None and not (memory_ok and math.isfinite(max_memory_gib) and max_memory_gib > 0):
             raise ParameterError(f"max_memory_gib must be a positive number or None, got {max_memory_gib!r}")
         self.max_memory_gib = max_memory_gib
         settings = {} if agent_frame is None else {"agent_frame": agent_frame}
@@ -180,6 +232,8 @@ class Sampler:
         from gftd_core.model.checkpoint import resolve
 
         folder = resolve(checkpoint)
+        if overrides is not None and not isinstance(overrides, (list, tuple, dict)):
+            raise ParameterError(f"overrides: expected key=value strings or a dict, got {overrides!r:.60}")
         chosen = resolve_policy(policy, folder).with_overrides(overrides or [])
         return cls(checkpoint, chosen.guidance or None, selector=chosen.select, policy=chosen, **kwargs)
 
@@ -201,7 +255,8 @@ class Sampler:
                 raise ParameterError(f"{label} must be an integer{' >= 1' if low else ''}, got {value!r}")
         if not 0 <= seed < 2**63:
             raise ParameterError(f"seed must be in 0 to 2^63 - 1, got {seed}")
-        scene = scene if isinstance(scene, Scene) else load_scene(Path(scene))
+        _check_sample_args(goals, progress)
+        scene = scene if isinstance(scene, Scene) else load_scene(scene)
         if goals:
             scene = dataclasses.replace(scene, goals={**scene.goals, **_goal_items(goals)})
         g, gm = scene.goal_tensors()

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
-from conftest import TINY_CONFIG, run_cli
+from conftest import TINY_CONFIG, TINY_EPOCHS, run_cli
 from safetensors.torch import load_file, save_file
 
 from gftd_core.api import Sampler
@@ -232,6 +232,56 @@ def _eval(env: Env, *extra: str) -> list[str]:
 
 def _sampler(env: Env, guidance: Any = None, **kw: Any) -> Sampler:
     return Sampler(env.checkpoint, guidance if guidance is not None else Reconstruction(), **kw)
+
+
+RUN_SETTINGS = ("--set", f"epochs={TINY_EPOCHS}", "--set", "lr=0.01")
+"""What the tiny checkpoint's run was trained with beyond TINY_CONFIG (tests/conftest.py)."""
+
+
+def _resume(env: Env, *extra: str, out: Path | None = None) -> list[str]:
+    """``gftd train --resume`` on a copy of the tiny run with its own configuration, then ``extra``."""
+    config = env.config("run.toml", TINY_CONFIG)
+    run = out or env.run_folder()
+    return [*_train_into(env, run)[:-2], "--resume", "--config", str(config), *RUN_SETTINGS, *extra]
+
+
+def _edit_train_json(env: Env, change: Callable[[dict], Any]) -> Path:
+    """A copy of the tiny run whose ``last/train.json`` is edited by ``change``."""
+    run = env.run_folder()
+    path = run / "last" / "train.json"
+    doc = json.loads(path.read_text())
+    change(doc)
+    path.write_text(json.dumps(doc))
+    return run
+
+
+def _int32(state: dict[str, torch.Tensor], prefix: str = "") -> dict[str, torch.Tensor]:
+    return {k: v.to(torch.int32) if k.startswith(prefix) and v.is_floating_point() else v for k, v in state.items()}
+
+
+def _retyped(folder: Path, weights: str, meta: str, prefix: str = "") -> None:
+    """``folder/weights`` with its float tensors (those under ``prefix``) made int32, the hash in ``meta`` updated."""
+    save_file(_int32(load_file(str(folder / weights)), prefix), str(folder / weights))
+    doc = json.loads((folder / meta).read_text())
+    doc["files_sha256"][weights] = sha256_file(folder / weights)
+    (folder / meta).write_text(json.dumps(doc))
+
+
+def _int32_run(env: Env) -> Path:
+    run = env.run_folder()
+    _retyped(run / "last", "train.safetensors", "train.json", "model.")
+    return run
+
+
+def _loop(path: Path) -> None:
+    """``path`` replaced by a symbolic link to itself."""
+    path.unlink() if path.is_file() else shutil.rmtree(path)
+    path.symlink_to(path.name)
+
+
+def _folder_in_place(path: Path) -> None:
+    path.unlink()
+    path.mkdir()
 
 
 # -- the table ---------------------------------------------------------------------------------------
@@ -1019,17 +1069,12 @@ CASES = [
         "cli",
         "--resume from a run of another model size",
         lambda e: [
-            "train",
-            "--data-root",
-            str(e.data_root),
-            "--out",
-            str(e.run_folder()),
-            "--no-progress",
-            "--resume",
+            *_resume(e),
             "--config",
             str(e.config("big.toml", TINY_CONFIG.replace("hidden = 16", "hidden = 32"))),
         ],
-        r"run/last: cannot resume from it \(RuntimeError: size mismatch for .*\); was it written with another config",
+        r"run/last: --resume asks for another configuration than the run's \(denoiser \{.*\"hidden\": 16.* in the run, "
+        r"\{.*\"hidden\": 32.* asked\); resume with the run's --config and options .*or start anew with --overwrite",
     ),
     Case(
         "train-resume-corrupt",
@@ -1037,17 +1082,7 @@ CASES = [
         "--resume from a truncated train.safetensors",
         lambda e: (
             _truncate(e.run_folder() / "last" / "train.safetensors"),
-            [
-                "train",
-                "--data-root",
-                str(e.data_root),
-                "--out",
-                str(e.tmp / "run"),
-                "--no-progress",
-                "--resume",
-                "--config",
-                str(e.config("t.toml", TINY_CONFIG)),
-            ],
+            _resume(e, out=e.tmp / "run"),
         )[1],
         r"run/last/train\.safetensors does not match the sha256 recorded in its JSON",
     ),
@@ -1505,6 +1540,223 @@ CASES = [
         r"crowd\.json: 300 agents x 21 samples need an estimated 4\.2 GiB per guided step, above the 4 GiB bound; "
         r"lower --samples to 20 or less, split the scene",
         ResourceError,
+    ),
+    # issue 23, round two: resume checks, eval outputs, checkpoint paths, scene JSON, API arguments
+    Case(
+        "train-resume-other-split",
+        "cli",
+        "--resume an eth run with --split hotel",
+        lambda e: _resume(e, "--split", "hotel"),
+        r"run/last: --resume asks for another configuration than the run's "
+        r"\(split \"eth\" in the run, \"hotel\" asked\)",
+    ),
+    Case(
+        "train-resume-fewer-epochs",
+        "cli",
+        "--resume a 20-epoch run with epochs=5",
+        lambda e: _resume(e, "--set", "epochs=5"),
+        r"\(epochs 20 in the run, 5 asked \(a run's epochs can grow, not shrink\)\)",
+    ),
+    Case(
+        "train-resume-other-schedule",
+        "cli",
+        "--resume a cosine run with schedule=linear",
+        lambda e: _resume(e, "--set", "schedule=linear"),
+        r"\(schedule \"cosine\" in the run, \"linear\" asked\)",
+    ),
+    Case(
+        "train-resume-other-dataset",
+        "cli",
+        "--resume an eth_ucy run with dataset=folder",
+        lambda e: _resume(e, "--set", "dataset=folder"),
+        r"\(dataset \"eth_ucy\" in the run, \"folder\" asked\)",
+    ),
+    Case(
+        "train-resume-json-invalid",
+        "cli",
+        "--resume with last/train.json edited into invalid JSON",
+        lambda e: (lambda run: (_truncate(run / "last" / "train.json", 40), _resume(e, out=run))[1])(e.run_folder()),
+        r"run/last/train\.json is not valid JSON",
+    ),
+    Case(
+        "train-resume-epoch-negative",
+        "cli",
+        "--resume with train.json epoch edited to -3",
+        lambda e: _resume(e, out=_edit_train_json(e, lambda d: d.update(epoch=-3))),
+        r"run/last/train\.json: epoch must be a whole number >= 0, got -3; the file was edited or damaged",
+    ),
+    Case(
+        "train-resume-epoch-fractional",
+        "cli",
+        "--resume with train.json epoch 2.5",
+        lambda e: _resume(e, out=_edit_train_json(e, lambda d: d.update(epoch=2.5))),
+        r"train\.json: epoch must be a whole number >= 0, got 2\.5",
+    ),
+    Case(
+        "train-resume-history-emptied",
+        "cli",
+        "--resume with train.json history emptied",
+        lambda e: _resume(e, out=_edit_train_json(e, lambda d: d.update(history=[]))),
+        r"train\.json: history must hold one record per epoch done \(20\), got \"0 records\"",
+    ),
+    Case(
+        "train-resume-best-val-string",
+        "cli",
+        "--resume with train.json best_val a string",
+        lambda e: _resume(e, out=_edit_train_json(e, lambda d: d.update(best_val="low"))),
+        r"train\.json: best_val must be a number, got \"low\"",
+    ),
+    Case(
+        "train-resume-int32-weights",
+        "cli",
+        "--resume from a train.safetensors of int32 weights (hash updated)",
+        lambda e: _resume(e, out=_int32_run(e)),
+        r"run/last/train\.safetensors: tensor .* is int32, the model's is float32 \(and \d+ more tensors\)",
+    ),
+    Case(
+        "checkpoint-int32-weights",
+        "cli",
+        "model.safetensors of int32 tensors (hash updated)",
+        lambda e: e.sample(
+            "--checkpoint",
+            str(e.checkpoint_copy(files=lambda d: _retyped(d, "model.safetensors", "model.json"))),
+        ),
+        r"ckpt/model\.safetensors: tensor .* is int32, the model's is float32",
+    ),
+    Case(
+        "checkpoint-weights-a-folder",
+        "cli",
+        "model.safetensors that is a folder",
+        lambda e: e.sample(
+            "--checkpoint", str(e.checkpoint_copy(files=lambda d: _folder_in_place(d / "model.safetensors")))
+        ),
+        r"ckpt/model\.safetensors is a folder; a checkpoint file is expected there",
+    ),
+    Case(
+        "checkpoint-model-json-a-folder",
+        "cli",
+        "model.json that is a folder",
+        lambda e: e.sample("--checkpoint", str(e.checkpoint_copy(files=lambda d: _folder_in_place(d / "model.json")))),
+        r"ckpt/model\.json is a folder; a checkpoint file is expected there",
+    ),
+    Case(
+        "checkpoint-model-json-symlink-loop",
+        "cli",
+        "model.json a symbolic link to itself",
+        lambda e: e.sample("--checkpoint", str(e.checkpoint_copy(files=lambda d: _loop(d / "model.json")))),
+        r"ckpt/model\.json is a symbolic link that leads nowhere \(a loop or a missing target\)",
+    ),
+    Case(
+        "checkpoint-weights-symlink-loop",
+        "cli",
+        "model.safetensors a symbolic link to itself",
+        lambda e: e.sample("--checkpoint", str(e.checkpoint_copy(files=lambda d: _loop(d / "model.safetensors")))),
+        r"ckpt/model\.safetensors is a symbolic link that leads nowhere",
+    ),
+    Case(
+        "checkpoint-folder-symlink-loop",
+        "cli",
+        "--checkpoint a symbolic link to itself",
+        lambda e: (lambda link: (link.symlink_to(link.name), e.sample("--checkpoint", str(link)))[1])(e.tmp / "loop"),
+        r"loop is a symbolic link that leads nowhere",
+    ),
+    Case(
+        "eval-save-npz-a-folder",
+        "cli",
+        "--save-npz an existing folder",
+        lambda e: _eval(e, "--save-npz", str(e.tmp)),
+        r"--save-npz .* is a folder; give a file name inside it",
+    ),
+    Case(
+        "eval-save-npz-under-a-file",
+        "cli",
+        "--save-npz under a regular file",
+        lambda e: _eval(e, "--save-npz", str(e.file("plain.txt", "x") / "p.npz")),
+        r"cannot write under .*plain\.txt: .*plain\.txt is a file",
+    ),
+    Case(
+        "eval-harness-a-file",
+        "cli",
+        "--export-harness an existing regular file",
+        lambda e: _eval(e, "--export-harness", str(e.file("h.txt", "x"))),
+        r"--export-harness .*h\.txt is a file; the harness layout is a folder",
+    ),
+    Case(
+        "eval-harness-under-a-file",
+        "cli",
+        "--export-harness under a regular file",
+        lambda e: _eval(e, "--export-harness", str(e.file("plain.txt", "x") / "harness")),
+        r"cannot write under .*plain\.txt/harness: .*plain\.txt is a file",
+    ),
+    Case(
+        "json-nested-too-deep",
+        "cli",
+        "a JSON scene nested 100 000 lists deep",
+        lambda e: e.sample(scene=e.scene("deep.json", "[" * 100_000 + "]" * 100_000)),
+        r"deep\.json: not a readable JSON scene \(nested too deeply",
+    ),
+    Case(
+        "json-scene-with-frame",
+        "cli",
+        "--frame with a JSON scene",
+        lambda e: e.sample("--frame", "3"),
+        r"good\.json: --frame 3 chooses the current frame of a Social-GAN text scene; .*drop --frame",
+    ),
+    Case(
+        "api-term-times-string",
+        "api",
+        "Reconstruction() * 'a'",
+        lambda e: lambda: Reconstruction() * "a",
+        r"guidance 'rec' \* 'a': a term is scaled by a number, not str",
+        ParameterError,
+    ),
+    Case(
+        "api-term-plus-number",
+        "api",
+        "Reconstruction() + 3",
+        lambda e: lambda: Reconstruction() + 3,
+        r"guidance 'rec' \+ 3: terms add to terms, not int",
+        ParameterError,
+    ),
+    Case(
+        "api-term-weight-string",
+        "api",
+        "Reconstruction(weight='a')",
+        lambda e: lambda: Reconstruction(weight="a"),
+        r"guidance 'rec': weight must be a number, got 'a'",
+        ParameterError,
+    ),
+    Case(
+        "api-checkpoint-not-a-path",
+        "api",
+        "Sampler(3)",
+        lambda e: lambda: Sampler(3),
+        r"checkpoint: expected a bundled model name or a folder, got 3",
+        CheckpointError,
+    ),
+    Case(
+        "api-options-wrong-type",
+        "api",
+        "Sampler(options=3)",
+        lambda e: lambda: _sampler(e, options=3),
+        r"options: expected a SamplerOptions or None, got 3",
+        ParameterError,
+    ),
+    Case(
+        "api-goals-a-list",
+        "api",
+        "Sampler.sample(goals=[1, 2])",
+        lambda e: lambda: _sampler(e).sample(e.good_scene(), samples=2, goals=[1, 2]),
+        r"goals: expected a dict \{agent id: \(x, y\)\} or None, got \[1, 2\]",
+        ParameterError,
+    ),
+    Case(
+        "api-scene-not-a-path",
+        "api",
+        "Sampler.sample(scene=3)",
+        lambda e: lambda: _sampler(e).sample(3, samples=2),
+        r"scene: expected a Scene or a file path, got 3",
+        DataError,
     ),
 ]
 

@@ -1,43 +1,48 @@
-"""The one plot function: its convention, the guidance's drawings, the animation, and the draw contract."""
+"""The one plot function: its convention, the guidance's drawings, the animations, and the draw contract."""
 
 from __future__ import annotations
 
+from importlib import resources
+from pathlib import Path
+
 import numpy as np
 import pytest
+import torch
+from conftest import run_cli
 from matplotlib.patches import Circle, Polygon
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 from PIL import Image
 
-from gftd_core.host.errors import PluginError
-from gftd_core.host.guidance import TermParams
+from gftd_core.api import Sampler
+from gftd_core.host.denoiser import SceneContext
+from gftd_core.host.errors import ParameterError, PluginError
+from gftd_core.host.guidance import FunctionTerm, Problem, TermParams
 from gftd_core.host.loading import load_registries
 from gftd_core.host.registry import Component, Provider, Registrar, Registry
-from gftd_core.predict.animation import animate
-from gftd_core.predict.plotting import PALETTE, agent_colours, heading_marker, plot_scene, scene_plot
+from gftd_core.host.sampler import DenoisingTrace, GuidedSampler, SampleOutput, SamplerOptions
+from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.predict.animation import animate, step_caption
+from gftd_core.predict.plotting import PALETTE, PlotInput, agent_colours, heading_marker, plot_scene, scene_plot
 from gftd_core.testing import check_conditioner, check_guidance_term
+from gftd_core.testing.analytic import GaussianDenoiser
 from gftd_guidance.repaint import Repaint, RepaintParams
 from gftd_guidance.terms import Reconstruction
 
 REGISTRIES = load_registries()
+DEMO = Path(str(resources.files("gftd_core") / "assets" / "demo_scene.json"))
 K, N, H, F = 5, 3, 8, 12
 RED = "#d62728"
 
 
-def _scene(frames: int = F, seed: int = 0) -> dict:
+def _scene(frames: int = F, seed: int = 0, **changes) -> PlotInput:
     """Three agents walking along +x, 1 m apart, one missing early frames; random-walk futures and truth."""
     rng = np.random.default_rng(seed)
     history = np.stack([np.column_stack([np.arange(H) * 0.5 - 4, np.full(H, float(i))]) for i in range(N)])
     mask = np.ones((N, H), bool)
     mask[1, :3] = False
     futures = history[None, :, -1:] + np.cumsum(rng.normal([0.5, 0.0], 0.1, (K, N, frames, 2)), axis=2)
-    return {
-        "history": history,
-        "mask": mask,
-        "futures": futures,
-        "agent_ids": np.array([7, 8, 9]),
-        "goals": {7: (2.0, 0.5)},
-        "truth": futures.mean(0),
-    }
+    fields = {"goals": {7: (2.0, 0.5)}, "truth": futures.mean(0), **changes}
+    return PlotInput(history, mask, futures, np.array([7, 8, 9]), **fields)
 
 
 def _legend(ax) -> list[str]:
@@ -45,27 +50,26 @@ def _legend(ax) -> list[str]:
 
 
 def test_plot_scene_writes_the_picture(tmp_path):
-    path = plot_scene(tmp_path / "scene.png", **_scene(), title="tiny")
+    path = plot_scene(tmp_path / "scene.png", _scene(title="tiny"))
     assert path == tmp_path / "scene.png" and path.stat().st_size > 10_000
     assert [p.name for p in tmp_path.iterdir()] == ["scene.png"], "no temporary file is left"
 
 
 def test_the_convention_history_samples_truth_scale_bar_and_title():
-    scene = _scene()
-    ax = scene_plot(**scene, title="tiny", guidance=[Reconstruction()]).axes
+    scene = _scene(title="tiny", guidance=[Reconstruction()])
+    ax = scene_plot(scene).axes
     convention = ["history (observed)", "now, heading", f"{K} samples (dark: agree)", "sample endpoints"]
     assert _legend(ax) == [*convention, "ground truth"]
     assert ax.get_title() == "tiny\nguidance: rec"
     assert any(isinstance(a, AnchoredSizeBar) for a in ax.artists), "a 1 m scale bar"
-    colours = agent_colours(scene["agent_ids"])
+    colours = agent_colours(scene.agent_ids)
     dashed = [line for line in ax.lines if line.get_linestyle() == "--"]
     assert [line.get_color() for line in dashed] == list(colours.values()), "truth dashed in each agent's colour"
-    assert np.allclose(dashed[0].get_xydata()[1:], scene["truth"][0])
+    assert np.allclose(dashed[0].get_xydata()[1:], scene.truth[0])
 
 
 def test_no_ground_truth_no_dashed_line_and_no_legend_entry():
-    scene = {**_scene(), "truth": None}
-    ax = scene_plot(**scene).axes
+    ax = scene_plot(_scene(truth=None)).axes
     assert not [line for line in ax.lines if line.get_linestyle() == "--"]
     assert "ground truth" not in _legend(ax)
 
@@ -86,12 +90,12 @@ def _stars(ax) -> list:
 
 
 def test_goals_are_drawn_only_by_a_goal_term_or_goalpin():
-    scene = _scene()
-    assert not _stars(scene_plot(**scene, guidance=[Reconstruction()]).axes), "a bare rec run shows no goal"
+    assert not _stars(scene_plot(_scene(guidance=[Reconstruction()])).axes), "a bare rec run shows no goal"
     for guidance in ([REGISTRIES.guidance.create("goal")], [REGISTRIES.conditioner.create("goalpin")]):
-        ax = scene_plot(**scene, guidance=guidance).axes
+        scene = _scene(guidance=guidance)
+        ax = scene_plot(scene).axes
         (stars,) = _stars(ax)
-        assert np.allclose(stars.get_offsets(), [scene["goals"][7]])
+        assert np.allclose(stars.get_offsets(), [scene.goals[7]])
         assert any(label.startswith(f"goal ({guidance[0].name}") for label in _legend(ax))
 
 
@@ -99,7 +103,7 @@ def test_keepout_draws_its_obstacles():
     pytest.importorskip("gftd_keepout", reason="pip install -e plugins/gftd-keepout")
     obstacles = [{"center": [1.0, 0.5], "radius": 0.6}, {"points": [[-2, 3], [0, 3], [-1, 4]]}]
     term = REGISTRIES.guidance.create("keepout", obstacles=obstacles)
-    ax = scene_plot(**_scene(), guidance=[Reconstruction(), term]).axes
+    ax = scene_plot(_scene(guidance=[Reconstruction(), term])).axes
     (circle,) = [p for p in ax.patches if isinstance(p, Circle)]
     (polygon,) = [p for p in ax.patches if isinstance(p, Polygon)]
     assert circle.center == (1.0, 0.5) and circle.radius == 0.6 and circle.get_hatch()
@@ -117,7 +121,7 @@ class BrokenDraw(Reconstruction):
 
 def test_a_failing_draw_is_a_one_line_error_naming_the_term():
     with pytest.raises(PluginError, match="guidance 'rec': draw\\(ax, view\\) failed: ValueError: no such colour"):
-        scene_plot(**_scene(), guidance=[BrokenDraw()])
+        scene_plot(_scene(guidance=[BrokenDraw()]))
 
 
 def _component(registry: Registry, factory, params) -> Component:
@@ -144,5 +148,75 @@ def test_the_conditioner_contract_checks_a_draw():
 
 def test_the_animation_has_one_frame_per_future_frame_after_the_history(tmp_path):
     frames = 4
-    path = animate(tmp_path / "scene.gif", **_scene(frames), guidance=[REGISTRIES.guidance.create("goal")])
+    path = animate(tmp_path / "scene.gif", _scene(frames, guidance=[REGISTRIES.guidance.create("goal")]))
     assert Image.open(path).n_frames == frames + 1
+
+
+# -- x̂0 over the reverse process -----------------------------------------------------------------
+
+
+def _analytic(record: int) -> SampleOutput:
+    """The analytic Gaussian denoiser (no decoder: latents are recorded) under a pull, 2 windows x 3 samples."""
+    schedule = NoiseSchedule.named("linear", 20)
+    denoiser = GaussianDenoiser(torch.zeros(4), torch.eye(4), schedule)
+    context = SceneContext(torch.zeros(2, 3, 3, 6), torch.ones(2, 3, dtype=torch.bool))
+    problem = Problem(agent_mask=torch.ones(2, 3, dtype=torch.bool))
+    pull = FunctionTerm(lambda ctx: (ctx.x0 - 2.0).flatten(1).norm(dim=1), name="pull")
+    sampler = GuidedSampler(denoiser, schedule, pull, options=SamplerOptions(record_x0=record, record_traces=True))
+    return sampler.sample(context, problem, 3, generator=torch.Generator().manual_seed(0))
+
+
+def test_recording_x0_changes_no_sampled_value():
+    """The recorder reads what each step computed anyway and draws no noise: identical samples and losses."""
+    plain, recorded = _analytic(0), _analytic(2)
+    assert plain.denoising is None
+    assert torch.equal(plain.z0, recorded.z0)
+    assert all(torch.equal(plain.traces[k], recorded.traces[k]) for k in plain.traces)
+    trace = recorded.denoising
+    assert trace.worlds.shape == (21, 2, 2, 3, 4), "S + 1 frames x W windows x the first 2 samples"
+    assert torch.equal(trace.worlds[-1], recorded.per_window(recorded.z0)[:, :2]), "the last frame is the sample"
+    assert len(trace.timesteps) == len(trace.snr) == len(trace.losses) == 20
+    assert trace.timesteps == sorted(trace.timesteps, reverse=True), "from pure noise to the last step"
+    guided = [j for j, losses in enumerate(trace.losses) if losses]
+    assert len(guided) == recorded.traces["pull"].shape[0] and trace.losses[guided[0]]["pull"].shape == (2, 2)
+    assert float(trace.worlds[0].sub(2).abs().mean()) > float(trace.worlds[-1].sub(2).abs().mean())
+
+
+def test_recording_x0_through_the_api_gives_the_same_samples_decoded_to_metres(tiny_checkpoint):
+    guidance = "rec,goal"
+    plain = Sampler(str(tiny_checkpoint), guidance).sample(DEMO, samples=3, seed=1)
+    sampler = Sampler(str(tiny_checkpoint), guidance, options=SamplerOptions(record_x0=2))
+    recorded = sampler.sample(DEMO, samples=3, seed=1)
+    assert np.array_equal(plain.world, recorded.world)
+    trace = recorded.output.denoising
+    steps = sampler.predictor.sampler.schedule.steps
+    assert trace.worlds.shape == (steps + 1, 1, 2, 4, 20, 2), "metres: (S + 1, W, R, N, 20, 2)"
+    assert np.allclose(trace.worlds[-1, 0].numpy(), recorded.world[:2], atol=1e-5), "the last frame: the samples"
+
+
+def test_the_denoising_animation_has_a_frame_per_step_and_the_guidance_in_its_title(tiny_checkpoint, tmp_path):
+    result = Sampler(str(tiny_checkpoint), "rec,goal", options=SamplerOptions(record_x0=2)).sample(DEMO, 3, 0)
+    trace = result.output.denoising
+    path = result.animate_denoising(tmp_path / "x0.gif", title="demo")
+    assert Image.open(path).n_frames == trace.steps + 1
+    guided = next(j for j, losses in enumerate(trace.losses) if losses)
+    caption = step_caption(trace, guided)
+    assert f"step {guided + 1}/{trace.steps}" in caption and "guided by rec" in caption and "goal" in caption
+    assert step_caption(trace, trace.steps) == f"the samples after {trace.steps} steps"
+    with pytest.raises(ParameterError, match="record_x0"):
+        Sampler(str(tiny_checkpoint), "rec").sample(DEMO, 2, 0).animate_denoising(tmp_path / "no.gif")
+
+
+def test_unguided_steps_say_so_in_the_caption():
+    trace = DenoisingTrace(torch.zeros(2, 1, 1, 1, 20, 2), [999], [1e-4], [{}], ["goalpin"])
+    assert step_caption(trace, 0).endswith("no guidance; then goalpin")
+
+
+def test_gftd_sample_animate_denoising_writes_the_gif(tiny_checkpoint, tmp_path, capsys):
+    gif = tmp_path / "sub" / "x0.gif"
+    args = ["sample", "--checkpoint", str(tiny_checkpoint), "--samples", "2", "--no-progress"]
+    code, out, err = run_cli([*args, "--out", str(tmp_path / "o.json"), "--animate-denoising", str(gif)], capsys)
+    assert code == 0, err
+    assert Image.open(gif).n_frames >= 2
+    code, _, err = run_cli([*args, "--out", str(tmp_path / "o.json"), "--animate-denoising", "x0.png"], capsys)
+    assert code == 2 and "--animate-denoising x0.png: the animation is a GIF" in err

@@ -11,6 +11,8 @@ import contextlib
 import importlib
 import json
 import sys
+import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -22,7 +24,7 @@ from typer.core import TyperCommand, TyperGroup
 
 from gftd_core import __version__
 from gftd_core.cli.state import CliState, registries
-from gftd_core.host.errors import GftdError
+from gftd_core.host.errors import GftdError, GftdWarning
 from gftd_core.host.registry import Component, format_validation_error
 from gftd_core.host.runtime import check_compile_env
 
@@ -181,8 +183,29 @@ def _usage_line(exc: Exception) -> str:
     return message
 
 
+def _one_line_warnings(show: Callable[..., None]) -> Callable[..., None]:
+    """``warnings.showwarning`` printing a :class:`GftdWarning` as one ``warning: ...`` line on stderr and
+    handing any other warning to ``show``."""
+
+    def show_warning(message: Any, category: type[Warning], *rest: Any, **kw: Any) -> None:
+        if issubclass(category, GftdWarning):
+            typer.echo(f"warning: {message}", err=True)
+        else:
+            show(message, category, *rest, **kw)
+
+    return show_warning
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the app, turning user errors (usage errors too) into one line."""
+    """Console entry point: run the app, turning user errors (usage errors too) into one line and
+    :class:`GftdWarning` into one ``warning:`` line each."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", GftdWarning)
+        warnings.showwarning = _one_line_warnings(warnings.showwarning)
+        _run(argv)
+
+
+def _run(argv: list[str] | None) -> None:
     try:
         code = app(args=argv, standalone_mode=False)
     except ClickException as exc:

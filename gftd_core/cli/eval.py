@@ -31,6 +31,7 @@ from gftd_core.cli.sample import (
     TemperatureOption,
     ThreadsOption,
     cli_policy,
+    prepare_folder,
     sampler_options,
 )
 from gftd_core.cli.state import registries as cli_registries
@@ -136,6 +137,7 @@ def eval_command(
     if data is None and (fps is not None or scale is not None):
         raise ParameterError("--fps and --scale apply to --data (ETH/UCY is 2.5 fps, in metres)")
     split = split or "eth"
+    check_eval_outputs(save_npz, harness_dir)
     if data is None and split not in SPLITS:
         raise ParameterError(f"--split '{split}': expected one of {', '.join(SPLITS)}")
     if data is not None and method == "gftd" and checkpoint is None:
@@ -194,6 +196,21 @@ def eval_command(
         export_harness(result, harness_dir, method)
     files = metrics_by_file(result) if (by_file if by_file is not None else data is not None) else None
     print_metrics(result.metrics, result.info, as_json, files)
+
+
+def check_eval_outputs(save_npz: Path | None, harness_dir: Path | None) -> None:
+    """Refuse, before any evaluation, outputs that would fail: ``--save-npz`` names a file (not a folder,
+    not under a regular file), ``--export-harness`` a folder (not a file). Missing folders are created."""
+    if save_npz is not None:
+        if str(save_npz) in ("", ".") or save_npz.name in ("", ".."):
+            raise ParameterError("--save-npz: give a file name")
+        if save_npz.is_dir():
+            raise ParameterError(f"--save-npz {save_npz} is a folder; give a file name inside it")
+        prepare_folder(save_npz.parent)
+    if harness_dir is not None:
+        if harness_dir.exists() and not harness_dir.is_dir():
+            raise ParameterError(f"--export-harness {harness_dir} is a file; the harness layout is a folder")
+        prepare_folder(harness_dir)
 
 
 DATA_CHECKPOINT = "all"

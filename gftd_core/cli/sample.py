@@ -18,6 +18,8 @@ from gftd_core.predict.memory import DEFAULT_MAX_MEMORY_GIB
 from gftd_core.predict.policy import SamplingPolicy, resolve_policy
 
 DEMO_SCENE = "demo_scene.json"
+DENOISING_SAMPLES = 4
+"""Samples whose x̂0 ``--animate-denoising`` records and draws (the first ones; fewer if K is smaller)."""
 
 StepsOption = Annotated[
     int | None, typer.Option(min=1, help="Sampling steps (default: 50, or all the model's if fewer).")
@@ -120,11 +122,38 @@ def check_outputs(scene: Path, out: Path, plot: Path | None, output_format: str)
     if png is not None and png.resolve() == out.resolve():
         raise ParameterError(f"--plot {png} is the same file as --out")
     for folder in {out.parent} | ({png.parent} if png is not None else set()):
-        blocker = next((p for p in (folder, *folder.parents) if p.exists()), None)
-        if blocker is not None and not blocker.is_dir():
-            raise ParameterError(f"cannot write under {folder}: {blocker} is a file")
-        folder.mkdir(parents=True, exist_ok=True)
+        prepare_folder(folder)
     return png
+
+
+def prepare_folder(folder: Path) -> None:
+    """Create ``folder`` (and its parents) for an output; a regular file in the way is a one-line error."""
+    blocker = next((p for p in (folder, *folder.parents) if p.exists()), None)
+    if blocker is not None and not blocker.is_dir():
+        raise ParameterError(f"cannot write under {folder}: {blocker} is a file")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ParameterError(f"cannot create the folder {folder} ({exc.strerror or exc})") from None
+
+
+def check_animations(out: Path, png: Path | None, **gifs: Path | None) -> None:
+    """Refuse, before sampling, an animation (``--animate``, ``--animate-denoising``) not named ``.gif``
+    (PillowWriter writes GIF whatever the name) or named as another output; create its folder."""
+    taken: dict[Path, str] = {out.resolve(): "--out", **({png.resolve(): "--plot"} if png is not None else {})}
+    for option, gif in gifs.items():
+        if gif is None:
+            continue
+        flag = "--" + option.replace("_", "-")
+        if gif.suffix.lower() != ".gif":
+            raise ParameterError(f"{flag} {gif}: the animation is a GIF; give a name ending in .gif")
+        if gif.resolve() in taken:
+            raise ParameterError(f"{flag} {gif} is the same file as {taken[gif.resolve()]}")
+        taken[gif.resolve()] = flag
+        blocker = next((p for p in (gif.parent, *gif.parent.parents) if p.exists()), None)
+        if blocker is not None and not blocker.is_dir():
+            raise ParameterError(f"cannot write under {gif.parent}: {blocker} is a file")
+        gif.parent.mkdir(parents=True, exist_ok=True)
 
 
 def reach_notes(terms: list, scene: Any, goals: dict[int, tuple[float, float]]) -> list[str]:
@@ -173,8 +202,10 @@ def sampler_options(
     temperature: float | None = None,
     jacobian_snr: float | None = None,
     fast_jacobian: bool | None = None,
+    record_x0: int = 0,
 ) -> SamplerOptions:
-    """``--on-nonfinite``, ``--clip``, ``--temperature``, ``--jacobian-snr`` and ``--fast-jacobian`` as options."""
+    """``--on-nonfinite``, ``--clip``, ``--temperature``, ``--jacobian-snr`` and ``--fast-jacobian`` as options;
+    ``record_x0``: samples per window whose x̂0 is recorded at every step (``--animate-denoising``)."""
     if on_nonfinite not in ("raise", "skip"):
         raise ParameterError(f"--on-nonfinite '{on_nonfinite}': expected raise or skip")
     if clip is not None and not (math.isfinite(clip) and clip > 0):
@@ -189,6 +220,7 @@ def sampler_options(
         temperature=temperature,
         jacobian_snr=jacobian_snr,
         fast_jacobian=fast_jacobian,
+        record_x0=record_x0,
     )
 
 
@@ -216,7 +248,13 @@ def sample_command(
     scene: Annotated[
         Path | None, typer.Argument(help="Scene: Social-GAN text or JSON (default: bundled demo).")
     ] = None,
-    checkpoint: Annotated[str, typer.Option(help="Bundled model name (eth, hotel, ...) or a folder.")] = "eth",
+    checkpoint: Annotated[
+        str | None,
+        typer.Option(
+            help="Bundled model name (all, eth, hotel, ...) or a folder (default: for a benchmark test "
+            "recording the model that never saw it, else all)."
+        ),
+    ] = None,
     guidance: Annotated[
         str | None, typer.Option(help="Terms, e.g. rec,rep,goal:tolerance=0.2 (default: the policy's).")
     ] = None,
@@ -238,6 +276,13 @@ def sample_command(
         str, typer.Option("--format", help="json (scene, samples, losses), csv (sample,agent,frame,x,y) or sgan.")
     ] = "json",
     animate: Annotated[Path | None, typer.Option(help="Also write a GIF of the samples unrolling.")] = None,
+    animate_denoising: Annotated[
+        Path | None,
+        typer.Option(
+            help=f"Also write a GIF of x̂0 of the first {DENOISING_SAMPLES} samples over the diffusion steps, "
+            "each step's guidance in its title."
+        ),
+    ] = None,
     plot: Annotated[Path | None, typer.Option(help="Also draw the scene and samples as this PNG.")] = None,
     progress: Annotated[bool, typer.Option(help="Progress bar over diffusion steps.")] = True,
     on_nonfinite: Annotated[
@@ -254,6 +299,7 @@ def sample_command(
 ) -> None:
     """Sample K joint futures of a scene under the chosen guidance."""
     from gftd_core.api import Sampler
+    from gftd_core.data.root import model_for
     from gftd_core.data.scene import load_scene
     from gftd_core.host.runtime import resolve_device, set_threads
     from gftd_core.host.spec import build_guidance, merge_entry, parse_spec
@@ -264,7 +310,12 @@ def sample_command(
         raise ParameterError(f"--format '{output_format}': expected one of {', '.join(FORMATS)}")
     if not 0 <= seed < 2**63:
         raise ParameterError(f"--seed {seed}: expected 0 to 2^63 - 1")
-    options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian)
+    record = 0 if animate_denoising is None else DENOISING_SAMPLES
+    options = sampler_options(on_nonfinite, clip, temperature, jacobian_snr, fast_jacobian, record)
+    path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))
+    if checkpoint is None:
+        checkpoint = model_for(path)
+        typer.echo(f"model: {checkpoint} (--checkpoint to choose another)", err=True)
     chosen = cli_policy(
         checkpoint, policy, set_, guidance=guidance, agent_frame=agent_frame, temperature=temperature,
         jacobian_snr=jacobian_snr, fast_jacobian=fast_jacobian, select=select,
@@ -274,8 +325,8 @@ def sample_command(
     if noise_std is not None:
         spec = merge_entry(spec, "gauss", noise_std=noise_std)
     terms, conditioners = build_guidance(spec, regs)
-    path = scene or Path(str(resources.files("gftd_core") / "assets" / DEMO_SCENE))
     png = check_outputs(path, out, plot, output_format)
+    check_animations(out, png, animate=animate, animate_denoising=animate_denoising)
     the_scene = load_scene(path, frame)
     goals = parse_goals(goal or [])
     if the_scene.ignored:
@@ -301,6 +352,8 @@ def sample_command(
     drawn = "" if png is None else f" and {result.plot(png, title=path.name)}"
     if animate is not None:
         result.animate(animate, title=path.name)
+    if animate_denoising is not None:
+        result.animate_denoising(animate_denoising, title=path.name)
     summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
     spread = spread_text(spread_summary(result.futures, the_scene.agent_ids))
     typer.echo(f"wrote {written}{drawn} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary}; {spread})")

@@ -20,6 +20,7 @@ from gftd_core.host.errors import ParameterError
 from gftd_core.host.runtime import resolve_device, set_threads
 from gftd_core.train.config import TrainConfig, load_config
 from gftd_core.train.lock import run_lock
+from gftd_core.train.resume import check_before_resume
 from gftd_core.train.trainer import Trainer, setup_distributed
 
 RUN_FILES = ("last", "best", "train.log")
@@ -59,6 +60,8 @@ def train_command(
     check_run_folder(out, resume, overwrite)
     fields = {"data_root": data_root, **data_fields(data, fps, scale, split, data_root)}
     cfg = load_config(config, set_ or [], split=split, epochs=epochs, **fields)
+    if resume:
+        check_before_resume(out, cfg)
     lead = int(os.environ.get("RANK", "0")) == 0
     with run_lock(out) if lead else contextlib.nullcontext():
         if overwrite and lead:
@@ -104,6 +107,18 @@ def clear_run(out: Path) -> None:
             path.unlink()
 
 
+def _note_extension(trainer: Trainer, log: logging.Logger) -> None:
+    """Say (stderr and the log) when a resumed run trains past its learning-rate decay."""
+    planned, epochs = trainer.lr_epochs, trainer.config.epochs
+    if planned < epochs and trainer.rank == 0:
+        note = (
+            f"the run's learning-rate decay spans {planned} epochs; epochs {planned + 1} to {epochs} "
+            "train at its final rate"
+        )
+        log.info(note)
+        typer.echo(f"note: {note}", err=True)
+
+
 def _train(
     ctx: typer.Context,
     cfg: TrainConfig,
@@ -124,6 +139,7 @@ def _train(
     log = _logger(out) if trainer.rank == 0 else logging.getLogger("gftd.train.worker")
     if resume and trainer.resume():
         log.info("resumed at epoch %d", trainer.state.epoch)
+        _note_extension(trainer, log)
     log.info("config %s", cfg.model_dump_json())
     show = progress and trainer.rank == 0
     with Progress(

@@ -20,6 +20,21 @@ SPLITS = ("eth", "hotel", "univ", "zara1", "zara2")
 PARTS = ("train", "val", "test")
 EVERY_SCENE = "all"
 """The split of the model for everyone else: the train and val parts of every recording, no test."""
+TEST_RECORDINGS = {
+    "biwi_eth": "eth",
+    "biwi_hotel": "hotel",
+    "students001": "univ",
+    "students003": "univ",
+    "crowds_zara01": "zara1",
+    "crowds_zara02": "zara2",
+}
+"""Each benchmark test recording (file stem) and the split that holds it out."""
+
+
+def model_for(scene: str | PathLike[str]) -> str:
+    """The bundled model for a scene file: the split that never saw it if it is a benchmark test
+    recording (``crowds_zara01.txt`` -> ``zara1``), else :data:`EVERY_SCENE`."""
+    return TEST_RECORDINGS.get(Path(scene).stem, EVERY_SCENE)
 
 
 def default_data_root() -> Path:

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import numbers
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -218,6 +219,8 @@ def scene_from_json(path: Path) -> Scene:
         doc = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: not a readable JSON scene ({exc})") from None
+    except RecursionError:
+        raise DataError(f"{path}: not a readable JSON scene (nested too deeply; a scene is 4 levels deep)") from None
     agents = doc.get("agents") if isinstance(doc, dict) else None
     if not isinstance(agents, list):
         raise DataError(f"{path}: expected an object with an 'agents' list")
@@ -248,5 +251,16 @@ def scene_from_json(path: Path) -> Scene:
 
 
 def load_scene(path: Path, frame: int | None = None) -> Scene:
-    """A scene from ``.json`` or Social-GAN text, by suffix."""
-    return scene_from_json(path) if path.suffix.lower() == ".json" else scene_from_sgan(path, frame)
+    """A scene from ``.json`` or Social-GAN text, by suffix; ``frame`` (the current frame of a text
+    scene) given for a JSON scene, whose history ends at its one current frame, is an error."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise DataError(f"scene: expected a Scene or a file path, got {path!r:.60}")
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        return scene_from_sgan(path, frame)
+    if frame is not None:
+        raise DataError(
+            f"{path}: --frame {frame} chooses the current frame of a Social-GAN text scene; a JSON scene has "
+            "one (its histories' last entry): drop --frame"
+        )
+    return scene_from_json(path)

@@ -24,7 +24,9 @@ and every step faults in fresh pages, so small batches are faster per window.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+import os
+import shutil
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
 from pathlib import Path
@@ -222,9 +224,26 @@ def save_predictions(result: EvalResult, path: str | PathLike[str]) -> Path:
         "meta": np.array(json.dumps(meta, sort_keys=True), dtype=np.str_),
     }
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("wb") as fh:
-        np.savez_compressed(fh, **arrays)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+    def write() -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tmp.open("wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        os.replace(tmp, path)
+
+    return _written(path, write, lambda: tmp.unlink(missing_ok=True))
+
+
+def _written(path: Path, write: Callable[[], None], clean: Callable[[], None]) -> Path:
+    """``write()`` (which renames a temporary file or folder onto ``path``); an OSError is a one-line
+    :class:`DataError` naming ``path``; ``clean()`` removes what is left of the temporary either way."""
+    try:
+        write()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot write ({exc.strerror or exc})") from None
+    finally:
+        clean()
     return path
 
 
@@ -243,11 +262,36 @@ def export_harness(result: EvalResult, folder: str | PathLike[str], method: str)
     """Write ``folder/method/{seq}/frame_{ffffff}/{obs,gt,sample_XXX}.txt`` for the public harness.
 
     ``seq`` is the scene file stem, ``ffffff`` the last observed (current) frame
-    id; ``obs.txt`` holds the observed frames as the predictor saw them.
+    id; ``obs.txt`` holds the observed frames as the predictor saw them. The ``method`` folder is written
+    beside itself and swapped in whole: a reader sees the previous export or the new one, never a mix.
     """
     _require_predictions(result)
-    assert result.predictions is not None and result.histories is not None and result.history_masks is not None
     base = Path(folder) / method
+    tmp = base.with_name(f".{method}.tmp-{os.getpid()}")
+    old = base.with_name(f".{method}.old-{os.getpid()}")
+
+    def write() -> None:
+        shutil.rmtree(tmp, ignore_errors=True)
+        _write_harness(result, tmp)
+        if base.exists():
+            base.rename(old)
+        try:
+            tmp.rename(base)
+        except OSError:
+            if old.exists():
+                old.rename(base)  # the previous export stays
+            raise
+
+    def clean() -> None:
+        shutil.rmtree(tmp, ignore_errors=True)
+        shutil.rmtree(old, ignore_errors=True)
+
+    return _written(base, write, clean)
+
+
+def _write_harness(result: EvalResult, base: Path) -> None:
+    """The harness layout of :func:`export_harness` under ``base``."""
+    assert result.predictions is not None and result.histories is not None and result.history_masks is not None
     for i, w in enumerate(result.windows):
         out = base / w.seq / f"frame_{w.frame:06d}"
         out.mkdir(parents=True, exist_ok=True)
@@ -257,4 +301,3 @@ def export_harness(result: EvalResult, folder: str | PathLike[str], method: str)
         _write_rows(out / "gt.txt", fut_frames, w.agent_ids, w.future, everyone)
         for k, sample in enumerate(result.predictions[i]):
             _write_rows(out / f"sample_{k:03d}.txt", fut_frames, w.agent_ids, sample, everyone)
-    return base

@@ -43,3 +43,8 @@ class ResourceError(GftdError):
 
 class DeviceError(GftdError):
     """A device was asked for that this machine lacks (``--device cuda`` without CUDA, say)."""
+
+
+class GftdWarning(UserWarning):
+    """Input that is accepted but likely not what was meant (a guidance term that guides no step, say);
+    ``gftd`` prints it as one ``warning: <message>`` line on stderr."""

@@ -232,6 +232,9 @@ class Term:
     step_rule: StepRule | None = None
 
     def __init__(self, weight: float = 1.0, start: float = 1.0, stop: float = 0.0) -> None:
+        for label, value in (("weight", weight), ("start", start), ("stop", stop)):
+            if isinstance(value, bool) or not _is_real(value):
+                raise ParameterError(f"guidance '{self.name}': {label} must be a number, got {value!r:.40}")
         self.weight = float(weight)
         self.start = float(start)
         self.stop = float(stop)
@@ -256,6 +259,10 @@ class Term:
         return [self]
 
     def __mul__(self, factor: float) -> Term:
+        if isinstance(factor, bool) or not _is_real(factor):
+            raise ParameterError(
+                f"guidance '{self.name}' * {factor!r}: a term is scaled by a number, not {type(factor).__name__}"
+            )
         scaled = _copy_term(self)
         for leaf in scaled.terms():
             leaf.weight *= float(factor)
@@ -264,7 +271,27 @@ class Term:
     __rmul__ = __mul__
 
     def __add__(self, other: Term) -> TermSum:
+        if not isinstance(other, Term):
+            raise ParameterError(
+                f"guidance '{self.name}' + {other!r}: terms add to terms, not {type(other).__name__} "
+                "(scale a term by a number: 0.1 * Repeller())"
+            )
         return TermSum([*self.terms(), *other.terms()])
+
+    def __radd__(self, other: object) -> Term:
+        """``0 + term`` (what ``sum(terms)`` starts with) is the term; any other left operand is an error."""
+        if isinstance(other, int) and not isinstance(other, bool) and other == 0:
+            return _copy_term(self)
+        raise ParameterError(f"{other!r} + guidance '{self.name}': terms add to terms, not {type(other).__name__}")
+
+
+def _is_real(value: object) -> bool:
+    """A number ``float()`` takes as such (NumPy and torch scalars too), not a string."""
+    import numbers
+
+    if isinstance(value, numbers.Real):
+        return True
+    return hasattr(value, "__float__") and getattr(value, "ndim", 0) == 0 and not isinstance(value, (str, bytes))
 
 
 def _copy_term(term: Term) -> Term:
@@ -291,9 +318,9 @@ class FunctionTerm(Term):
     """A plain callable ``fn(ctx) -> Tensor[B]`` used as a one-off guidance term."""
 
     def __init__(self, fn: Callable[[StepContext], Tensor], name: str | None = None, **kw: float) -> None:
+        self.name = name or getattr(fn, "__name__", "function")
         super().__init__(**kw)
         self.fn = fn
-        self.name = name or getattr(fn, "__name__", "function")
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         return self.fn(ctx)

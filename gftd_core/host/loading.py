@@ -219,5 +219,7 @@ def load_registries(
     extra_plugins: Iterable[tuple[str, object]] = (),
 ) -> Registries:
     """Discover all plugins and return the filled registries (no global state)."""
+    if isinstance(plugins_dirs, (str, bytes)) or not isinstance(plugins_dirs, Iterable):
+        raise PluginError(f"plugins_dirs: expected a list of folders, got {plugins_dirs!r:.60}")
     pm, providers = get_plugin_manager(plugins_dirs, blocked, extra_plugins)
     return collect(pm, providers)

@@ -80,6 +80,9 @@ class SamplerOptions:
     ``corrections``: with fewer steps than this, steps where an energy is active repeat their guidance
     correction so that the run makes at least this many (:meth:`GuidedSampler._extra_corrections`);
     None: one correction per step.
+    ``record_x0``: how many samples of each window (the first ones) have their x̂0 recorded, decoded,
+    at every step (:class:`DenoisingTrace`, ``SampleOutput.denoising``; 0: none). Recording reads the
+    values the step computed anyway and draws no noise, so the samples are the same with it as without.
     """
 
     step_size: StepSize = "constant"
@@ -94,8 +97,11 @@ class SamplerOptions:
     fast_jacobian: bool | None = None
     line_search: float | None = LINE_SEARCH
     corrections: int | None = CORRECTIONS
+    record_x0: int = 0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.record_x0, int) and not isinstance(self.record_x0, bool) and self.record_x0 >= 0):
+            raise ValueError(f"record_x0 must be an integer >= 0, got {self.record_x0!r}")
         if self.temperature is not None and not (self.temperature > 0 and math.isfinite(self.temperature)):
             raise ValueError(f"temperature must be a positive number, got {self.temperature}")
         if self.line_search is not None and not (self.line_search > 0 and math.isfinite(self.line_search)):
@@ -117,11 +123,73 @@ class SamplerOptions:
 
 
 @dataclass
+class DenoisingTrace:
+    """x̂0 at every reverse step of the first R samples of each window, then the finished sample.
+
+    ``worlds`` ``(S + 1, W, R, N, T, 2)`` on the CPU: frame ``j < S`` is the Tweedie estimate x̂0 of
+    step ``j`` (the first from pure noise, Alg. 1 line 5, before that step's guidance moves z), decoded
+    to metres through the problem's decoder (the latent ``(S + 1, W, R, N, D)`` itself for a problem
+    without one); the last frame is the sample z_0 the run returns, decoded alike. ``timesteps`` and
+    ``snr``: the trained t and SNR(t) of each of the S steps. ``losses[j]``: the unweighted loss
+    ``(W, R)`` of each term that guided step ``j`` (empty: an unguided step, e.g. below ``min_snr``);
+    ``conditioners``: the names of the operators applied after every step.
+    """
+
+    worlds: Tensor
+    timesteps: list[int]
+    snr: list[float]
+    losses: list[dict[str, Tensor]]
+    conditioners: list[str] = field(default_factory=list)
+
+    @property
+    def steps(self) -> int:
+        """S, the reverse steps recorded (one frame fewer than ``worlds``)."""
+        return len(self.timesteps)
+
+
+class _X0Recorder:
+    """Collects a :class:`DenoisingTrace` during :meth:`GuidedSampler.sample`.
+
+    It only reads tensors the step already holds (x̂0, the losses) and decodes detached copies under
+    ``no_grad``: no random draw, no change to z, so recording leaves every sampled value unchanged.
+    """
+
+    def __init__(self, keep: int, windows: int, samples: int, problem: Problem) -> None:
+        self.keep, self.windows, self.samples, self.problem = min(keep, samples), windows, samples, problem
+        self.worlds: list[Tensor] = []
+        self.timesteps: list[int] = []
+        self.snr: list[float] = []
+        self.losses: list[dict[str, Tensor]] = []
+
+    def _rows(self, x: Tensor) -> Tensor:
+        """``(B, ...)`` window-major rows -> ``(W, R, ...)`` of the first R samples, on the CPU."""
+        return x.detach().reshape(self.windows, self.samples, *x.shape[1:])[:, : self.keep].cpu()
+
+    @torch.no_grad()
+    def _decoded(self, latent: Tensor) -> Tensor:
+        return self._rows(latent if self.problem.decoder is None else self.problem.decode(latent.detach()))
+
+    def step(self, ctx: StepContext, losses: dict[str, Tensor]) -> None:
+        """Record step ``ctx.i``: its x̂0, t, SNR and the losses of the terms that guided it."""
+        self.worlds.append(self._decoded(ctx.x0))
+        self.timesteps.append(int(ctx.t))
+        self.snr.append(float(ctx.schedule.snr[ctx.i]))
+        self.losses.append({name: self._rows(value) for name, value in losses.items()})
+
+    def finish(self, z0: Tensor, conditioners: Sequence[Any]) -> DenoisingTrace:
+        """The trace, with the finished sample ``z0`` as its last frame."""
+        names = [str(getattr(c, "name", None) or type(c).__name__) for c in conditioners]
+        worlds = torch.stack([*self.worlds, self._decoded(z0)])
+        return DenoisingTrace(worlds, self.timesteps, self.snr, self.losses, names)
+
+
+@dataclass
 class SampleOutput:
     """Final latents ``(B, N, D)`` (window-major rows) and per-term losses.
 
     ``traces[name]`` is ``(guided steps, B)``: each term's unweighted loss on
     x̂0 at every guided step; ``final_losses[name]`` ``(B,)`` on the result.
+    ``denoising``: x̂0 over the reverse process (with ``SamplerOptions.record_x0``; else None).
     """
 
     z0: Tensor
@@ -130,6 +198,7 @@ class SampleOutput:
     traces: dict[str, Tensor] = field(default_factory=dict)
     final_losses: dict[str, Tensor] = field(default_factory=dict)
     skipped_rows: int = 0
+    denoising: DenoisingTrace | None = None
 
     def per_window(self, x: Tensor) -> Tensor:
         """Reshape a row-major ``(B, ...)`` tensor to ``(W, K, ...)``."""
@@ -233,6 +302,7 @@ class GuidedSampler:
         noise = AgentNoise(n, generator, context.mask.device)
         z = noise.draw(windows * samples, d) * tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
+        recorder = _X0Recorder(self.options.record_x0, windows, samples, expanded) if self.options.record_x0 else None
         skipped = 0
         for i in reversed(range(self.schedule.steps)):
             for _ in range(self._extra_corrections(i)):
@@ -240,6 +310,7 @@ class GuidedSampler:
                 z = self._corrected(ctx, cond)
             ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
             z_prev = self._ancestral_step(ctx, noise, tau)
+            losses: dict[str, Tensor] = {}
             if self._guided(i):
                 delta, losses, bad = self._guidance(ctx, cond)
                 z_prev = z_prev + delta
@@ -247,6 +318,8 @@ class GuidedSampler:
                 if self.options.record_traces:
                     for name, value in losses.items():
                         traces[name].append(value)
+            if recorder is not None:
+                recorder.step(ctx, losses)
             for op in self.conditioners:
                 z_prev = op.apply(z_prev, ctx)
             z = z_prev.detach()
@@ -254,7 +327,8 @@ class GuidedSampler:
                 progress(1)
         final = self._final_losses(z, expanded, windows, samples)
         stacked = {k: torch.stack(v) for k, v in traces.items() if v}
-        return SampleOutput(z, windows, samples, stacked, final, skipped)
+        denoising = None if recorder is None else recorder.finish(z, self.conditioners)
+        return SampleOutput(z, windows, samples, stacked, final, skipped, denoising)
 
     def _context(
         self,

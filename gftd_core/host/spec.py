@@ -71,7 +71,11 @@ def merge_entry(spec: Spec, name: str, **params: Any) -> Spec:
 def _entries(spec: str | Spec | None, option: str) -> Spec:
     if not spec:
         return []
-    return parse_spec(spec, option) if isinstance(spec, str) else spec
+    if isinstance(spec, str):
+        return parse_spec(spec, option)
+    if not isinstance(spec, list) or not all(isinstance(e, tuple) and len(e) == 2 for e in spec):
+        raise ParameterError(f"{option}: expected a spec string or (name, params) entries, got {spec!r:.60}")
+    return spec
 
 
 def build_guidance(spec: str | Spec | None, registries: Registries) -> tuple[list[Any], list[Any]]:

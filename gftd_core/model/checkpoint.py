@@ -88,6 +88,29 @@ def recover(folder: Path) -> Path:
     return folder
 
 
+def check_file(path: Path) -> None:
+    """Refuse a checkpoint file that is missing, a folder, a symbolic link leading nowhere (a loop, or a
+    missing target) or unreadable, in one line naming it."""
+    if path.is_symlink() and not path.exists():
+        raise CheckpointError(f"{path} is a symbolic link that leads nowhere (a loop or a missing target)")
+    if path.is_dir():
+        raise CheckpointError(f"{path} is a folder; a checkpoint file is expected there")
+    if not path.exists():
+        raise CheckpointError(f"{path} is missing")
+    if not os.access(path, os.R_OK):
+        raise CheckpointError(f"{path} is not readable (permission denied)")
+
+
+def check_dtypes(state: dict[str, Tensor], reference: dict[str, Tensor], path: Path) -> None:
+    """Refuse weights whose dtypes differ from the model's (int32 weights, say), naming the file and a tensor."""
+    wrong = [k for k, v in state.items() if k in reference and v.dtype != reference[k].dtype]
+    if wrong:
+        name = wrong[0]
+        more = f" (and {len(wrong) - 1} more tensors)" if len(wrong) > 1 else ""
+        got, want = (str(t.dtype).removeprefix("torch.") for t in (state[name], reference[name]))
+        raise CheckpointError(f"{path}: tensor {name} is {got}, the model's is {want}{more}; not a gftd checkpoint")
+
+
 def _refuse_pickle(path: Path) -> None:
     with open(path, "rb") as fh:
         head = fh.read(4)
@@ -99,20 +122,21 @@ def _refuse_pickle(path: Path) -> None:
 
 
 def read_json(path: Path) -> dict[str, Any]:
+    check_file(path)
     try:
         data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise CheckpointError(f"{path} is missing") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise CheckpointError(f"{path} is not valid JSON ({exc})") from None
+    except OSError as exc:
+        raise CheckpointError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise CheckpointError(f"{path} is not valid JSON ({why})") from None
     if not isinstance(data, dict):
         raise CheckpointError(f"{path}: expected a JSON object")
     return data
 
 
 def read_tensors(path: Path, expected_sha: str | None = None) -> dict[str, Tensor]:
-    if not path.exists():
-        raise CheckpointError(f"{path} is missing")
+    check_file(path)
     _refuse_pickle(path)
     if expected_sha is not None and sha256_file(path) != expected_sha:
         raise CheckpointError(f"{path} does not match the sha256 recorded in its JSON (corrupt or truncated)")
@@ -129,7 +153,11 @@ def bundled_names() -> list[str]:
 
 def resolve(name_or_path: str | Path) -> Path:
     """A bundled model name (``eth``) or a checkpoint folder / its ``model.json``."""
+    if not isinstance(name_or_path, (str, os.PathLike)):
+        raise CheckpointError(f"checkpoint: expected a bundled model name or a folder, got {name_or_path!r:.60}")
     path = Path(name_or_path)
+    if path.is_symlink() and not path.exists():
+        check_file(path)
     if path.is_file():
         _refuse_pickle(path)
         path = path.parent
@@ -198,6 +226,7 @@ def load_model(
     state = read_tensors(
         folder / "model.safetensors", hashes.get("model.safetensors") if isinstance(hashes, dict) else None
     )
+    check_dtypes(state, denoiser.state_dict(), folder / "model.safetensors")
     try:
         denoiser.load_state_dict(state, strict=True)
     except RuntimeError as exc:

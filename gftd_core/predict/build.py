@@ -8,16 +8,18 @@ and the sampler and predictor settings.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from gftd_core.host.errors import GftdWarning
 from gftd_core.host.guidance import ConditionOperator, Term
 from gftd_core.host.loading import Registries, load_registries
 from gftd_core.host.runtime import resolve_device
-from gftd_core.host.sampler import SamplerOptions
+from gftd_core.host.sampler import GuidedSampler, SamplerOptions
 from gftd_core.host.spec import Spec, build_guidance, build_selector
 from gftd_core.model.checkpoint import load_model, resolve
 from gftd_core.model.trajectory import TrajectoryModel
@@ -63,7 +65,37 @@ def build_predictor(
         terms, ops = build_guidance(guidance, regs)
         conditioners = [*ops, *conditioners]
     selector = build_selector(select, regs) if isinstance(select, str) else select
-    return DiffusionPredictor(model, terms, conditioners, steps, options, policy=chosen, selector=selector, **settings)
+    predictor = DiffusionPredictor(
+        model, terms, conditioners, steps, options, policy=chosen, selector=selector, **settings
+    )
+    for line in idle_terms(predictor.sampler):
+        warnings.warn(line, GftdWarning, stacklevel=2)
+    return predictor
+
+
+def idle_terms(sampler: GuidedSampler) -> list[str]:
+    """A line for each guidance term that guides none of ``sampler``'s steps: weight 0, or an active
+    window (``start``/``stop``) that no step falls in, or whose steps are all below the SNR floor
+    (``min_snr``) or the last step, which only energies guide."""
+    lines = []
+    steps = range(sampler.schedule.steps)
+    for name, term in zip(sampler.names, sampler.terms, strict=True):
+        in_window = [i for i in steps if term.active(sampler._progress(i))]
+        if getattr(term, "weight", 1.0) == 0:
+            lines.append(f"guidance '{name}' has weight 0: it guides no step")
+        elif not in_window:
+            window = f" (start={term.start:g}, stop={term.stop:g})" if type(term).active is Term.active else ""
+            lines.append(
+                f"guidance '{name}' guides none of the {len(steps)} sampling steps: none falls in its active "
+                f"window{window}; widen the window or take more --steps"
+            )
+        elif not any(sampler._guided(i) and sampler._steps_at(term, i) for i in in_window):
+            lines.append(
+                f"guidance '{name}' guides none of the {len(steps)} sampling steps: those in its window have an "
+                f"SNR below min_snr ({sampler.options.snr_floor:g}) or are the last step, which only energies "
+                "guide; take more --steps"
+            )
+    return lines
 
 
 def is_spec(guidance: Guidance) -> bool:

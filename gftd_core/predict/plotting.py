@@ -11,13 +11,18 @@ optional ``draw(ax, view)`` method (a :class:`~gftd_core.data.view.SceneView`; d
 so a goal appears exactly when a goal term or ``goalpin`` guided the samples. The title is the
 caller's, followed by the names of the guidance used.
 
+Every entry (:func:`scene_plot`, :func:`plot_scene`, the animations of
+:mod:`gftd_core.predict.animation`, ``SampleResult.plot_input``) takes one :class:`PlotInput`: the
+scene, the samples and the guidance travel together, so the callers cannot pass them in a different
+order or forget the truth.
+
 Matplotlib is imported inside the functions: the CLI imports this module at startup.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -59,6 +64,42 @@ def heading_marker(observed: np.ndarray) -> tuple[int, int, float] | str:
     if float(np.hypot(*step)) < 1e-6:
         return "o"
     return (3, 0, float(np.degrees(np.arctan2(step[1], step[0]))) - 90.0)
+
+
+@dataclass(frozen=True)
+class PlotInput:
+    """What a picture of one scene shows: the one argument of every plot and animation entry.
+
+    ``history`` ``(N, H, 2)`` metres with ``mask`` ``(N, H)`` (True where observed), ``futures``
+    ``(K, N, F, 2)``, ``agent_ids`` ``(N,)``, ``truth`` ``(N, F, 2)`` or None (an agent with a
+    non-finite frame gets no dashed line). ``goals`` ``{agent id: (x, y)}`` reach only the guidance's
+    ``draw``, through :meth:`view`: the core draws no goal itself. ``guidance``: every term and
+    condition operator that produced the futures; each draws what it enforces, and their names make
+    the title's second line under the caller's ``title``.
+    """
+
+    history: np.ndarray
+    mask: np.ndarray
+    futures: np.ndarray
+    agent_ids: np.ndarray
+    goals: Mapping[int, tuple[float, float]] = field(default_factory=dict)
+    truth: np.ndarray | None = None
+    title: str = ""
+    guidance: Sequence[Any] = ()
+
+    def view(self) -> SceneView:
+        """The :class:`~gftd_core.data.view.SceneView` a component's ``draw`` reads (numpy, agent colours)."""
+        ids = np.asarray(self.agent_ids)
+        history, mask = np.asarray(self.history, dtype=float), np.asarray(self.mask, bool)
+        return SceneView(ids, history, mask, dict(self.goals or {}), agent_colours(ids))
+
+    def titled(self, title: str) -> PlotInput:
+        """The same input under another first title line."""
+        return replace(self, title=title)
+
+    def heading(self) -> str:
+        """The title: the caller's line, then the guidance used (:func:`guidance_label`)."""
+        return "\n".join(t for t in (self.title, guidance_label(self.guidance)) if t)
 
 
 @dataclass
@@ -138,16 +179,15 @@ def _draw_guidance(ax: Axes, view: SceneView, guidance: Sequence[Any]) -> None:
             raise PluginError(f"guidance '{name}': draw(ax, view) failed: {type(exc).__name__}: {exc}") from exc
 
 
-def _legend(ax: Axes, samples: int, truth_shown: bool) -> None:
-    """The convention (grey proxies) followed by what the guidance drew, one entry per label."""
+def _legend(ax: Axes, entries: list[tuple[str, dict]], truth_shown: bool) -> None:
+    """The convention (grey proxies: history, now, the caller's ``entries``, truth) then what the guidance
+    drew, one entry per label."""
     from matplotlib.lines import Line2D
 
-    alpha = sample_alpha(samples)
     proxies = [
         Line2D([], [], color=NEUTRAL, lw=2, label="history (observed)"),
         Line2D([], [], color=NEUTRAL, marker=(3, 0, -90), ms=8, mec="black", ls="none", label="now, heading"),
-        Line2D([], [], color=NEUTRAL, lw=1, alpha=max(alpha, 0.3), label=f"{samples} samples (dark: agree)"),
-        Line2D([], [], color=NEUTRAL, marker=".", ls="none", label="sample endpoints"),
+        *(Line2D([], [], color=NEUTRAL, label=label, **style) for label, style in entries),
     ]
     if truth_shown:
         proxies.append(Line2D([], [], color=NEUTRAL, ls="--", lw=1.4, label="ground truth"))
@@ -166,56 +206,52 @@ def _scale_bar(ax: Axes) -> None:
     ax.add_artist(AnchoredSizeBar(ax.transData, 1.0, "1 m", "lower right", frameon=False, fontproperties=font))
 
 
-def scene_plot(
-    history: np.ndarray,
-    mask: np.ndarray,
-    futures: np.ndarray,
-    agent_ids: np.ndarray,
-    goals: Mapping[int, tuple[float, float]] | None = None,
-    truth: np.ndarray | None = None,
-    title: str = "",
-    guidance: Sequence[Any] = (),
-) -> ScenePlot:
-    """The figure of ``history`` (N, H, 2) with ``mask`` (N, H), ``futures`` (K, N, F, 2), ``truth`` (N, F, 2).
-
-    ``goals`` reach only the guidance's ``draw`` (through the view), ``guidance`` is every term and
-    condition operator that produced ``futures``. The futures are shown in full.
-    """
+def new_axes() -> tuple[Figure, Axes]:
+    """A figure of :data:`FIGSIZE` on the Agg canvas (no display, no pyplot state) and its one axes."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     figure = Figure(figsize=FIGSIZE, dpi=DPI)
     FigureCanvasAgg(figure)
-    ax = figure.add_subplot()
-    ids = np.asarray(agent_ids)
-    view = SceneView(ids, np.asarray(history), np.asarray(mask, bool), dict(goals or {}), agent_colours(ids))
-    starts = _draw_history(ax, view)
-    futures, truth = np.asarray(futures), None if truth is None else np.asarray(truth)
-    drawn = _draw_futures(ax, view, starts, futures, truth)
-    plot = ScenePlot(figure, ax, starts, futures, truth, **drawn)
-    _draw_guidance(ax, view, guidance)
+    return figure, figure.add_subplot()
+
+
+def finish_axes(ax: Axes, data: PlotInput, view: SceneView, legend: list[tuple[str, dict]], truth_shown: bool) -> None:
+    """What every picture ends with: the guidance's drawings, limits, labels, title, scale bar, legend.
+
+    ``legend``: the entries of what the caller drew between the history and the truth, as
+    ``(label, Line2D keywords)`` (the samples, their endpoints).
+    """
+    _draw_guidance(ax, view, data.guidance)
     ax.autoscale_view()
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("\n".join(t for t in (title, guidance_label(guidance)) if t), fontsize=9)
+    ax.set_title(data.heading(), fontsize=9)
     _scale_bar(ax)
-    _legend(ax, int(plot.futures.shape[0]), any(t is not None for t in drawn["truths"]))
-    figure.tight_layout()
+    _legend(ax, legend, truth_shown)
+    ax.figure.tight_layout()
+
+
+def sample_legend(samples: int, what: str = "samples (dark: agree)") -> list[tuple[str, dict]]:
+    """The legend entries of ``samples`` faint sample lines and their endpoint dots."""
+    line = {"lw": 1, "alpha": max(sample_alpha(samples), 0.3)}
+    return [(f"{samples} {what}", line), ("sample endpoints", {"marker": ".", "ls": "none"})]
+
+
+def scene_plot(data: PlotInput) -> ScenePlot:
+    """The figure of ``data``: its history, its futures in full, its truth and the guidance's drawings."""
+    figure, ax = new_axes()
+    view = data.view()
+    starts = _draw_history(ax, view)
+    futures, truth = np.asarray(data.futures), None if data.truth is None else np.asarray(data.truth)
+    drawn = _draw_futures(ax, view, starts, futures, truth)
+    plot = ScenePlot(figure, ax, starts, futures, truth, **drawn)
+    finish_axes(ax, data, view, sample_legend(int(futures.shape[0])), any(t is not None for t in drawn["truths"]))
     return plot
 
 
-def plot_scene(
-    path: Path,
-    history: np.ndarray,
-    mask: np.ndarray,
-    futures: np.ndarray,
-    agent_ids: np.ndarray,
-    goals: Mapping[int, tuple[float, float]] | None = None,
-    truth: np.ndarray | None = None,
-    title: str = "",
-    guidance: Sequence[Any] = (),
-) -> Path:
-    """Write :func:`scene_plot`'s figure to ``path`` (PNG, or the format its suffix names), atomically."""
-    figure = scene_plot(history, mask, futures, agent_ids, goals, truth, title, guidance).figure
+def plot_scene(path: Path, data: PlotInput) -> Path:
+    """Write :func:`scene_plot`'s figure of ``data`` to ``path`` (PNG, or the format its suffix names), atomically."""
+    figure = scene_plot(data).figure
     return atomic_write(Path(path), lambda tmp: figure.savefig(tmp, format=Path(path).suffix[1:] or "png"))

@@ -44,8 +44,8 @@ from gftd_core.model.checkpoint import (
     FORMAT,
     FORMAT_VERSION,
     CheckpointError,
+    check_dtypes,
     first_reason,
-    read_json,
     read_tensors,
     recover,
     versions,
@@ -53,6 +53,7 @@ from gftd_core.model.checkpoint import (
 )
 from gftd_core.model.trajectory import TrajectoryModel
 from gftd_core.train.config import TrainConfig
+from gftd_core.train.resume import check_resume, read_train_info
 
 log = logging.getLogger("gftd.train")
 
@@ -179,6 +180,9 @@ class Trainer:
         self.opt = torch.optim.Adam(self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay)
         self.ema = {k: v.detach().clone() for k, v in self.model.denoiser.state_dict().items()}
         self.state = TrainState()
+        self.lr_epochs = config.epochs
+        """The epochs the cosine decay spans: ``epochs``, or fewer in a run resumed with more epochs (their
+        added epochs train at the final rate; :mod:`gftd_core.train.resume`)."""
         self.hashes = {"train": data_hash(train), "val": data_hash(val)}
         self._val_batches = [
             self.model.batch_on_device(collate([val[i] for i in b])) for b in bucket_batches(val, 64, max_agents=2048)
@@ -232,7 +236,7 @@ class Trainer:
         gen = torch.Generator().manual_seed((self.config.seed * 100003 + epoch) * 64 + self.rank)
         total = 0.0
         for j, chunk in enumerate(chunks):
-            progress = (epoch + j / max(len(chunks), 1)) / self.config.epochs
+            progress = (epoch + j / max(len(chunks), 1)) / self.lr_epochs
             windows = [self.train[i] for i in chunk]
             if self.config.speed_scale is not None:
                 windows = speed_scaled(windows, self.config.speed_scale, gen)
@@ -289,6 +293,7 @@ class Trainer:
             "history": self.state.history,
             "param_groups": opt["param_groups"],
             "config": self.config.model_dump(),
+            "lr_epochs": self.lr_epochs,
         }
         return {"train.safetensors": tensors, "train.json": info}
 
@@ -304,12 +309,17 @@ class Trainer:
         write_checkpoint(self.out / name, files)
 
     def resume(self) -> bool:
-        """Continue from ``out/last`` if it exists; returns whether it did."""
+        """Continue from ``out/last`` if it exists; returns whether it did.
+
+        ``last/train.json`` is checked and the configuration must be the run's, but for more epochs
+        (:func:`~gftd_core.train.resume.check_resume`); the weights must hold the model's dtypes.
+        """
         recover(self.out / "best")  # a crash while swapping best/ leaves it as .best.old-*
         folder = recover(self.out / "last")
         if not (folder / "train.json").exists():
             return False
-        info = read_json(folder / "train.json")
+        info = read_train_info(folder / "train.json")
+        lr_epochs = check_resume(info, self.config, folder)
         hashes = info.get("files_sha256")
         tensors = read_tensors(
             folder / "train.safetensors", hashes.get("train.safetensors") if isinstance(hashes, dict) else None
@@ -321,9 +331,13 @@ class Trainer:
                 f"{folder}: cannot resume from it ({type(exc).__name__}: {first_reason(exc)}); "
                 "was it written with another configuration? Use another --out or drop --resume"
             ) from None
+        self.lr_epochs = lr_epochs
         return True
 
     def _load_train_state(self, info: dict[str, Any], tensors: dict[str, Tensor]) -> None:
+        where = self.out / "last" / "train.safetensors"
+        check_dtypes({k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, self.ema, where)
+        check_dtypes({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")}, self.ema, where)
         self.model.denoiser.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
         ema = {k[4:]: v.to(self.device, copy=True) for k, v in tensors.items() if k.startswith("ema.")}
         if ema.keys() != self.ema.keys() or any(ema[k].shape != v.shape for k, v in self.ema.items()):
@@ -350,7 +364,7 @@ class Trainer:
             record: dict[str, float] = {
                 "epoch": epoch + 1,
                 "train_loss": train_loss,
-                "lr": lr_at(self.config, (epoch + 1) / self.config.epochs),
+                "lr": lr_at(self.config, (epoch + 1) / self.lr_epochs),
             }
             self.state.epoch = epoch + 1
             last = self.state.epoch == self.config.epochs
