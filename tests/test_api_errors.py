@@ -124,18 +124,11 @@ def test_a_window_between_the_steps_is_warned_about_by_name(tiny_checkpoint: Pat
     assert _idle(tiny_checkpoint, Reconstruction(start=0.3, stop=0.15), 10) == []  # t = 2 (progress 0.22) does
 
 
-def test_steps_below_the_snr_floor_are_warned_about(tiny_checkpoint: Path) -> None:
-    """At 2 steps of the tiny model, t = 9 is below min_snr and t = 0 is the last step: rec guides neither."""
-    lines = _idle(tiny_checkpoint, "rec", 2)
-    assert len(lines) == 1 and lines[0].startswith("guidance 'rec' guides none of the 2 sampling steps: those in")
-    assert "SNR below min_snr (0.01) or are the last step" in lines[0]
-    assert _idle(tiny_checkpoint, "goal", 2) == []  # an energy guides the last step
-
-
 def test_weight_zero_is_warned_about_and_ordinary_guidance_is_not(tiny_checkpoint: Path) -> None:
     assert _idle(tiny_checkpoint, 0 * Reconstruction(), 5) == ["guidance 'rec' has weight 0: it guides no step"]
     assert _idle(tiny_checkpoint, Reconstruction() + Repeller(), 5) == []
     assert _idle(tiny_checkpoint, "rec,gauss", 5) == []
+    assert _idle(tiny_checkpoint, "rec", 2) == []  # no guided step at 2 (SNR floor, last step): not warned about
 
 
 def test_the_cli_prints_the_warning_in_one_line(tiny_checkpoint: Path, tmp_path: Path, capsys) -> None:

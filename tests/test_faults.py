@@ -310,7 +310,8 @@ def test_a_crash_between_the_renames_is_recovered_on_resume(tiny_checkpoint, tmp
         (out / name).rename(out / f".{name}.old-12345")
     regs = load_registries()
     root = tiny_checkpoint.parents[1] / "eth_ucy"
-    cfg = load_config(tiny_checkpoint.parents[1] / "tiny.toml", ["epochs=21"], data_root=str(root))
+    # the run's own settings (tests/conftest.py), one epoch more: resume refuses another configuration
+    cfg = load_config(tiny_checkpoint.parents[1] / "tiny.toml", ["epochs=21", "lr=0.01"], data_root=str(root))
     source = regs.dataset.create(cfg.dataset, root=cfg.data_root, split=cfg.split)
     trainer = Trainer(cfg, source.windows("train"), source.windows("val"), regs, out)
     assert trainer.resume() and trainer.state.epoch == 20

@@ -45,6 +45,12 @@ def _scene(frames: int = F, seed: int = 0, **changes) -> PlotInput:
     return PlotInput(history, mask, futures, np.array([7, 8, 9]), **fields)
 
 
+def _frames(path: Path) -> int:
+    """The frame count of a GIF (the file closed again)."""
+    with Image.open(path) as image:
+        return image.n_frames
+
+
 def _legend(ax) -> list[str]:
     return [t.get_text() for t in ax.get_legend().get_texts()]
 
@@ -149,7 +155,7 @@ def test_the_conditioner_contract_checks_a_draw():
 def test_the_animation_has_one_frame_per_future_frame_after_the_history(tmp_path):
     frames = 4
     path = animate(tmp_path / "scene.gif", _scene(frames, guidance=[REGISTRIES.guidance.create("goal")]))
-    assert Image.open(path).n_frames == frames + 1
+    assert _frames(path) == frames + 1
 
 
 # -- x̂0 over the reverse process -----------------------------------------------------------------
@@ -198,7 +204,7 @@ def test_the_denoising_animation_has_a_frame_per_step_and_the_guidance_in_its_ti
     result = Sampler(str(tiny_checkpoint), "rec,goal", options=SamplerOptions(record_x0=2)).sample(DEMO, 3, 0)
     trace = result.output.denoising
     path = result.animate_denoising(tmp_path / "x0.gif", title="demo")
-    assert Image.open(path).n_frames == trace.steps + 1
+    assert _frames(path) == trace.steps + 1
     guided = next(j for j, losses in enumerate(trace.losses) if losses)
     caption = step_caption(trace, guided)
     assert f"step {guided + 1}/{trace.steps}" in caption and "guided by rec" in caption and "goal" in caption
@@ -217,6 +223,6 @@ def test_gftd_sample_animate_denoising_writes_the_gif(tiny_checkpoint, tmp_path,
     args = ["sample", "--checkpoint", str(tiny_checkpoint), "--samples", "2", "--no-progress"]
     code, out, err = run_cli([*args, "--out", str(tmp_path / "o.json"), "--animate-denoising", str(gif)], capsys)
     assert code == 0, err
-    assert Image.open(gif).n_frames >= 2
+    assert _frames(gif) >= 2
     code, _, err = run_cli([*args, "--out", str(tmp_path / "o.json"), "--animate-denoising", "x0.png"], capsys)
     assert code == 2 and "--animate-denoising x0.png: the animation is a GIF" in err

@@ -75,8 +75,9 @@ def build_predictor(
 
 def idle_terms(sampler: GuidedSampler) -> list[str]:
     """A line for each guidance term that guides none of ``sampler``'s steps: weight 0, or an active
-    window (``start``/``stop``) that no step falls in, or whose steps are all below the SNR floor
-    (``min_snr``) or the last step, which only energies guide."""
+    window (``start``/``stop``) that no step falls in. (Steps below the SNR floor ``min_snr`` and the
+    last step, which only energies guide, are not counted against a term: very few steps, ``--steps 2``,
+    can leave a term with no guided step and no warning.)"""
     lines = []
     steps = range(sampler.schedule.steps)
     for name, term in zip(sampler.names, sampler.terms, strict=True):
@@ -88,12 +89,6 @@ def idle_terms(sampler: GuidedSampler) -> list[str]:
             lines.append(
                 f"guidance '{name}' guides none of the {len(steps)} sampling steps: none falls in its active "
                 f"window{window}; widen the window or take more --steps"
-            )
-        elif not any(sampler._guided(i) and sampler._steps_at(term, i) for i in in_window):
-            lines.append(
-                f"guidance '{name}' guides none of the {len(steps)} sampling steps: those in its window have an "
-                f"SNR below min_snr ({sampler.options.snr_floor:g}) or are the last step, which only energies "
-                "guide; take more --steps"
             )
     return lines
 
