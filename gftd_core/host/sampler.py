@@ -28,6 +28,8 @@ from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, Ste
 from gftd_core.host.schedule import NoiseSchedule
 
 StepSize = Literal["constant", "annealed", "posterior"]
+Variance = Literal["beta", "posterior"]
+"""The ancestral step's noise variance: ``beta`` (σ_t² = β_t, Alg. 1) or ``posterior`` (β̃_t)."""
 MIN_SNR = 1e-5
 """The sampler's own guidance floor: below the cosine schedule's clamped first step only."""
 NonFinitePolicy = Literal["raise", "skip"]
@@ -35,11 +37,14 @@ STEP_LENGTHS = (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 5.0, 7.0)
 """The step lengths the line search tries (and ``line_search`` itself), in multiples of the guidance step."""
 LINE_SEARCH = 10.0
 """Largest multiple of the guidance step the line search may take where an energy term is active
-(``SamplerOptions.line_search``; None: no line search). Chosen on val: docs/choices.md."""
+(``SamplerOptions.line_search``; None: no line search): the bare sampler's default; a
+``DiffusionPredictor`` takes its policy's ``line_search`` (the presets hold this value). Chosen on val:
+docs/choices.md."""
 CORRECTIONS = 50
 """The least number of guidance corrections a run makes where an energy is active
 (``SamplerOptions.corrections``; None: one per step): the default step count, so that fewer steps
-repeat their corrections instead of making fewer. docs/choices.md."""
+repeat their corrections instead of making fewer: the bare sampler's default; a ``DiffusionPredictor``
+takes its policy's ``corrections`` (the presets hold this value). docs/choices.md."""
 
 
 @dataclass
@@ -87,7 +92,7 @@ class SamplerOptions:
 
     step_size: StepSize = "constant"
     clip: float | None = None
-    variance: Literal["beta", "posterior"] = "beta"
+    variance: Variance = "beta"
     guide_last_step: bool = False
     min_snr: float | None = None
     on_nonfinite: NonFinitePolicy = "raise"

@@ -30,6 +30,7 @@ from torch import Tensor
 
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.registry import format_validation_error
+from gftd_core.host.sampler import StepSize, Variance
 
 AgentFrame = Literal["auto", "observed", "fitted", "curve"]
 PRESETS = ("default", "paper", "fast")
@@ -47,7 +48,13 @@ class SamplingPolicy(BaseModel):
     (None: no curve band); ``min_snr``: no guidance below this SNR; ``jacobian_snr`` and
     ``fast_jacobian``: how the guidance gradient goes through the denoiser; ``exact_observed``:
     windows that observed less than this fraction of their history frames take the exact Jacobian
-    (None: none).
+    (None: none). The guidance step itself: ``step_size``, ``variance``, ``clip`` and
+    ``guide_last_step`` as :class:`~gftd_core.host.sampler.SamplerOptions` defines them, and, where an
+    energy term (``goal``, ``keepout``, ...) is active, the line search's largest step multiple
+    ``line_search`` and the least number of guidance corrections ``corrections`` (None: no line
+    search; one correction a step). A predictor copies these into its sampler's options
+    (:func:`~gftd_core.predict.predictor.policy_options`), so no inference setting has a value of its own
+    outside the policy.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -76,6 +83,24 @@ class SamplingPolicy(BaseModel):
         ge=0,
         le=1,
         description="windows that observed less than this share of their history take the exact Jacobian",
+    )
+    step_size: StepSize = Field(
+        description="guidance step λ_t of constant-rule terms: constant (Alg. 1), annealed or posterior"
+    )
+    variance: Variance = Field(description="ancestral noise variance: beta (σ² = β_t, Alg. 1) or posterior (β̃_t)")
+    clip: float | None = Field(
+        None, gt=0, allow_inf_nan=False, description="bound on each row's guidance change in one step (unset: none)"
+    )
+    guide_last_step: bool = Field(description="constant-rule terms also guide the last step (t = 0)")
+    line_search: float | None = Field(
+        None,
+        gt=0,
+        allow_inf_nan=False,
+        description="largest multiple of the guidance step the line search takes where an energy term is active "
+        "(unset: no line search)",
+    )
+    corrections: int | None = Field(
+        None, ge=1, description="least guidance corrections a run makes where an energy is active (unset: one a step)"
     )
 
     @classmethod
