@@ -2,50 +2,29 @@
 
 from __future__ import annotations
 
-import datetime as dt
 import json
 import os
-import platform
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
-import torch
+from gftd_core import bench
 
 RESULTS = Path(__file__).resolve().parent / "results"
 DEFAULT_ROOT = Path(__file__).resolve().parents[2] / "shared" / "data" / "eth_ucy"
 
 
 def machine() -> dict[str, Any]:
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "torch_threads": torch.get_num_threads(),
-        "load_average_1min": os.getloadavg()[0],
-    }
+    return bench.machine()
 
 
 def commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
-        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    return bench.commit()
 
 
 def header() -> dict[str, Any]:
-    """Command, commit, machine and date of this run."""
-    return {
-        "command": " ".join(["python", *sys.argv]),
-        "commit": commit(),
-        "machine": machine(),
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-    }
+    """Command, commit, machine and date of this run (:func:`gftd_core.bench.header`)."""
+    return bench.header(["python", *sys.argv])
 
 
 def data_root() -> str | None:

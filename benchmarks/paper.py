@@ -20,28 +20,20 @@ Choices (guidance weights, steps) are made on ``val`` with this same script;
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import resource
 import sys
-import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import _record
-import numpy as np
 import torch
 import torch.distributed as dist
 
-from gftd_core.data.batching import Batch
+from gftd_core import bench
+from gftd_core.bench import Condition
 from gftd_core.data.root import SPLITS
-from gftd_core.data.windows import OBS_LEN
-from gftd_core.eval.evaluation import evaluate
 from gftd_core.host.errors import GftdError
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import MIN_SNR, SamplerOptions
-from gftd_core.host.spec import build_corruptions
-from gftd_core.predict.baselines import ConstantVelocity
-from gftd_core.predict.build import build_predictor
 from gftd_core.predict.policy import SamplingPolicy
 from gftd_core.predict.predictor import DiffusionPredictor
 from gftd_core.train.trainer import setup_distributed
@@ -49,52 +41,9 @@ from gftd_core.train.trainer import setup_distributed
 DEFAULT = SamplingPolicy.preset("default")
 """The policy whose values the rows' tags are measured against."""
 
-
-@dataclass(frozen=True)
-class Condition:
-    """One table row: guidance, corruption, whether goals are the true endpoints, temperature (None: default)."""
-
-    table: str
-    guidance: str
-    corruption: str | None = None
-    oracle_goals: bool = False
-    temperature: float | None = None
-
-
-CONDITIONS: dict[str, Condition] = {
-    "pred": Condition("I", "gauss:weight=0.05"),  # chosen on val, as every guidance below
-    "repaint": Condition("I", "rec:weight=0.05,repaint"),
-    "goal": Condition("II", "rec,goal", oracle_goals=True),  # the soft goal energy at its defaults (paper Table II)
-    "goalpin": Condition("II", "rec,goalpin", oracle_goals=True),
-    "noise0.05": Condition("III", "gauss:weight=0.1", "noise:sigma=0.05"),  # T: the predictor's rules
-    "noise0.15": Condition("III", "gauss:weight=0.1", "noise:sigma=0.15"),
-    "missing0.25": Condition("IV", "gauss:weight=0.1", "missing:ratio=0.25"),
-    "missing0.5": Condition("IV", "gauss:weight=0.1", "missing:ratio=0.5"),
-    "missing0.75": Condition("IV", "rec:per_agent=true", "missing:ratio=0.75"),  # chosen on val
-}
-for sigma in (0.0, 0.05, 0.1, 0.15, 0.2):
-    noise = f"noise:sigma={sigma}" if sigma else None
-    CONDITIONS[f"fig4_gftd_{sigma}"] = Condition("fig4", "gauss:weight=0.1", noise)
-    CONDITIONS[f"fig4_repaint_{sigma}"] = Condition("fig4", "rec:weight=0.05,repaint", noise)
-
-
-class OracleGoals:
-    """Goal guidance towards each agent's true final position (paper Table II)."""
-
-    def __init__(self, predictor: DiffusionPredictor) -> None:
-        self.predictor = predictor
-
-    def predict(self, batch: Batch, samples: int, generator: torch.Generator) -> torch.Tensor:
-        world, _ = self.predictor.sample(batch, samples, generator, batch.world[:, :, -1], batch.agent_mask)
-        return world[:, :, :, OBS_LEN:]
-
-
-def subset(windows: list, limit: int | None, seed: int = 0) -> list:
-    """A fixed random subset of ``limit`` windows (all when None), in the original order."""
-    if limit is None or limit >= len(windows):
-        return windows
-    keep = np.sort(np.random.default_rng(seed).choice(len(windows), limit, replace=False))
-    return [windows[i] for i in keep]
+CONDITIONS = bench.CONDITIONS
+"""The tables' rows (``gftd_core.bench``: one implementation for this script and ``gftd bench paper``)."""
+OracleGoals, subset = bench.OracleGoals, bench.subset  # the other study scripts import them from here
 
 
 def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredictor:
@@ -110,58 +59,29 @@ def make_predictor(cond: Condition, split: str, args, regs) -> DiffusionPredicto
         fast_jacobian=args.fast_jacobian,
     )
     one_temperature = cond.temperature is not None
-    predictor = build_predictor(
-        args.checkpoint.format(split=split), cond.guidance, steps=args.steps, options=options,
-        select=args.select, registries=regs, policy=DEFAULT, agent_frame=args.agent_frame,
+    return bench.make_predictor(
+        cond, split, DEFAULT, regs, checkpoint=args.checkpoint, steps=args.steps, options=options,
+        select=args.select, dense=args.dense, agent_frame=args.agent_frame,
         noisy_temperature=None if one_temperature else args.noisy_temperature,
         solo_temperature=None if one_temperature else args.solo_temperature,
         curve_std=args.curve_std, noisy_std=args.noisy_std,
     )  # fmt: skip
-    if args.dense:  # the paper's graph: every pair of agents, whatever the model's interaction radius
-        denoiser = predictor.model.denoiser
-        denoiser.params = denoiser.params.model_copy(update={"radius": None})
-    return predictor
 
 
 def split_windows(split: str, args, regs) -> list:
     """The windows of ``args.part`` with at least ``--min-agents`` agents, subset to ``--limit``."""
-    source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
-    windows = [w for w in source.windows(args.part) if w.n_agents >= args.min_agents]
-    return subset(windows, args.limit)
+    return bench.split_windows(regs, split, args.part, args.limit, args.min_agents, root=_record.data_root())
 
 
 def run_condition(name: str, cond: Condition, split: str, args, regs) -> dict:
-    predictor = make_predictor(cond, split, args, regs)
-    chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
-    corruption = build_corruptions(cond.corruption, regs) or None
-    windows = split_windows(split, args, regs)
+    """One row (:func:`gftd_core.bench.score_condition`) of ``cond`` on ``split`` with this script's options."""
     shard = (dist.get_rank(), dist.get_world_size()) if dist.is_initialized() else (0, 1)
-    start = time.perf_counter()
-    ours = evaluate(chosen, windows, samples=args.samples, seed=args.seed, corruption=corruption, shard=shard)
-    seconds = time.perf_counter() - start
-    cv = evaluate(ConstantVelocity(), windows, samples=1, seed=args.seed, corruption=corruption, shard=shard)
-    return {
-        "condition": name,
-        "table": cond.table,
-        "split": split,
-        "guidance": cond.guidance,
-        "corruption": cond.corruption,
-        "seconds": seconds,
-        "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "processes": shard[1],
-        "temperature": predictor.sampler.options.tau,
-        "noisy_temperature": predictor.policy.noisy_temperature,
-        "solo_temperature": predictor.policy.solo_temperature,
-        "curve_std": predictor.policy.curve_std,
-        "noisy_std": predictor.policy.noisy_std,
-        "jacobian_snr": predictor.sampler.options.jacobian_snr,
-        "min_snr": predictor.sampler.options.min_snr,
-        "fast_jacobian": predictor.sampler.options.fast_jacobian,
-        "agent_frame": args.agent_frame,
-        "select": args.select,
-        "metrics": ours.metrics,
-        "cv": cv.metrics,
-    }
+    predictor = make_predictor(cond, split, args, regs)
+    windows = split_windows(split, args, regs)
+    return bench.score_condition(
+        name, cond, split, predictor, windows, regs, samples=args.samples, seed=args.seed, select=args.select,
+        shard=shard,
+    )  # fmt: skip
 
 
 def _temperature_arg(text: str) -> float:
@@ -194,9 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of this script (also used by ``seeds.py`` for its defaults)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", default="val", choices=["val", "test"])
-    parser.add_argument(
-        "--conditions", default="pred,repaint,goal,goalpin,noise0.05,noise0.15,missing0.25,missing0.5,missing0.75"
-    )
+    parser.add_argument("--conditions", default=",".join(bench.TABLES))
     parser.add_argument("--splits", default=",".join(SPLITS))
     parser.add_argument("--set", action="append", default=[], help="override a guidance: CONDITION=GUIDANCE")
     parser.add_argument("--checkpoint", default="{split}", help="checkpoint name/path pattern")
@@ -267,15 +185,16 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     distributed = setup_distributed()
-    lead = not distributed or dist.get_rank() == 0
+    shard = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
     regs = load_registries()
     overrides = dict(item.split("=", 1) for item in args.set)
     path = _record.RESULTS / f"{args.name}.json"
-    record = json.loads(path.read_text()) if path.exists() else {"rows": []}
+    record = bench.load_record(path)
     record.update(
         _record.header(), part=args.part, steps=args.steps, samples=args.samples, limit=args.limit,
         min_agents=args.min_agents, agent_frame=args.agent_frame,
     )  # fmt: skip
+    rows = []
     for name in args.conditions.split(","):
         base = CONDITIONS[name]
         temperature = base.temperature if args.temperature is None else args.temperature or None
@@ -288,22 +207,15 @@ def main() -> None:
         label += "" if solo_default else _solo_tag(args)
         label += "" if cond.guidance == base.guidance else f"@{cond.guidance}"  # --set: a row of its own
         label += f"@select={args.select}" if args.select else ""
-        for split in args.splits.split(","):
-            row = run_condition(label, cond, split, args, regs)
-            if not lead:
-                continue
-            row["command"] = record["command"]  # a file can gather rows of several runs
-            record["rows"] = [r for r in record["rows"] if (r["condition"], r["split"]) != (label, split)] + [row]
-            _record.write(args.name, record)
-            m, c = row["metrics"], row["cv"]
-            print(
-                f"{name:>14} {split:>6} {cond.guidance:<28} {m['min_jade']:.3f}/{m['min_jfde']:.3f} "
-                f"(cv {c['min_jade']:.3f}/{c['min_jfde']:.3f}) {row['seconds']:.0f}s",
-                flush=True,
-            )
+        rows.append((name, label, cond))
+    bench.run_tables(
+        rows, args.splits.split(","), lambda cond, split: make_predictor(cond, split, args, regs),
+        lambda split: split_windows(split, args, regs), path, record, regs, part=args.part, samples=args.samples,
+        seed=args.seed, select=args.select, shard=shard, echo=lambda line: print(line, flush=True),
+    )  # fmt: skip
     if distributed:
         dist.destroy_process_group()
-    if lead:
+    if shard[0] == 0:
         print(f"wrote {path}")
 
 

@@ -25,6 +25,7 @@ LAYERS = {
     "api": 4,
     "builtins": 4,
     "plugin": 4,
+    "bench": 4,
     "cli": 5,
 }
 """A unit (a sub-package or a top-level module) imports only units of a lower layer, and itself."""

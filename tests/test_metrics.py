@@ -5,7 +5,13 @@ from __future__ import annotations
 import pytest
 import torch
 
-from gftd_core.eval.metrics import MetricAccumulator, collision_rates, joint_errors, marginal_errors
+from gftd_core.eval.metrics import (
+    MetricAccumulator,
+    best_joint_sample,
+    collision_rates,
+    joint_errors,
+    marginal_errors,
+)
 
 
 def offsets(errors: list[list[list[float]]]) -> torch.Tensor:
@@ -132,3 +138,36 @@ def test_collision_matches_brute_force_sampling() -> None:
             assert rates[w, k].item() == pytest.approx(expected.item())
             checked += 1
     assert checked >= 4 and 0 < rates.mean() < 1
+
+
+def test_min_col_pred_is_the_collision_rate_of_the_best_jade_sample() -> None:
+    # Two agents whose true paths run 0.1 m apart (a collision); sample 0 is the truth itself, sample 1
+    # moves agent B 5 m away: worse jointly, and collision-free.
+    gt = torch.stack([paths([(0.0, 0.0), (1.0, 0.0)], [(0.0, 0.1), (1.0, 0.1)])]).double()  # (1, N, T, 2)
+    apart = paths([(0.0, 0.0), (1.0, 0.0)], [(0.0, 5.1), (1.0, 5.1)]).double()
+    mask = torch.ones(1, 2, dtype=torch.bool)
+    acc = MetricAccumulator()
+    per_window = acc.update(torch.stack([gt[0], apart]).unsqueeze(0), gt, mask)
+    res = acc.result()
+    assert best_joint_sample(torch.stack([gt[0], apart]).unsqueeze(0), gt, mask).tolist() == [0]
+    assert per_window["min_col_pred"].tolist() == [1.0]
+    assert res["min_col_pred"] == 1.0 and res["col_mean"] == pytest.approx(0.5)
+    # The same samples in the other order: the best sample is still the colliding one.
+    swapped = MetricAccumulator()
+    swapped.update(torch.stack([apart, gt[0]]).unsqueeze(0), gt, mask)
+    assert swapped.result()["min_col_pred"] == 1.0
+
+
+def test_min_col_pred_takes_the_first_of_tied_samples_and_averages_over_windows() -> None:
+    # Agent B is 0.875 m off the truth in both samples (exact in binary): 0.125 m from A (a collision)
+    # or 1.875 m from it.
+    gt = paths([(0.0, 0.0), (0.0, 0.0)], [(0.0, 1.0), (0.0, 1.0)])
+    near = paths([(0.0, 0.0), (0.0, 0.0)], [(0.0, 0.125), (0.0, 0.125)])
+    far = paths([(0.0, 0.0), (0.0, 0.0)], [(0.0, 1.875), (0.0, 1.875)])
+    mask = torch.ones(2, 2, dtype=torch.bool)
+    pred = torch.stack([torch.stack([far, near]), torch.stack([near, far])])  # (W=2, K=2, N, T, 2)
+    truth = torch.stack([gt, gt])
+    assert best_joint_sample(pred, truth, mask).tolist() == [0, 0]  # a tie: the first sample
+    acc = MetricAccumulator()
+    acc.update(pred, truth, mask)
+    assert acc.result()["min_col_pred"] == pytest.approx(0.5)  # window 0: far (0), window 1: near (1)

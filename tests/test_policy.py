@@ -65,3 +65,32 @@ def test_plan_applies_each_rule_to_its_windows():
     assert choice.exact.tolist() == [False, False, True, False]
     paper = plan(SamplingPolicy.preset("paper"), stats)
     assert paper.temperature is None and not paper.fitted.any() and not paper.curve.any() and paper.exact is None
+
+
+def test_every_sampler_setting_a_predictor_uses_comes_from_its_policy(tiny_checkpoint):
+    from gftd_core.host.sampler import SamplerOptions
+    from gftd_core.predict.build import build_predictor
+    from gftd_core.predict.predictor import POLICY_OPTIONS
+
+    assert set(POLICY_OPTIONS) <= set(SamplingPolicy.model_fields)
+    policy = SamplingPolicy.preset("default").with_overrides(["line_search=3", "corrections=7", "step_size=annealed"])
+    options = build_predictor(str(tiny_checkpoint), "rec", policy=policy).sampler.options
+    assert {k: getattr(options, k) for k in POLICY_OPTIONS} == {k: getattr(policy, k) for k in POLICY_OPTIONS}
+    # An options field off the sampler's default overrides the policy (None: the line search off) ...
+    off = build_predictor(str(tiny_checkpoint), "rec", policy=policy, options=SamplerOptions(line_search=None))
+    assert off.sampler.options.line_search is None and off.policy.line_search is None
+    # ... and SamplerOptions() leaves every setting to the policy.
+    kept = build_predictor(str(tiny_checkpoint), "rec", policy=policy, options=SamplerOptions())
+    assert kept.sampler.options.line_search == 3 and kept.sampler.options.corrections == 7
+
+
+def test_the_presets_keep_the_bare_samplers_step_settings():
+    from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
+
+    bare = SamplerOptions()
+    for name in PRESETS:
+        policy = SamplingPolicy.preset(name)
+        assert (policy.line_search, policy.corrections) == (LINE_SEARCH, CORRECTIONS)
+        assert (policy.step_size, policy.variance, policy.clip, policy.guide_last_step) == (
+            bare.step_size, bare.variance, bare.clip, bare.guide_last_step,
+        )  # fmt: skip

@@ -45,6 +45,11 @@ LAZY_COMMANDS: dict[str, tuple[str, str, str]] = {
         "Evaluate a predictor with minJADE/minJFDE (K samples), minADE/minFDE and collision rate.",
     ),
     "train": ("gftd_core.cli.train", "train_command", "Train the full-trajectory diffusion model."),
+    "bench": (
+        "gftd_core.cli.bench",
+        "bench_app",
+        "Run the paper's tables over a sampling policy and write the result records the report reads.",
+    ),
     "sample": (
         "gftd_core.cli.sample",
         "sample_command",
@@ -156,8 +161,6 @@ def plugins_command(
         params = ", ".join(f"{k}={v!r}" for k, v in r["parameters"].items())
         table.add_row(r["kind"], r["name"], r["distribution"], r["version"], params, r["description"])
     Console(width=200).print(table)
-
-
 
 
 # typer's usage errors: click's classes in older typer, a vendored copy in newer; found by name.

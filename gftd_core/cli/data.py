@@ -48,9 +48,7 @@ def stats_command(
     folder: Annotated[
         Path | None, typer.Argument(help="a folder (or file) of your own .txt / .ndjson tracks", show_default=False)
     ] = None,
-    split: Annotated[
-        str | None, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)} or 'all'")
-    ] = None,
+    split: Annotated[str | None, typer.Option("--split", help=f"held-out scene: {', '.join(SPLITS)} or 'all'")] = None,
     data_root: DataRootOption = None,
     fps: FpsOption = None,
     scale: ScaleOption = None,
@@ -139,6 +137,7 @@ LABELS = {
     "min_fde": "minFDE",
     "col_mean": "collision (mean over K)",
     "col_max": "collision (max over K)",
+    "min_col_pred": "collision (best sample)",
 }
 
 

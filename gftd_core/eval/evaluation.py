@@ -38,7 +38,7 @@ from torch import Tensor
 
 from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
-from gftd_core.eval.metrics import COLLISION_RADIUS, MetricAccumulator, marginal_errors
+from gftd_core.eval.metrics import COLLISION_RADIUS, JOINT, MetricAccumulator, marginal_errors
 from gftd_core.host.errors import DataError, SamplingError
 from gftd_core.host.runtime import generator_for
 
@@ -94,7 +94,7 @@ def _check_prediction(pred: Tensor, batch: Batch, samples: int) -> Tensor:
     return pred
 
 
-PER_WINDOW = ("min_jade", "min_jfde", "col_mean", "col_max", "ade_sum", "fde_sum", "agents")
+PER_WINDOW = (*JOINT, "ade_sum", "fde_sum", "agents")
 
 
 def _score(pred: Tensor, batch: Batch, radius: float) -> dict[str, Tensor]:
@@ -108,7 +108,7 @@ def _score(pred: Tensor, batch: Batch, radius: float) -> dict[str, Tensor]:
 def _metrics(per_window: dict[str, np.ndarray]) -> dict[str, float]:
     """Unweighted means over windows (joint), agent-weighted means (marginal); see :mod:`~gftd_core.eval.metrics`."""
     agents = float(per_window["agents"].sum())
-    out = {k: float(per_window[k].mean()) for k in ("min_jade", "min_jfde", "col_mean", "col_max")}
+    out = {k: float(per_window[k].mean()) for k in JOINT}
     out.update(
         min_ade=float(per_window["ade_sum"].sum()) / agents,
         min_fde=float(per_window["fde_sum"].sum()) / agents,

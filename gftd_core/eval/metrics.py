@@ -18,6 +18,10 @@ metres, ``agent_mask`` ``(W, N)``. With ``e[w,k,n,t] = |pred - gt|``:
   at least one other; windows with one agent score 0. Per window the harness
   reports the mean over samples (``col_mean``) and the maximum (``col_max``);
   both are then averaged over windows, unweighted.
+- ``min_col_pred``: the harness's collision rate of the sample that scores the
+  window's minJADE (the first such sample on a tie, as ``np.argmin``), averaged
+  over windows, unweighted: how often the best joint prediction itself has agents
+  colliding, which ``col_mean`` (all K samples) cannot show.
 """
 
 from __future__ import annotations
@@ -28,6 +32,8 @@ import torch
 from torch import Tensor
 
 COLLISION_RADIUS = 0.1
+JOINT = ("min_jade", "min_jfde", "col_mean", "col_max", "min_col_pred")
+"""The per-window metrics averaged over windows, unweighted (the marginal ones are agent-weighted)."""
 
 
 def _errors(pred: Tensor, gt: Tensor) -> Tensor:
@@ -35,14 +41,26 @@ def _errors(pred: Tensor, gt: Tensor) -> Tensor:
     return torch.linalg.vector_norm(pred - gt.unsqueeze(1), dim=-1)
 
 
-def joint_errors(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> tuple[Tensor, Tensor]:
-    """Per-window minJADE and minJFDE ``(W,)``: the best single sample for all agents."""
+def joint_sample_errors(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> tuple[Tensor, Tensor]:
+    """Per-sample joint ADE and FDE ``(W, K)``: each sample's error averaged over the window's agents."""
     err = _errors(pred, gt)
     m = agent_mask.unsqueeze(1).to(err.dtype)  # (W, 1, N)
     n = agent_mask.sum(dim=-1).clamp_min(1).to(err.dtype).unsqueeze(1)  # (W, 1)
     ade = (err.mean(dim=-1) * m).sum(dim=-1) / n  # (W, K)
     fde = (err[..., -1] * m).sum(dim=-1) / n
+    return ade, fde
+
+
+def joint_errors(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> tuple[Tensor, Tensor]:
+    """Per-window minJADE and minJFDE ``(W,)``: the best single sample for all agents."""
+    ade, fde = joint_sample_errors(pred, gt, agent_mask)
     return ade.min(dim=1).values, fde.min(dim=1).values
+
+
+def best_joint_sample(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> Tensor:
+    """``(W,)`` index of each window's minJADE sample (the first on a tie: ``argmin``, as the harness's
+    ``np.argmin``)."""
+    return joint_sample_errors(pred, gt, agent_mask)[0].argmin(dim=1)
 
 
 def marginal_errors(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> tuple[Tensor, Tensor]:
@@ -119,14 +137,16 @@ class MetricAccumulator:
         pred, gt = pred.detach().double(), gt.detach().double()
         keep = agent_mask.any(dim=-1)
         pred, gt, agent_mask = pred[keep], gt[keep], agent_mask[keep]
-        jade, jfde = joint_errors(pred, gt, agent_mask)
+        sample_ade, sample_fde = joint_sample_errors(pred, gt, agent_mask)
         ade, fde = marginal_errors(pred, gt, agent_mask)
         col = collision_rates(pred, agent_mask, self.radius)
+        best = sample_ade.argmin(dim=1, keepdim=True)  # the first minJADE sample, as best_joint_sample
         per_window = {
-            "min_jade": jade,
-            "min_jfde": jfde,
+            "min_jade": sample_ade.min(dim=1).values,
+            "min_jfde": sample_fde.min(dim=1).values,
             "col_mean": col.mean(dim=1),
             "col_max": col.max(dim=1).values,
+            "min_col_pred": col.gather(1, best).squeeze(1),
         }
         for key, value in per_window.items():
             self.sums[key] = self.sums.get(key, 0.0) + float(value.sum())
@@ -137,10 +157,10 @@ class MetricAccumulator:
         return per_window
 
     def result(self) -> dict[str, float]:
-        """Means: ``min_jade``, ``min_jfde``, ``min_ade``, ``min_fde``, ``col_mean``, ``col_max``."""
+        """Means: ``min_jade``, ``min_jfde``, ``min_ade``, ``min_fde``, ``col_mean``, ``col_max``, ``min_col_pred``."""
         if self.windows == 0:
             raise ValueError("no windows were accumulated")
-        out = {key: self.sums[key] / self.windows for key in ("min_jade", "min_jfde", "col_mean", "col_max")}
+        out = {key: self.sums[key] / self.windows for key in JOINT}
         out["min_ade"] = self.sums["ade_sum"] / self.agents
         out["min_fde"] = self.sums["fde_sum"] / self.agents
         out["windows"] = float(self.windows)

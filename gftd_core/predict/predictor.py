@@ -27,13 +27,33 @@ from gftd_core.predict.selection import Selector
 FIT_DEGREE = {"fitted": 1, "curve": 2}
 """Degree of the polynomial each fitting agent frame draws through the observed frames."""
 
-POLICY_OPTIONS = ("temperature", "jacobian_snr", "min_snr", "fast_jacobian")
+POLICY_OPTIONS = (
+    "temperature",
+    "jacobian_snr",
+    "min_snr",
+    "fast_jacobian",
+    "step_size",
+    "variance",
+    "clip",
+    "guide_last_step",
+    "line_search",
+    "corrections",
+)
 """The :class:`SamplerOptions` fields a policy sets; an options object that sets one overrides the policy."""
+
+_UNSET = SamplerOptions()
+"""The options' own defaults: a field off its default counts as set (:func:`effective_policy`)."""
 
 
 def effective_policy(policy: SamplingPolicy, options: SamplerOptions, **fields: Any) -> SamplingPolicy:
-    """``policy`` with the settings ``options`` sets (not None) and the ``fields`` given (None: that rule off)."""
-    given = {k: getattr(options, k) for k in POLICY_OPTIONS if getattr(options, k) is not None}
+    """``policy`` with the settings ``options`` sets and the ``fields`` given (None: that rule off).
+
+    An options field counts as set when it differs from :class:`SamplerOptions`' default (None for the
+    temperature, the Jacobian settings and ``min_snr``; the bare sampler's own values for the step
+    settings, e.g. ``line_search=10``): ``SamplerOptions(line_search=None)`` switches the line search
+    off, while ``SamplerOptions()`` leaves every setting to the policy.
+    """
+    given = {k: getattr(options, k) for k in POLICY_OPTIONS if getattr(options, k) != getattr(_UNSET, k)}
     return policy.with_overrides({**given, **fields})
 
 

@@ -1,0 +1,74 @@
+"""``gftd bench paper``: the paper's tables over a policy, written as the records the report reads."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from conftest import run_cli
+
+from gftd_core.bench import CONDITIONS, add_row, condition_guidance
+
+SCHEMA = {"condition", "table", "split", "guidance", "corruption", "seconds", "temperature", "agent_frame", "metrics"}
+"""Row keys ``benchmarks/paper.py`` writes and ``benchmarks/report.py`` reads (among others)."""
+
+
+def _bench(tiny_checkpoint: Path, out: Path, policy: str, capsys: pytest.CaptureFixture[str]) -> dict:
+    root = tiny_checkpoint.parents[1] / "eth_ucy"
+    code, stdout, err = run_cli(
+        [
+            "bench", "paper", "--policy", policy, "--part", "val", "--splits", "eth",
+            "--conditions", "pred,missing0.5", "--limit", "2", "--samples", "3",
+            "--checkpoint", str(tiny_checkpoint), "--data-root", str(root), "--out", str(out),
+            "--name", f"paper_val_{policy}",
+        ],
+        capsys,
+    )  # fmt: skip
+    assert code == 0, err
+    assert f"wrote {out / f'paper_val_{policy}.json'}" in stdout
+    return json.loads((out / f"paper_val_{policy}.json").read_text())
+
+
+def test_bench_paper_writes_one_row_per_condition_and_split(tiny_checkpoint, tmp_path, capsys):
+    record = _bench(tiny_checkpoint, tmp_path, "default", capsys)
+    assert {"command", "commit", "machine", "date", "part", "samples", "limit", "agent_frame"} <= set(record)
+    assert record["part"] == "val" and record["policy"] == "default" and record["limit"] == 2
+    assert record["command"].startswith("gftd bench paper --policy default --part val")
+    assert str(tmp_path) not in record["command"]  # no folder of this machine
+    rows = {(r["condition"], r["split"]): r for r in record["rows"]}
+    assert set(rows) == {("pred", "eth"), ("missing0.5", "eth")}
+    for row in rows.values():
+        assert SCHEMA <= set(row) and row["policy"] == "default" and "test_runs" not in row
+        assert row["metrics"]["windows"] == 2 and "min_col_pred" in row["metrics"]
+        assert row["cv"]["windows"] == 2
+    assert rows["pred", "eth"]["guidance"] == CONDITIONS["pred"].guidance
+    assert rows["missing0.5", "eth"]["corruption"] == "missing:ratio=0.5"
+
+
+def test_the_paper_preset_samples_the_papers_own_guidance(tiny_checkpoint, tmp_path, capsys):
+    record = _bench(tiny_checkpoint, tmp_path, "paper", capsys)
+    rows = {r["condition"]: r for r in record["rows"]}
+    assert rows["pred"]["guidance"] == "rec" and rows["pred"]["agent_frame"] == "observed"
+    assert rows["pred"]["temperature"] == 1.0 and rows["pred"]["policy"] == "paper"
+    assert condition_guidance(CONDITIONS["repaint"], "paper").guidance == "rec,repaint"
+    assert condition_guidance(CONDITIONS["repaint"], "default") == CONDITIONS["repaint"]
+
+
+def test_test_rows_count_their_runs():
+    record: dict = {"rows": [{"condition": "pred", "split": "eth"}]}  # a row from before the count: unknown
+    assert add_row(record, {"condition": "pred", "split": "eth"}, "test")["test_runs"] is None
+    assert add_row(record, {"condition": "goal", "split": "eth"}, "test")["test_runs"] == 1
+    assert add_row(record, {"condition": "goal", "split": "eth"}, "test")["test_runs"] == 2
+    assert "test_runs" not in add_row(record, {"condition": "goal", "split": "eth"}, "val")
+    assert len(record["rows"]) == 2
+
+
+@pytest.mark.parametrize(
+    "args,match",
+    [(["--conditions", "tableV"], "--conditions"), (["--splits", "mars"], "--splits"), (["--part", "train"], "--part")],
+)
+def test_bad_choices_are_one_line_errors(args, match, tmp_path, capsys):
+    code, _, err = run_cli(["bench", "paper", "--name", "x", "--out", str(tmp_path), *args], capsys)
+    assert code != 0 and match in err and len(err.strip().splitlines()) == 1
+    assert not list(tmp_path.iterdir())
