@@ -17,7 +17,8 @@ the part, not the first N):
 
 Per case: minJADE / minJFDE (K = 20, joint over each original window's agents) of the model and of
 constant velocity, the gain over constant velocity, and the ratio to ``plain``. ``--radius R``
-samples with an interaction radius of R metres in place of the checkpoint's (to choose one on val).
+samples with an interaction radius of R metres in place of the checkpoint's (to choose one on val);
+``--checkpoint runs/{model}_x/best`` scores other checkpoints on each model's val windows.
 Writes ``benchmarks/results/<name>.json`` and ``.md``; never reads a test part.
 """
 
@@ -167,9 +168,10 @@ def evenly(windows: list[Window], count: int) -> list[Window]:
 def model_row(model: str, args: argparse.Namespace, regs) -> dict:
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=model)
     windows = evenly([w for w in source.windows("val") if w.n_agents >= 1], args.windows)
-    policy = resolve_policy(args.policy, resolve(model))
+    checkpoint = args.checkpoint.format(model=model)
+    policy = resolve_policy(args.policy, resolve(checkpoint))
     guidance = policy.guidance if args.guidance is None else args.guidance
-    predictor = build_predictor(model, guidance, registries=regs, policy=policy)
+    predictor = build_predictor(checkpoint, guidance, registries=regs, policy=policy)
     if args.radius is not None:
         denoiser = predictor.model.denoiser
         denoiser.params = denoiser.params.model_copy(update={"radius": None if args.radius <= 0 else args.radius})
@@ -231,6 +233,7 @@ def main() -> None:
     parser.add_argument("--policy", default=None)
     parser.add_argument("--radius", type=float, default=None, help="interaction radius override (0: dense)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--checkpoint", default="{model}", help="checkpoint name or folder ({model}: the split)")
     parser.add_argument("--name", default="stress")
     args = parser.parse_args()
     torch.set_num_threads(1)
