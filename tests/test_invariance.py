@@ -38,23 +38,15 @@ def scene(history: np.ndarray, ids: np.ndarray) -> Scene:
     return Scene("walkers", 7, ids, history, np.ones(history.shape[:2], dtype=bool))
 
 
-def test_a_standing_agent_far_away_changes_nothing(sampler: Sampler) -> None:
+@pytest.mark.parametrize("distance, changes", [(60.0, False), (2.0, True)])
+def test_a_standing_agent_changes_the_walkers_only_when_near(sampler: Sampler, distance: float, changes: bool) -> None:
+    """60 m away: the walkers' samples stay within 5 cm; 2 m away they move (so the test can fail)."""
     history, ids = walkers()
     alone = sampler.sample(scene(history, ids), samples=SAMPLES, seed=3).world
-    standing = np.broadcast_to(history[:, -1].mean(0) + np.array([60.0, 0.0]), (1, 8, 2))
+    standing = np.broadcast_to(history[:, -1].mean(0) + np.array([distance, 0.0]), (1, 8, 2))
     crowd = scene(np.concatenate([history, standing]), np.append(ids, 99))
-    with_far = sampler.sample(crowd, samples=SAMPLES, seed=3).world[:, : len(ids)]
-    assert np.abs(with_far - alone).max() < 0.05
-
-
-def test_a_standing_agent_nearby_is_seen(sampler: Sampler) -> None:
-    """The far-agent test can fail: the same agent 2 m away changes the walkers' samples."""
-    history, ids = walkers()
-    alone = sampler.sample(scene(history, ids), samples=SAMPLES, seed=3).world
-    standing = np.broadcast_to(history[:, -1].mean(0) + np.array([2.0, 0.0]), (1, 8, 2))
-    crowd = scene(np.concatenate([history, standing]), np.append(ids, 99))
-    with_near = sampler.sample(crowd, samples=SAMPLES, seed=3).world[:, : len(ids)]
-    assert np.abs(with_near - alone).max() > 0.05
+    with_standing = sampler.sample(crowd, samples=SAMPLES, seed=3).world[:, : len(ids)]
+    assert (np.abs(with_standing - alone).max() > 0.05) == changes
 
 
 @pytest.mark.parametrize("angle, shift", [(1.0, (0.0, 0.0)), (4.0, (80.0, -60.0)), (2.5, (1000.0, -2000.0))])
