@@ -85,6 +85,11 @@ class SamplerOptions:
     ``corrections``: with fewer steps than this, steps where an energy is active repeat their guidance
     correction so that the run makes at least this many (:meth:`GuidedSampler._extra_corrections`);
     None: one correction per step.
+    ``x0_clip``: the ancestral step's mean is taken from x̂0 clamped to ``[-x0_clip, x0_clip]`` (the
+    standardised latent; "clip_denoised" of Nichol & Dhariwal's respaced sampler): where nothing is
+    clamped the step is unchanged to the bit, where x̂0 is amplified noise (few steps: the first step
+    of a 10-step cosine schedule divides ε's error by √α ≈ 0.003) it cannot leave the data's range;
+    None: no clamp (Alg. 1).
     ``record_x0``: how many samples of each window (the first ones) have their x̂0 recorded, decoded,
     at every step (:class:`DenoisingTrace`, ``SampleOutput.denoising``; 0: none). Recording reads the
     values the step computed anyway and draws no noise, so the samples are the same with it as without.
@@ -103,6 +108,7 @@ class SamplerOptions:
     line_search: float | None = LINE_SEARCH
     corrections: int | None = CORRECTIONS
     record_x0: int = 0
+    x0_clip: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.record_x0, int) and not isinstance(self.record_x0, bool) and self.record_x0 >= 0):
@@ -438,6 +444,10 @@ class GuidedSampler:
         s, i = self.schedule, ctx.i
         z, eps = ctx.z_t.detach(), ctx.eps.detach()
         mean = (z - s.betas[i] / s.sqrt_one_minus_alpha_bars[i] * eps) / s.alphas[i].sqrt()
+        if self.options.x0_clip is not None:  # the x̂0 form of the same mean, μ = c₀ x̂0 + c_t x_t, moved by the clamp
+            x0 = ctx.x0.detach()
+            c0 = s.alpha_bars_prev[i].sqrt() * s.betas[i] / (1 - s.alpha_bars[i])
+            mean = mean + c0 * (x0.clamp(-self.options.x0_clip, self.options.x0_clip) - x0)
         if i == 0:
             return mean
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]

@@ -68,9 +68,25 @@ def build_predictor(
     predictor = DiffusionPredictor(
         model, terms, conditioners, steps, options, policy=chosen, selector=selector, **settings
     )
-    for line in idle_terms(predictor.sampler):
+    for line in [*idle_terms(predictor.sampler), *few_step_notes(predictor.sampler)]:
         warnings.warn(line, GftdWarning, stacklevel=2)
     return predictor
+
+
+FEW_STEPS = 25
+"""Below this many steps a run without ``x0_clip`` is warned about (docs/choices.md, "Few steps")."""
+
+
+def few_step_notes(sampler: GuidedSampler) -> list[str]:
+    """A line when the schedule is short and x̂0 is not clamped: the first ancestral step of a respaced
+    cosine schedule divides ε's error by √α_t (about 350 at 10 steps), which throws samples far away."""
+    steps = sampler.schedule.steps
+    if steps >= FEW_STEPS or sampler.options.x0_clip is not None:
+        return []
+    return [
+        f"{steps} sampling steps without x0_clip: samples can land far outside plausible speeds; "
+        "--set x0_clip=5 (as the fast policy does) or take at least 25 steps"
+    ]
 
 
 def idle_terms(sampler: GuidedSampler) -> list[str]:

@@ -52,7 +52,8 @@ class SamplingPolicy(BaseModel):
     ``guide_last_step`` as :class:`~gftd_core.host.sampler.SamplerOptions` defines them, and, where an
     energy term (``goal``, ``keepout``, ...) is active, the line search's largest step multiple
     ``line_search`` and the least number of guidance corrections ``corrections`` (None: no line
-    search; one correction a step). A predictor copies these into its sampler's options
+    search; one correction a step), and ``x0_clip``, the clamp of x̂0 in the ancestral step that keeps
+    few-step runs in the data's range. A predictor copies these into its sampler's options
     (:func:`~gftd_core.predict.predictor.policy_options`), so no inference setting has a value of its own
     outside the policy.
     """
@@ -101,6 +102,12 @@ class SamplingPolicy(BaseModel):
     )
     corrections: int | None = Field(
         None, ge=1, description="least guidance corrections a run makes where an energy is active (unset: one a step)"
+    )
+    x0_clip: float | None = Field(
+        None,
+        gt=0,
+        allow_inf_nan=False,
+        description="clamp of x̂0 (standardised latent) in the ancestral step, for runs of few steps (unset: none)",
     )
 
     @classmethod

@@ -38,6 +38,7 @@ POLICY_OPTIONS = (
     "guide_last_step",
     "line_search",
     "corrections",
+    "x0_clip",
 )
 """The :class:`SamplerOptions` fields a policy sets; an options object that sets one overrides the policy."""
 
