@@ -111,7 +111,8 @@ def _idle(tiny_checkpoint: Path, guidance: Any, steps: int) -> list[str]:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         Sampler(tiny_checkpoint, guidance, steps=steps)
-    return [str(w.message) for w in caught if issubclass(w.category, GftdWarning)]
+    lines = [str(w.message) for w in caught if issubclass(w.category, GftdWarning)]
+    return [line for line in lines if line.startswith("guidance ")]  # the few-step note: tests/test_few_steps.py
 
 
 def test_a_window_between_the_steps_is_warned_about_by_name(tiny_checkpoint: Path) -> None:
@@ -136,7 +137,7 @@ def test_the_cli_prints_the_warning_in_one_line(tiny_checkpoint: Path, tmp_path:
     args += ["--steps", "3", "--guidance", "rec:start=0.3:stop=0.15", "--out", str(tmp_path / "o.json")]
     code, out, err = run_cli(args, capsys)
     assert code == 0 and "wrote" in out
-    lines = [line for line in err.splitlines() if line.startswith("warning: ")]
+    lines = [line for line in err.splitlines() if line.startswith("warning: guidance ")]
     assert lines == [
         "warning: guidance 'rec' guides none of the 3 sampling steps: none falls in its active window "
         "(start=0.3, stop=0.15); widen the window or take more --steps"

@@ -182,7 +182,7 @@ def test_max_memory_gib_moves_the_bound(tiny_checkpoint, tmp_path, capsys):
     scene = _scene_file(tmp_path, 40)
     need = sampling_memory_bytes(40, 2, 16) / 2**30
     assert 0.001 < need < 0.01
-    base = _sample(tiny_checkpoint, tmp_path / "o.json", scene, "--samples", "2", "--steps", "2")
+    base = _sample(tiny_checkpoint, tmp_path / "o.json", scene, "--samples", "2", "--steps", "2", "--set", "x0_clip=5")
     code, _, err = run_cli([*base, "--max-memory-gib", "0.001"], capsys)
     assert code == 2 and "above the 0.001 GiB bound; lower --samples to 0" not in err
     assert re.match(r"error: walk40\.json: 40 agents x 2 samples need an estimated 0\.0024 GiB .*split the scene", err)

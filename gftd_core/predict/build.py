@@ -78,10 +78,11 @@ FEW_STEPS = 25
 
 
 def few_step_notes(sampler: GuidedSampler) -> list[str]:
-    """A line when the schedule is short and x̂0 is not clamped: the first ancestral step of a respaced
-    cosine schedule divides ε's error by √α_t (about 350 at 10 steps), which throws samples far away."""
+    """A line when a model's schedule is respaced to few steps and x̂0 is not clamped: the first ancestral
+    step of a respaced cosine schedule divides ε's error by √α_t (about 350 at 10 of 100 steps), which
+    throws samples far away. A model sampled on its own schedule, however short, is not warned about."""
     steps = sampler.schedule.steps
-    if steps >= FEW_STEPS or sampler.options.x0_clip is not None:
+    if steps >= min(FEW_STEPS, sampler.trained_steps) or sampler.options.x0_clip is not None:
         return []
     return [
         f"{steps} sampling steps without x0_clip: samples can land far outside plausible speeds; "
