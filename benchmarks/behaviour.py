@@ -3,9 +3,11 @@
     python benchmarks/behaviour.py --name behaviour_before        # record
     python benchmarks/behaviour.py --check behaviour_before       # record again and compare to the digit
 
-The four: ``gftd eval --method gftd --split hotel --limit 60 --json``, the same with
+The four: ``gftd eval --method gftd --split hotel --part val --limit 60 --json``, the same with
 ``--guidance rec,repaint``, bare ``gftd sample`` (the bundled demo scene) written as JSON, and the
-mean loss of one training epoch on a fixed seed (HOTEL, one thread). Every command runs in a
+mean loss of one training epoch on a fixed seed (HOTEL, one thread). The evaluations read val: records
+before ``behaviour_session3_end`` scored the first 60 HOTEL test windows (``--part`` defaulted to test),
+which a fingerprint has no reason to look at. Every command runs in a
 subprocess on one thread, so the record is the CLI's output as a user gets it.
 """
 
@@ -21,7 +23,21 @@ from pathlib import Path
 
 import _record
 
-EVAL = ["gftd", "eval", "--method", "gftd", "--split", "hotel", "--limit", "60", "--threads", "1", "--json"]
+EVAL = [
+    "gftd",
+    "eval",
+    "--method",
+    "gftd",
+    "--split",
+    "hotel",
+    "--part",
+    "val",
+    "--limit",
+    "60",
+    "--threads",
+    "1",
+    "--json",
+]
 TRAIN_SETTINGS = ["--set", "threads=1", "--set", "seed=0", "--set", "max_agents_per_batch=256"]
 
 

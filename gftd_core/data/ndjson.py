@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from gftd_core.data.sgan import _check_values
+from gftd_core.data.sgan import _check_values, read_text
 from gftd_core.host.errors import DataError
 
 TRACK_FIELDS = ("f", "p", "x", "y")
@@ -38,15 +38,7 @@ def read_ndjson_file(path: str | PathLike[str]) -> tuple[np.ndarray, float | Non
     The fps is None when no scene line gives one; scene lines that disagree are an error.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    return parse_ndjson_text(text, source=str(path))
+    return parse_ndjson_text(read_text(path), source=str(path))
 
 
 def _number(value: Any, name: str, where: str) -> float:

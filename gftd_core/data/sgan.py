@@ -27,17 +27,24 @@ def read_sgan_file(path: str | PathLike[str]) -> np.ndarray:
     NaN/inf, non-integer ids and duplicate ``(frame, ped)`` rows.
     """
     path = Path(path)
+    return parse_sgan_text(read_text(path, folder="expected a 'frame ped x y' text file"), source=str(path))
+
+
+def read_text(path: Path, folder: str | None = None) -> str:
+    """A UTF-8 text file's contents, or a one-line :class:`DataError` naming ``path`` (``folder``: what to
+    say when it is a folder; None: the generic "cannot be read")."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DataError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a folder, expected a 'frame ped x y' text file") from None
+    except IsADirectoryError as exc:
+        if folder is None:
+            raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+        raise DataError(f"{path}: is a folder, {folder}") from None
     except UnicodeDecodeError as exc:
         raise DataError(f"{path}: not a UTF-8 text file (byte {exc.start})") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    return parse_sgan_text(text, source=str(path))
 
 
 def parse_sgan_text(text: str, source: str = "<text>") -> np.ndarray:

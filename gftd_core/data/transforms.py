@@ -64,6 +64,13 @@ def _previous_available(mask: Tensor) -> Tensor:
     return torch.cat((none, latest[..., :-1]), dim=-1)
 
 
+def _steps(history: Tensor, mask: Tensor) -> tuple[Tensor, Tensor]:
+    """Each frame's displacement from the previous available frame, and where it is defined."""
+    prev = _previous_available(mask)
+    prev_pos = torch.gather(history, -2, prev.clamp_min(0).unsqueeze(-1).expand(history.shape))
+    return history - prev_pos, mask & (prev >= 0)
+
+
 def heading_from_history(history: Tensor, mask: Tensor | None = None, threshold: float = HEADING_THRESHOLD) -> Tensor:
     """Heading angle ``(...)`` of each agent from its observed ``(..., H, 2)`` history.
 
@@ -73,10 +80,7 @@ def heading_from_history(history: Tensor, mask: Tensor | None = None, threshold:
     if mask is None:
         mask = torch.ones(history.shape[:-1], dtype=torch.bool, device=history.device)
     mask = mask.bool()
-    prev = _previous_available(mask)
-    valid = mask & (prev >= 0)
-    prev_pos = torch.gather(history, -2, prev.clamp_min(0).unsqueeze(-1).expand(history.shape))
-    disp = history - prev_pos
+    disp, valid = _steps(history, mask)
     length = torch.linalg.vector_norm(disp.detach(), dim=-1)
     index = torch.arange(mask.shape[-1], device=mask.device).expand(mask.shape)
     recent = torch.where(valid & (length > threshold), index, torch.full_like(index, -1)).max(dim=-1).values
@@ -90,10 +94,8 @@ def heading_from_history(history: Tensor, mask: Tensor | None = None, threshold:
 
 def still(history: Tensor, mask: Tensor) -> Tensor:
     """``(...)`` bool: agents with no nonzero displacement between available history frames."""
-    prev = _previous_available(mask)
-    prev_pos = torch.gather(history, -2, prev.clamp_min(0).unsqueeze(-1).expand(history.shape))
-    moving = (mask & (prev >= 0)) & ((history - prev_pos).detach().abs().sum(-1) > 0)
-    return ~moving.any(dim=-1)
+    disp, valid = _steps(history, mask)
+    return ~(valid & (disp.detach().abs().sum(-1) > 0)).any(dim=-1)
 
 
 def facing_nearest(angle: Tensor, history: Tensor, mask: Tensor, agent_mask: Tensor) -> Tensor:
