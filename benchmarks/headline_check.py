@@ -22,7 +22,7 @@ from paper import CONDITIONS, make_predictor, parse_args
 from gftd_core.eval.evaluation import evaluate
 from gftd_core.host.loading import load_registries
 
-METRICS = ("min_jade", "min_jfde", "min_ade", "min_fde", "col_mean", "col_max")
+METRICS = ("min_jade", "min_jfde", "min_ade", "min_fde", "col_mean", "col_max", "min_col_pred")
 
 
 def cli_metrics(split: str, part: str, limit: int) -> dict:

@@ -29,7 +29,7 @@ from gftd_core.host.guidance import (
 )
 from gftd_core.host.hookspecs import hookimpl
 from gftd_core.host.loading import Registries, load_registries
-from gftd_core.host.registry import Registrar, format_validation_error
+from gftd_core.host.registry import Registrar, check_params, format_validation_error
 from gftd_core.host.schedule import NoiseSchedule
 from gftd_core.host.spec import build_guidance
 from gftd_core.predict.selection import Selector
@@ -65,6 +65,7 @@ __all__ = [
     "build_guidance",
     "check_conditioner",
     "check_guidance_term",
+    "check_params",
     "check_selector",
     "estimate_noise_std",
     "format_validation_error",

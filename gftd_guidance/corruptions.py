@@ -27,6 +27,8 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
+from gftd_core.plugin import check_params
+
 HISTORY_FRAMES = 8
 CURRENT = HISTORY_FRAMES - 1
 
@@ -59,7 +61,7 @@ class Noise:
     name = "noise"
 
     def __init__(self, sigma: float = 0.05) -> None:
-        self.sigma = float(NoiseParams(sigma=sigma).sigma)
+        self.sigma = float(check_params(NoiseParams, "corruption 'noise'", sigma=sigma).sigma)
 
     def __call__(self, history: Tensor, mask: Tensor, generator: torch.Generator) -> tuple[Tensor, Tensor]:
         noise = _draw(history.shape, generator, "normal", history.device).to(history.dtype)
@@ -76,7 +78,7 @@ class MissingFrames:
     name = "missing"
 
     def __init__(self, ratio: float = 0.25) -> None:
-        self.ratio = float(MissingParams(ratio=ratio).ratio)
+        self.ratio = float(check_params(MissingParams, "corruption 'missing'", ratio=ratio).ratio)
         self.count = math.floor(self.ratio * HISTORY_FRAMES + 0.5)
 
     def __call__(self, history: Tensor, mask: Tensor, generator: torch.Generator) -> tuple[Tensor, Tensor]:

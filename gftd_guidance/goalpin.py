@@ -30,6 +30,7 @@ class GoalPin(Repaint):
     """Ridge projection of z_{t-1} onto the agents' goals at the final frame, noised to its level."""
 
     name = "goalpin"
+    params = GoalPinParams
     uses_goals = True
 
     def __init__(self, mix: float = 1.0, ridge: float = 0.05, start: float = 1.0, stop: float = 0.0) -> None:

@@ -27,7 +27,7 @@ import torch
 from pydantic import Field
 from torch import Tensor
 
-from gftd_core.plugin import StepContext, Term, TermParams, estimate_noise_std
+from gftd_core.plugin import StepContext, Term, TermParams, check_params, estimate_noise_std
 from gftd_guidance.terms import history_residual
 
 
@@ -70,6 +70,7 @@ class GaussianLikelihood(Term):
     def __init__(
         self, noise_std: float | None = None, floor: float = 0.02, weight: float = GAUSS_WEIGHT, **window: float
     ) -> None:
+        check_params(GaussParams, "guidance 'gauss'", noise_std=noise_std, floor=floor, weight=weight, **window)
         super().__init__(weight=weight, **window)
         self.noise_std = noise_std
         self.floor = floor

@@ -30,7 +30,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.plugin import ParameterError, Problem, StepContext, to_local
+from gftd_core.plugin import ParameterError, Problem, StepContext, check_params, to_local
 
 
 class RepaintParams(BaseModel):
@@ -47,8 +47,10 @@ class Repaint:
     """RePaint in the PCA latent: ridge projection of z_{t-1} onto the history noised to its level."""
 
     name = "repaint"
+    params: type[RepaintParams] = RepaintParams
 
     def __init__(self, mix: float = 1.0, ridge: float = 0.5, start: float = 1.0, stop: float = 0.0) -> None:
+        check_params(self.params, f"guidance '{self.name}'", mix=mix, ridge=ridge, start=start, stop=stop)
         self.mix, self.ridge, self.start, self.stop = mix, ridge, start, stop
         self._cache: tuple[Problem, Tensor, Tensor, Tensor] | None = None
 

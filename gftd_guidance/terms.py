@@ -14,7 +14,7 @@ import torch
 from pydantic import Field
 from torch import Tensor
 
-from gftd_core.plugin import ParameterError, Problem, StepContext, Term, TermParams, gaussian_energy
+from gftd_core.plugin import ParameterError, Problem, StepContext, Term, TermParams, check_params, gaussian_energy
 
 TINY = 1e-12
 
@@ -55,6 +55,7 @@ class Reconstruction(Term):
     name = "rec"
 
     def __init__(self, per_agent: bool = False, weight: float = 0.1, **window: float) -> None:
+        check_params(RecParams, "guidance 'rec'", per_agent=per_agent, weight=weight, **window)
         super().__init__(weight=weight, **window)
         self.per_agent = per_agent
 
@@ -126,6 +127,7 @@ class Goal(Term):
     uses_goals = True
 
     def __init__(self, step: int = -1, tolerance: float = 0.1, max_speed: float = 3.0, **window: float) -> None:
+        check_params(GoalParams, "guidance 'goal'", step=step, tolerance=tolerance, max_speed=max_speed, **window)
         super().__init__(**window)
         self.step, self.tolerance, self.max_speed = step, tolerance, max_speed
 
@@ -165,6 +167,7 @@ class Repeller(Term):
     step_rule = "energy"
 
     def __init__(self, radius: float = 0.5, tolerance: float = 0.1, **window: float) -> None:
+        check_params(RepParams, "guidance 'rep'", radius=radius, tolerance=tolerance, **window)
         super().__init__(**window)
         self.radius, self.tolerance = radius, tolerance
 

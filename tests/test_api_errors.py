@@ -8,7 +8,9 @@ cannot (warnings, training with more epochs, files left after a failed write).
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +27,7 @@ from gftd_core.data.scene import load_scene
 from gftd_core.eval import evaluation
 from gftd_core.eval.evaluation import evaluate, export_harness, save_predictions
 from gftd_core.host.errors import DataError, GftdError, GftdWarning
+from gftd_core.host.guidance import FunctionTerm
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.train.config import load_config
@@ -132,6 +135,23 @@ def test_weight_zero_is_warned_about_and_ordinary_guidance_is_not(tiny_checkpoin
     assert _idle(tiny_checkpoint, "rec", 2) == []  # no guided step at 2 (SNR floor, last step): not warned about
 
 
+def _sample_warnings(tiny_checkpoint: Path, guidance: Any, goals: dict | None = None) -> list[str]:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        Sampler(tiny_checkpoint, guidance, steps=5).sample(DEMO, samples=2, seed=0, goals=goals)
+    return [str(w.message) for w in caught if "gradient path" in str(w.message)]
+
+
+def test_a_term_without_a_gradient_path_is_warned_about_once(tiny_checkpoint: Path) -> None:
+    flat = FunctionTerm(lambda ctx: ctx.world.detach().sum((1, 2, 3)), name="flat")
+    lines = _sample_warnings(tiny_checkpoint, Reconstruction() + flat)
+    assert lines == [
+        "guidance 'flat' has no gradient path to the sample (its loss does not depend on ctx.x0, or detaches it): "
+        "it guides nothing"
+    ]
+    assert _sample_warnings(tiny_checkpoint, "rec,rep,goal,gauss", goals={1: (2.0, 2.0)}) == []
+
+
 def test_the_cli_prints_the_warning_in_one_line(tiny_checkpoint: Path, tmp_path: Path, capsys) -> None:
     args = ["sample", str(DEMO), "--checkpoint", str(tiny_checkpoint), "--samples", "2", "--no-progress"]
     args += ["--steps", "3", "--guidance", "rec:start=0.3:stop=0.15", "--out", str(tmp_path / "o.json")]
@@ -179,6 +199,27 @@ def test_the_cli_notes_the_extension(synthetic_root: Path, tmp_path: Path, capsy
     code, _, err = run_cli([*base, "--resume", "--set", "epochs=2"], capsys)
     assert code == 0, err
     assert "note: the run's learning-rate decay spans 1 epochs; epochs 2 to 2 train at its final rate" in err
+
+
+def test_a_run_records_its_data_root_and_is_readable_by_others(
+    synthetic_root: Path, tmp_path: Path, capsys, monkeypatch
+) -> None:
+    """The root taken from GFTD_DATA_ROOT is saved with the run (not ``null``), and the weights are
+    written with the umask's mode (0644 under 022), not safetensors' 0600."""
+    config = tmp_path / "tiny.toml"
+    config.write_text(TINY_CONFIG)
+    monkeypatch.setenv("GFTD_DATA_ROOT", str(synthetic_root))
+    old = os.umask(0o022)
+    try:
+        args = ["train", "--config", str(config), "--out", str(tmp_path / "run"), "--no-progress", "--set", "epochs=1"]
+        code, _, err = run_cli(args, capsys)
+    finally:
+        os.umask(old)
+    assert code == 0, err
+    saved = json.loads((tmp_path / "run" / "best" / "model.json").read_text())
+    assert saved["config"]["data_root"] == str(synthetic_root.resolve())
+    modes = {p.name: p.stat().st_mode & 0o777 for p in (tmp_path / "run").glob("*/*.safetensors")}
+    assert modes and set(modes.values()) == {0o644}, modes
 
 
 # -- eval outputs ------------------------------------------------------------------------------------------

@@ -45,10 +45,14 @@ from gftd_core.host.errors import (
 )
 from gftd_core.host.guidance import FunctionTerm
 from gftd_core.host.loading import load_registries
+from gftd_core.host.schedule import NoiseSchedule
 from gftd_core.model.checkpoint import CheckpointError, load_model, sha256_file
 from gftd_core.model.edge_kernels import check_compile_env
+from gftd_core.plugin import gaussian_energy, to_local
 from gftd_core.train.config import ConfigError, load_config
-from gftd_guidance.terms import Goal, Reconstruction
+from gftd_guidance.corruptions import Noise
+from gftd_guidance.repaint import Repaint
+from gftd_guidance.terms import Goal, Reconstruction, Repeller
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "reliability.md"
@@ -199,6 +203,39 @@ def _train(env: Env, *extra: str) -> list[str]:
 QUITTING_PLUGIN = (
     "import sys\nfrom gftd_core.plugin import hookimpl\n@hookimpl\ndef register_guidance(register):\n    sys.exit(0)\n"
 )
+
+
+MISBEHAVING_TERMS = """
+import sys
+import time
+
+from gftd_core.plugin import Term, TermParams, hookimpl
+
+
+class Quits(Term):
+    def raw_loss(self, ctx):
+        sys.exit(0)
+
+
+class Divides(Term):
+    def raw_loss(self, ctx):
+        return 1 / 0
+
+
+class Hangs(Term):
+    def raw_loss(self, ctx):
+        time.sleep(600)
+
+
+@hookimpl
+def register_guidance(register):
+    register("quits", Quits, TermParams)
+    register("divides", Divides, TermParams)
+    register("hangs", Hangs, TermParams)
+"""
+
+HANGING_IMPORT = "import time\ntime.sleep(600)\n"
+QUITTING_IMPORT = "import sys\nsys.exit(3)\n"
 
 
 def _with_env(name: str, value: str, call: Callable[[], Any]) -> Any:
@@ -1222,7 +1259,7 @@ CASES = [
         "api",
         "Reconstruction(weight=-1)",
         lambda e: lambda: _sampler(e, Reconstruction(weight=-1)),
-        r"guidance 'rec': weight -1\.0 must be a finite number >= 0",
+        r"guidance 'rec': weight: Input should be greater than or equal to 0",
         ParameterError,
     ),
     Case(
@@ -1477,6 +1514,76 @@ CASES = [
         PluginError,
     ),
     Case(
+        "plugin-term-sys-exit",
+        "cli",
+        "a local guidance term whose loss calls sys.exit(0)",
+        lambda e: [
+            "--plugins-dir",
+            str(e.plugin_dir(MISBEHAVING_TERMS, "bad_terms")),
+            *e.sample("--guidance", "quits"),
+        ],
+        r"guidance 'quits' at step t=\d+ raised SystemExit: 0",
+        PluginError,
+    ),
+    Case(
+        "plugin-term-raises",
+        "cli",
+        "a local guidance term whose loss raises ZeroDivisionError",
+        lambda e: [
+            "--plugins-dir",
+            str(e.plugin_dir(MISBEHAVING_TERMS, "bad_terms")),
+            *e.sample("--guidance", "rec,divides"),
+        ],
+        r"guidance 'divides' at step t=\d+ raised ZeroDivisionError: division by zero",
+        PluginError,
+    ),
+    Case(
+        "plugin-term-hangs",
+        "api",
+        "a guidance term that sleeps 600 s, with GFTD_PLUGIN_TIMEOUT=1",
+        lambda e: (
+            lambda: _with_env(
+                "GFTD_PLUGIN_TIMEOUT",
+                "1",
+                lambda: _sampler(
+                    e, "hangs", registries=load_registries(plugins_dirs=[e.plugin_dir(MISBEHAVING_TERMS, "bad_terms")])
+                ).sample(e.good_scene(), samples=2),
+            )
+        ),
+        r"guidance 'hangs' at step t=\d+ took longer than 1 s \(GFTD_PLUGIN_TIMEOUT sets the limit, 0: none\)",
+        PluginError,
+    ),
+    Case(
+        "plugin-import-hangs",
+        "api",
+        "a plugin file that sleeps 600 s at import, with GFTD_PLUGIN_TIMEOUT=1",
+        lambda e: (
+            lambda: _with_env(
+                "GFTD_PLUGIN_TIMEOUT",
+                "1",
+                lambda: load_registries(plugins_dirs=[e.plugin_dir(HANGING_IMPORT, "sleepy")]),
+            )
+        ),
+        r"plugin file .*sleepy\.py: its import took longer than 1 s",
+        PluginError,
+    ),
+    Case(
+        "plugin-file-sys-exit-at-import",
+        "api",
+        "a plugin file that calls sys.exit(3) at import",
+        lambda e: lambda: load_registries(plugins_dirs=[e.plugin_dir(QUITTING_IMPORT, "quitter")]),
+        r"plugin file .*quitter\.py failed to import \(SystemExit: 3\)",
+        PluginError,
+    ),
+    Case(
+        "plugin-timeout-env-bad",
+        "api",
+        "GFTD_PLUGIN_TIMEOUT=soon",
+        lambda e: lambda: _with_env("GFTD_PLUGIN_TIMEOUT", "soon", load_registries),
+        r"GFTD_PLUGIN_TIMEOUT='soon': expected seconds \(a number >= 0; 0 turns the limit off\)",
+        ParameterError,
+    ),
+    Case(
         "api-checkpoint-unknown",
         "api",
         "Sampler('nowhere')",
@@ -1723,7 +1830,71 @@ CASES = [
         "api",
         "Reconstruction(weight='a')",
         lambda e: lambda: Reconstruction(weight="a"),
-        r"guidance 'rec': weight must be a number, got 'a'",
+        r"guidance 'rec': weight: Input should be a valid number",
+        ParameterError,
+    ),
+    Case(
+        "api-term-parameter-out-of-range",
+        "api",
+        "Repeller(radius=-1): a term built in Python is held to its parameter model",
+        lambda e: lambda: Repeller(radius=-1),
+        r"guidance 'rep': radius: Input should be greater than 0; valid parameters: .*radius",
+        ParameterError,
+    ),
+    Case(
+        "api-conditioner-parameter-out-of-range",
+        "api",
+        "Repaint(mix=2)",
+        lambda e: lambda: Repaint(mix=2),
+        r"guidance 'repaint': mix: Input should be less than or equal to 1",
+        ParameterError,
+    ),
+    Case(
+        "api-corruption-parameter-out-of-range",
+        "api",
+        "Noise(sigma=-1)",
+        lambda e: lambda: Noise(sigma=-1),
+        r"corruption 'noise': sigma: Input should be greater than or equal to 0",
+        ParameterError,
+    ),
+    Case(
+        "api-schedule-unknown",
+        "api",
+        "NoiseSchedule.named('x', 10)",
+        lambda e: lambda: NoiseSchedule.named("x", 10),
+        r"unknown schedule 'x'; available: linear, cosine",
+        ParameterError,
+    ),
+    Case(
+        "api-schedule-respaced-fractional",
+        "api",
+        "NoiseSchedule.named('cosine', 10).respaced(2.5)",
+        lambda e: lambda: NoiseSchedule.named("cosine", 10).respaced(2.5),
+        r"steps 2\.5: expected a whole number from 1 to 10",
+        ParameterError,
+    ),
+    Case(
+        "api-to-local-not-a-tensor",
+        "api",
+        "to_local('a', origin, angle)",
+        lambda e: lambda: to_local("a", torch.zeros(2), torch.zeros(())),
+        r"to_local: points must be a tensor \(\.\.\., T, 2\), got str",
+        ParameterError,
+    ),
+    Case(
+        "api-to-local-wrong-shape",
+        "api",
+        "to_local on points of 3 coordinates",
+        lambda e: lambda: to_local(torch.zeros(4, 3), torch.zeros(2), torch.zeros(())),
+        r"to_local: points must be a tensor \(\.\.\., T, 2\), got \(4, 3\)",
+        ParameterError,
+    ),
+    Case(
+        "api-gaussian-energy-rows-mismatch",
+        "api",
+        "gaussian_energy with 3 operator rows for 2 residual frames",
+        lambda e: lambda: gaussian_energy(torch.zeros(1, 2, 2), 0.1, None, torch.zeros(3, 20)),
+        r"gaussian_energy: rows must be \(2, T\), one per residual frame; got \(3, 20\)",
         ParameterError,
     ),
     Case(

@@ -14,14 +14,16 @@ SCHEMA = {"condition", "table", "split", "guidance", "corruption", "seconds", "t
 """Row keys ``benchmarks/paper.py`` writes and ``benchmarks/report.py`` reads (among others)."""
 
 
-def _bench(tiny_checkpoint: Path, out: Path, policy: str, capsys: pytest.CaptureFixture[str]) -> dict:
+def _bench(
+    tiny_checkpoint: Path, out: Path, policy: str, capsys: pytest.CaptureFixture[str], *extra: str
+) -> dict:
     root = tiny_checkpoint.parents[1] / "eth_ucy"
     code, stdout, err = run_cli(
         [
             "bench", "paper", "--policy", policy, "--part", "val", "--splits", "eth",
             "--conditions", "pred,missing0.5", "--limit", "2", "--samples", "3",
             "--checkpoint", str(tiny_checkpoint), "--data-root", str(root), "--out", str(out),
-            "--name", f"paper_val_{policy}",
+            "--name", f"paper_val_{policy}", *extra,
         ],
         capsys,
     )  # fmt: skip
@@ -53,6 +55,18 @@ def test_the_paper_preset_samples_the_papers_own_guidance(tiny_checkpoint, tmp_p
     assert rows["pred"]["temperature"] == 1.0 and rows["pred"]["policy"] == "paper"
     assert condition_guidance(CONDITIONS["repaint"], "paper").guidance == "rec,repaint"
     assert condition_guidance(CONDITIONS["repaint"], "default") == CONDITIONS["repaint"]
+
+
+def test_set_and_select_change_the_policy_of_every_row(tiny_checkpoint, tmp_path, capsys):
+    extra = ("--set", "temperature=1.0", "--select", "kmeans:candidates=4")
+    record = _bench(tiny_checkpoint, tmp_path, "default", capsys, *extra)
+    assert record["command"].startswith(
+        "gftd bench paper --policy default --set temperature=1.0 --select kmeans:candidates=4 --part val"
+    )
+    assert record["settings"]["temperature"] == 1.0 and record["settings"]["select"] == "kmeans:candidates=4"
+    assert all(r["select"] == "kmeans:candidates=4" for r in record["rows"])
+    code, _, err = run_cli(["bench", "paper", "--name", "paper_val_x", "--set", "guidance=rec"], capsys)
+    assert code == 2 and "--set guidance: each table condition samples its own guidance" in err
 
 
 def test_test_rows_count_their_runs():

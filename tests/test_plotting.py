@@ -21,6 +21,7 @@ from gftd_core.host.loading import load_registries
 from gftd_core.host.registry import Component, Provider, Registrar, Registry
 from gftd_core.host.sampler import DenoisingTrace, GuidedSampler, SampleOutput, SamplerOptions
 from gftd_core.host.schedule import NoiseSchedule
+from gftd_core.predict import animation
 from gftd_core.predict.animation import animate, step_caption
 from gftd_core.predict.plotting import PALETTE, PlotInput, agent_colours, heading_marker, plot_scene, scene_plot
 from gftd_core.testing import check_conditioner, check_guidance_term
@@ -158,6 +159,26 @@ def test_the_animation_has_one_frame_per_future_frame_after_the_history(tmp_path
     assert _frames(path) == frames + 1
 
 
+@pytest.mark.skipif(animation.ffmpeg_path() is None, reason="no ffmpeg (pip install imageio-ffmpeg, in [dev])")
+def test_an_mp4_animation_has_the_same_frames_as_the_gif(tmp_path):
+    import imageio_ffmpeg
+
+    frames = 4
+    path = animate(tmp_path / "scene.mp4", _scene(frames))
+    assert path.read_bytes()[4:8] == b"ftyp", "an MP4 container"
+    assert imageio_ffmpeg.count_frames_and_secs(str(path))[0] == frames + 1
+
+
+def test_an_mp4_without_ffmpeg_is_refused_in_one_line(tmp_path, monkeypatch):
+    monkeypatch.setattr(animation, "ffmpeg_path", lambda: None)
+    with pytest.raises(ParameterError, match=r"--animate out\.mp4: an MP4 needs ffmpeg, and none was found"):
+        animation.check_movie_path("--animate", Path("out.mp4"))
+    with pytest.raises(ParameterError, match=r"animation .*scene\.mp4: an MP4 needs ffmpeg"):
+        animate(tmp_path / "scene.mp4", _scene(2))
+    assert not list(tmp_path.iterdir()), "nothing written"
+    animation.check_movie_path("--animate", Path("out.gif"))  # a GIF needs no ffmpeg
+
+
 # -- x̂0 over the reverse process -----------------------------------------------------------------
 
 
@@ -225,4 +246,4 @@ def test_gftd_sample_animate_denoising_writes_the_gif(tiny_checkpoint, tmp_path,
     assert code == 0, err
     assert _frames(gif) >= 2
     code, _, err = run_cli([*args, "--out", str(tmp_path / "o.json"), "--animate-denoising", "x0.png"], capsys)
-    assert code == 2 and "--animate-denoising x0.png: the animation is a GIF" in err
+    assert code == 2 and "--animate-denoising x0.png: give a name ending in .gif or .mp4" in err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from gftd_core.host.errors import ParameterError
 from gftd_core.host.schedule import NoiseSchedule, cosine_betas, linear_betas
 
 
@@ -45,8 +46,13 @@ def test_respacing_keeps_alpha_bars_at_kept_steps():
     assert r.steps == 50 and r.timesteps[0] == 0 and r.timesteps[-1] == 999
     assert torch.allclose(r.alpha_bars, s.alpha_bars[r.timesteps], rtol=1e-4)
     assert r.stride.sum() == 1000
-    with pytest.raises(ValueError):
-        s.respaced(0)
+    for bad in (0, 1001, 2.5, True):
+        with pytest.raises(ParameterError, match=r"steps .*: expected a whole number from 1 to 1000"):
+            s.respaced(bad)
+    with pytest.raises(ParameterError, match=r"unknown schedule 'x'; available: linear, cosine"):
+        NoiseSchedule.named("x", 10)
+    with pytest.raises(ParameterError, match=r"steps 0: expected a whole number from 1$"):
+        NoiseSchedule.named("cosine", 0)
 
 
 def test_bad_betas_are_refused():

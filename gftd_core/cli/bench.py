@@ -14,17 +14,20 @@ each row counts its ``test_runs``.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import torch.distributed as dist
 import typer
 
 from gftd_core.cli.data import DataRootOption
-from gftd_core.cli.sample import ThreadsOption
+from gftd_core.cli.sample import SelectOption, SetOption, ThreadsOption
 from gftd_core.cli.state import registries as cli_registries
 from gftd_core.data.root import SPLITS
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.runtime import set_threads
+
+if TYPE_CHECKING:
+    from gftd_core.predict.policy import SamplingPolicy
 
 bench_app = typer.Typer(
     help="Run the paper's tables over a sampling policy and write the result records the report reads.",
@@ -66,6 +69,8 @@ def paper_command(
     policy: Annotated[
         str, typer.Option("--policy", help="sampling policy: default, paper, fast or a TOML file")
     ] = "default",
+    set_: SetOption = None,
+    select: SelectOption = None,
     part: Annotated[str, typer.Option("--part", help="val or test (test: once per preset, from committed code)")] = (
         "val"
     ),
@@ -96,14 +101,13 @@ def paper_command(
     (``rec``, ``rec,repaint``, ...), under any other policy the val-chosen one.
     """
     from gftd_core import bench
-    from gftd_core.predict.policy import resolve_policy
     from gftd_core.train.trainer import setup_distributed
 
     if part not in ("val", "test"):
         raise ParameterError(f"--part '{part}': expected val or test")
     chosen_splits = _names(splits, SPLITS, "splits")
     chosen = _names(conditions, tuple(bench.CONDITIONS), "conditions") if conditions else list(bench.TABLES)
-    sampling = resolve_policy(policy)
+    sampling = bench_policy(policy, set_ or [], select)
     set_threads(threads)
     regs = cli_registries(ctx)
     path = (out or default_out()) / f"{name}.json"
@@ -113,7 +117,10 @@ def paper_command(
     shard = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
     record = bench.load_record(path)
     record.update(
-        bench.header(_command(name, policy, part, splits, conditions, limit, samples, seed, checkpoint)), part=part,
+        bench.header(
+            _command(name, policy, set_ or [], select, part, splits, conditions, limit, samples, seed, checkpoint)
+        ),
+        part=part,
         steps=sampling.steps, samples=samples, limit=limit, min_agents=1, agent_frame=sampling.agent_frame,
         policy=policy, settings=sampling.model_dump(),
     )  # fmt: skip
@@ -122,7 +129,9 @@ def paper_command(
     bench.run_tables(
         rows,
         chosen_splits,
-        lambda cond, split: bench.make_predictor(cond, split, sampling, regs, checkpoint=checkpoint),
+        lambda cond, split: bench.make_predictor(
+            cond, split, sampling, regs, checkpoint=checkpoint, select=sampling.select
+        ),
         lambda split: bench.split_windows(regs, split, part, limit, root=root),
         path,
         record,
@@ -140,9 +149,22 @@ def paper_command(
         typer.echo(f"wrote {path}")
 
 
+def bench_policy(policy: str, sets: list[str], select: str | None) -> SamplingPolicy:
+    """``--policy`` with each ``--set`` and ``--select`` applied; ``guidance`` is refused, since every
+    condition names its own (choose rows with ``--conditions``)."""
+    from gftd_core.predict.policy import resolve_policy
+
+    if any(item.split("=", 1)[0].strip() == "guidance" for item in sets):
+        raise ParameterError("--set guidance: each table condition samples its own guidance; choose --conditions")
+    chosen = resolve_policy(policy).with_overrides(sets)
+    return chosen if select is None else chosen.with_overrides({"select": select})
+
+
 def _command(
     name: str,
     policy: str,
+    sets: list[str],
+    select: str | None,
     part: str,
     splits: str,
     conditions: str | None,
@@ -153,7 +175,8 @@ def _command(
 ) -> list[str]:
     """The command line that reproduces this run's rows (the record's ``command``): the options that
     choose rows and their values, without folders of this machine (``--out``, ``--data-root``)."""
-    words = ["gftd", "bench", "paper", "--policy", policy, "--part", part]
+    words = ["gftd", "bench", "paper", "--policy", policy, *[w for s in sets for w in ("--set", s)]]
+    words += ([] if select is None else ["--select", select]) + ["--part", part]
     words += [] if splits == ",".join(SPLITS) else ["--splits", splits]
     words += [] if conditions is None else ["--conditions", conditions]
     words += [] if limit is None else ["--limit", str(limit)]

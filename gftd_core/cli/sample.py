@@ -66,9 +66,7 @@ SelectOption = Annotated[
 ]
 DeviceOption = Annotated[
     str,
-    typer.Option(
-        "--device", help="Where the model runs: cpu, cuda, cuda:N, mps or auto (CUDA, else MPS, else CPU)."
-    ),
+    typer.Option("--device", help="Where the model runs: cpu, cuda, cuda:N, mps or auto (CUDA, else MPS, else CPU)."),
 ]
 ThreadsOption = Annotated[
     int | None,
@@ -138,15 +136,16 @@ def prepare_folder(folder: Path) -> None:
 
 
 def check_animations(out: Path, png: Path | None, **gifs: Path | None) -> None:
-    """Refuse, before sampling, an animation (``--animate``, ``--animate-denoising``) not named ``.gif``
-    (PillowWriter writes GIF whatever the name) or named as another output; create its folder."""
+    """Refuse, before sampling, an animation (``--animate``, ``--animate-denoising``) named neither ``.gif``
+    nor ``.mp4`` (an MP4 without an ffmpeg too), or named as another output; create its folder."""
+    from gftd_core.predict.animation import check_movie_path
+
     taken: dict[Path, str] = {out.resolve(): "--out", **({png.resolve(): "--plot"} if png is not None else {})}
     for option, gif in gifs.items():
         if gif is None:
             continue
         flag = "--" + option.replace("_", "-")
-        if gif.suffix.lower() != ".gif":
-            raise ParameterError(f"{flag} {gif}: the animation is a GIF; give a name ending in .gif")
+        check_movie_path(flag, gif)
         if gif.resolve() in taken:
             raise ParameterError(f"{flag} {gif} is the same file as {taken[gif.resolve()]}")
         taken[gif.resolve()] = flag
@@ -275,11 +274,13 @@ def sample_command(
     output_format: Annotated[
         str, typer.Option("--format", help="json (scene, samples, losses), csv (sample,agent,frame,x,y) or sgan.")
     ] = "json",
-    animate: Annotated[Path | None, typer.Option(help="Also write a GIF of the samples unrolling.")] = None,
+    animate: Annotated[
+        Path | None, typer.Option(help="Also write a GIF (.gif) or MP4 (.mp4) of the samples unrolling.")
+    ] = None,
     animate_denoising: Annotated[
         Path | None,
         typer.Option(
-            help=f"Also write a GIF of x̂0 of the first {DENOISING_SAMPLES} samples over the diffusion steps, "
+            help=f"Also write a GIF or MP4 of x̂0 of the first {DENOISING_SAMPLES} samples over the diffusion steps, "
             "each step's guidance in its title."
         ),
     ] = None,

@@ -16,6 +16,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from gftd_core.cli.data import FpsOption, ScaleOption
 from gftd_core.cli.sample import DeviceOption, ThreadsOption
 from gftd_core.cli.state import registries
+from gftd_core.data.root import resolve_data_root
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.runtime import resolve_device, set_threads
 from gftd_core.train.config import TrainConfig, load_config
@@ -59,7 +60,7 @@ def train_command(
     """Train the full-trajectory diffusion model on one leave-one-out split, or on --data DIR/train."""
     check_run_folder(out, resume, overwrite)
     fields = {"data_root": data_root, **data_fields(data, fps, scale, split, data_root)}
-    cfg = load_config(config, set_ or [], split=split, epochs=epochs, **fields)
+    cfg = with_data_root(load_config(config, set_ or [], split=split, epochs=epochs, **fields))
     if resume:
         check_before_resume(out, cfg)
     lead = int(os.environ.get("RANK", "0")) == 0
@@ -85,6 +86,14 @@ def data_fields(
         raise ParameterError("--data DIR trains on DIR/train and DIR/val: drop --split and --data-root")
     params = {key: value for key, value in (("fps", fps), ("scale", scale)) if value is not None}
     return {"dataset": "folder", "data_root": str(data), "dataset_params": params}
+
+
+def with_data_root(cfg: TrainConfig) -> TrainConfig:
+    """``cfg`` with the ETH/UCY root it reads recorded (from ``GFTD_DATA_ROOT`` or the default location
+    when neither ``--data-root`` nor the configuration gave one), so that the saved run names its data."""
+    if cfg.dataset != "eth_ucy" or cfg.data_root:
+        return cfg
+    return cfg.model_copy(update={"data_root": str(resolve_data_root(None).resolve())})
 
 
 def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:

@@ -26,6 +26,8 @@ import math
 import torch
 from torch import Tensor
 
+from gftd_core.host.errors import ParameterError
+
 HEADING_THRESHOLD = 0.05
 """Minimum displacement length (metres) that defines a heading."""
 
@@ -37,16 +39,27 @@ def rotate(vectors: Tensor, angle: Tensor) -> Tensor:
     return torch.stack((c * x - s * y, s * x + c * y), dim=-1)
 
 
+def _check_frame_args(fn: str, points: object, origin: object, angle: object) -> None:
+    """A one-line :class:`ParameterError` for arguments not shaped ``(..., T, 2)``, ``(..., 2)``, ``(...)``."""
+    for label, value, ndim in (("points", points, 2), ("origin", origin, 1), ("angle", angle, 0)):
+        if not isinstance(value, Tensor) or value.ndim < ndim or (ndim and value.shape[-1] != 2):
+            shape = tuple(value.shape) if isinstance(value, Tensor) else type(value).__name__
+            want = {2: "(..., T, 2)", 1: "(..., 2)", 0: "(...)"}[ndim]
+            raise ParameterError(f"{fn}: {label} must be a tensor {want}, got {shape}")
+
+
 def to_local(world: Tensor, origin: Tensor, angle: Tensor) -> Tensor:
     """World ``(..., T, 2)`` -> agent frame: ``R(-angle) (world - origin)``.
 
     ``origin`` is ``(..., 2)`` and ``angle`` ``(...)``, one per trajectory.
     """
+    _check_frame_args("to_local", world, origin, angle)
     return rotate(world - origin.unsqueeze(-2), -angle.unsqueeze(-1))
 
 
 def to_world(local: Tensor, origin: Tensor, angle: Tensor) -> Tensor:
     """Agent frame ``(..., T, 2)`` -> world: ``R(angle) local + origin`` (inverse of :func:`to_local`)."""
+    _check_frame_args("to_world", local, origin, angle)
     return rotate(local, angle.unsqueeze(-1)) + origin.unsqueeze(-2)
 
 

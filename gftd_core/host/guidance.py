@@ -142,6 +142,18 @@ class StepContext:
         return rows @ cov.to(rows) @ rows.T
 
 
+def _check_energy_args(residual: object, rows: object, mask: object) -> None:
+    """One-line :class:`ParameterError` for :func:`gaussian_energy` arguments of the wrong kind or shape."""
+    if not isinstance(residual, Tensor) or residual.ndim < 2:
+        raise ParameterError("gaussian_energy: residual must be a tensor (..., F, D)")
+    if not isinstance(rows, Tensor) or rows.ndim != 2 or rows.shape[0] != residual.shape[-2]:
+        got = tuple(rows.shape) if isinstance(rows, Tensor) else type(rows).__name__
+        frames = residual.shape[-2]
+        raise ParameterError(f"gaussian_energy: rows must be ({frames}, T), one per residual frame; got {got}")
+    if mask is not None and (not isinstance(mask, Tensor) or mask.shape[-1:] != residual.shape[-2:-1]):
+        raise ParameterError(f"gaussian_energy: mask must be a bool tensor (..., {residual.shape[-2]})")
+
+
 def gaussian_energy(
     residual: Tensor, tolerance: float | Tensor, ctx: StepContext, rows: Tensor, mask: Tensor | None = None
 ) -> Tensor:
@@ -158,6 +170,7 @@ def gaussian_energy(
     are all below 1, whatever s and however many correlated residuals (docs/guidance.md).
     Returns the energies, shape ``(...)``.
     """
+    _check_energy_args(residual, rows, mask)
     lead, f = residual.shape[:-2], rows.shape[0]
     s2 = torch.as_tensor(tolerance, dtype=residual.dtype, device=residual.device).square()[..., None, None]
     eye = torch.eye(f, dtype=residual.dtype, device=residual.device)

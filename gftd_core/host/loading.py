@@ -24,6 +24,7 @@ import pluggy
 
 from gftd_core.host import hookspecs
 from gftd_core.host.errors import GftdError, PluginError
+from gftd_core.host.guard import PluginTimeout, plugin_timeout, time_limit
 from gftd_core.host.registry import Provider, Registrar, Registry
 
 ENTRY_POINT_GROUP = "gftd"
@@ -94,13 +95,20 @@ def _load_entry_points(
         dist_name = dist.metadata["Name"] if dist is not None else "unknown"
         version = dist.version if dist is not None else "unknown"
         try:
-            module = ep.load()
+            with time_limit(f"plugin '{ep.name}' from {dist_name} {version}: its import", _skip_hint(ep.name)):
+                module = ep.load()
+        except PluginTimeout:
+            raise
         except (Exception, SystemExit) as exc:  # any import-time failure of third-party code
             raise PluginError(
                 f"plugin '{ep.name}' from {dist_name} {version} failed to import "
-                f"({type(exc).__name__}: {exc}); set {BLOCK_ENV}={ep.name} to skip it"
+                f"({type(exc).__name__}: {exc}){_skip_hint(ep.name)}"
             ) from None
         _register(pm, module, ep.name, providers, Provider(ep.name, dist_name, version))
+
+
+def _skip_hint(name: str) -> str:
+    return f"; set {BLOCK_ENV}={name} to skip it"
 
 
 def _register(
@@ -130,8 +138,11 @@ def load_plugin_file(path: Path) -> ModuleType:
         raise PluginError(f"plugin file {path} cannot be imported")
     module = importlib.util.module_from_spec(spec)
     try:
-        spec.loader.exec_module(module)
-    except Exception as exc:  # a user's local file
+        with time_limit(f"plugin file {path}: its import"):
+            spec.loader.exec_module(module)
+    except PluginTimeout:
+        raise
+    except (Exception, SystemExit) as exc:  # a user's local file
         raise PluginError(f"plugin file {path} failed to import ({type(exc).__name__}: {exc})") from None
     return module
 
@@ -168,6 +179,7 @@ def get_plugin_manager(
     ``GFTD_PLUGINS_DIR``; ``extra_plugins`` registers in-process objects
     (tests, notebooks). Misspelt hook implementations raise :class:`PluginError`.
     """
+    plugin_timeout()  # a bad GFTD_PLUGIN_TIMEOUT is named before any plugin is imported under it
     from_env = blocked is None
     blocked = blocked_from_env() if blocked is None else blocked
     pm = new_plugin_manager()
@@ -202,13 +214,14 @@ def collect(pm: pluggy.PluginManager, providers: dict[str, Provider]) -> Registr
             provider = providers.get(impl.plugin_name, Provider(impl.plugin_name, "unknown", "unknown"))
             register = Registrar(registries[kind], provider)
             try:
-                impl.function(register=register)
+                with time_limit(f"plugin '{impl.plugin_name}' in {hook_name}", _skip_hint(impl.plugin_name)):
+                    impl.function(register=register)
             except GftdError:
                 raise
             except (Exception, SystemExit) as exc:  # any failure inside a plugin's hook, sys.exit() too
                 raise PluginError(
                     f"plugin '{impl.plugin_name}' raised in {hook_name} "
-                    f"({type(exc).__name__}: {exc}); set {BLOCK_ENV}={impl.plugin_name} to skip it"
+                    f"({type(exc).__name__}: {exc}){_skip_hint(impl.plugin_name)}"
                 ) from None
     return registries
 

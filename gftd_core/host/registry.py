@@ -56,13 +56,7 @@ class Component:
 
     def validate(self, values: dict[str, Any]) -> BaseModel:
         """Validate ``values`` against the parameter model, one-line errors."""
-        try:
-            return self.params.model_validate(values)
-        except ValidationError as exc:
-            raise ParameterError(
-                f"{self.kind} '{self.name}': {format_validation_error(exc)}; "
-                f"valid parameters: {', '.join(self.params.model_fields) or 'none'}"
-            ) from None
+        return check_params(self.params, f"{self.kind} '{self.name}'", **values)
 
     def create(self, **values: Any) -> Any:
         """Validate ``values`` and build the component."""
@@ -74,6 +68,18 @@ class Component:
             name: (None if field.is_required() else field.get_default(call_default_factory=True))
             for name, field in self.params.model_fields.items()
         }
+
+
+def check_params(params: type[BaseModel], owner: str, **values: Any) -> BaseModel:
+    """``values`` validated against the parameter model ``params``, or a one-line :class:`ParameterError`
+    naming ``owner`` (``"guidance 'rep'"``). A component built in Python calls it in its constructor, so
+    that ``Repeller(radius=-1)`` is refused as ``--guidance rep:radius=-1`` is."""
+    try:
+        return params.model_validate(values)
+    except ValidationError as exc:
+        raise ParameterError(
+            f"{owner}: {format_validation_error(exc)}; valid parameters: {', '.join(params.model_fields) or 'none'}"
+        ) from None
 
 
 def format_validation_error(exc: ValidationError) -> str:

@@ -15,6 +15,7 @@ each row's gradient unchanged because rows never interact.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -23,7 +24,8 @@ import torch
 from torch import Tensor
 
 from gftd_core.host.denoiser import Denoiser, SceneContext
-from gftd_core.host.errors import SamplingError
+from gftd_core.host.errors import GftdWarning, SamplingError
+from gftd_core.host.guard import plugin_call
 from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, StepRule, Term, as_terms
 from gftd_core.host.schedule import NoiseSchedule
 
@@ -254,6 +256,10 @@ class AgentNoise:
         return torch.stack(draws, dim=1).to(self.device)
 
 
+def _op_name(op: Any) -> str:
+    return str(getattr(op, "name", type(op).__name__))
+
+
 def unique_names(terms: Sequence[Any]) -> list[str]:
     """Term names for traces and losses; repeats get ``#2``, ``#3``, ..."""
     seen: dict[str, int] = {}
@@ -284,6 +290,8 @@ class GuidedSampler:
         self.options = options or SamplerOptions()
         self.trained_steps = trained_steps or int(schedule.timesteps[-1]) + 1
         self.has_energy = any(t.rule() == "energy" for t in self.terms)
+        self._warned: set[str] = set()  # terms already warned about having no gradient path
+        self._grad_paths: dict[str, bool] = {}
 
     def sample(
         self,
@@ -332,10 +340,12 @@ class GuidedSampler:
             if recorder is not None:
                 recorder.step(ctx, losses)
             for op in self.conditioners:
-                z_prev = op.apply(z_prev, ctx)
+                with plugin_call(f"guidance '{_op_name(op)}' at step t={ctx.t}"):
+                    z_prev = op.apply(z_prev, ctx)
             z = z_prev.detach()
             if progress is not None:
                 progress(1)
+        self._warn_gradient_free()
         final = self._final_losses(z, expanded, windows, samples)
         stacked = {k: torch.stack(v) for k, v in traces.items() if v}
         denoising = None if recorder is None else recorder.finish(z, self.conditioners)
@@ -489,7 +499,8 @@ class GuidedSampler:
             for n, t in zip(self.names, self.terms, strict=True)
             if t.active(ctx.progress) and self._steps_at(t, ctx.i)
         ]
-        losses = {n: t.loss(ctx) for n, t in active}
+        losses = {n: self._loss(n, t, ctx) for n, t in active}
+        self._note_gradient_paths(losses, ctx)
         for name, value in losses.items():
             if value.shape != (ctx.z_t.shape[0],):
                 raise SamplingError(
@@ -506,7 +517,7 @@ class GuidedSampler:
         delta = -step * grad
         bad = self._check_finite(delta, losses, ctx, dict(active))
         if self.options.line_search is not None and any(t.rule() == "energy" for _, t in active):
-            weighted = [(t, f) for (_, t), f in zip(active, factors, strict=True)]
+            weighted = [(n, t, f) for (n, t), f in zip(active, factors, strict=True)]
             delta = delta * self._step_length(ctx, cond, delta, weighted)
         if self.options.clip is not None:
             norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)
@@ -514,7 +525,9 @@ class GuidedSampler:
         detached = {n: _unweighted(t, losses[n]).detach() for n, t in active}
         return delta.detach(), detached, bad
 
-    def _step_length(self, ctx: StepContext, cond: Any, delta: Tensor, weighted: list[tuple[Any, float]]) -> Tensor:
+    def _step_length(
+        self, ctx: StepContext, cond: Any, delta: Tensor, weighted: list[tuple[str, Any, float]]
+    ) -> Tensor:
         """Per-row and per-agent factors ``(B, N, 1)`` of the guidance step ``delta``, at most ``options.line_search``.
 
         The denoiser's own response to the step is measured with one more call: x̂0 at z_t + δ√(ᾱ_t/ᾱ_{t-1})
@@ -534,7 +547,10 @@ class GuidedSampler:
             direction, x0 = response * gain, ctx.x0.detach()
             lengths = [a for a in STEP_LENGTHS if a < self.options.line_search] + [self.options.line_search]
             values = torch.stack(
-                [sum(term.loss(replace(ctx, x0=x0 + a * direction)) * f for term, f in weighted) for a in lengths]
+                [
+                    sum(self._loss(n, term, replace(ctx, x0=x0 + a * direction)) * f for n, term, f in weighted)
+                    for a in lengths
+                ]
             )
             best = torch.tensor(lengths, dtype=delta.dtype, device=delta.device)[
                 torch.nan_to_num(values, nan=math.inf).argmin(0)
@@ -581,4 +597,28 @@ class GuidedSampler:
         if not self.terms:
             return {}
         ctx = StepContext(0, 0, 0.0, self.schedule, z0, torch.zeros_like(z0), z0, problem, windows, samples, clean=True)
-        return {n: t.raw_loss(ctx) for n, t in zip(self.names, self.terms, strict=True)}
+        return {n: self._loss(n, t, ctx, raw=True) for n, t in zip(self.names, self.terms, strict=True)}
+
+    @staticmethod
+    def _loss(name: str, term: Any, ctx: StepContext, raw: bool = False) -> Tensor:
+        """``term``'s weighted (or ``raw``) loss, called as plugin code (:func:`plugin_call`)."""
+        with plugin_call(f"guidance '{name}' at step t={ctx.t}"):
+            return term.raw_loss(ctx) if raw else term.loss(ctx)
+
+    def _note_gradient_paths(self, losses: dict[str, Tensor], ctx: StepContext) -> None:
+        """Record, per term, whether any guided step's loss had a gradient path to z_t."""
+        if torch.is_grad_enabled() and ctx.z_t.requires_grad:
+            for name, value in losses.items():
+                self._grad_paths[name] = self._grad_paths.get(name, False) or value.requires_grad
+
+    def _warn_gradient_free(self) -> None:
+        """Warn once per term that guided steps but never had a gradient path to the sample."""
+        for name, had_path in self._grad_paths.items():
+            if not had_path and name not in self._warned:
+                self._warned.add(name)
+                warnings.warn(
+                    f"guidance '{name}' has no gradient path to the sample (its loss does not depend on "
+                    "ctx.x0, or detaches it): it guides nothing",
+                    GftdWarning,
+                    stacklevel=3,
+                )

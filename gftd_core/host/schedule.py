@@ -14,6 +14,8 @@ from typing import Literal
 import torch
 from torch import Tensor
 
+from gftd_core.host.errors import ParameterError
+
 ScheduleName = Literal["linear", "cosine"]
 
 
@@ -35,13 +37,22 @@ def cosine_betas(steps: int, offset: float = 0.008, max_beta: float = 0.999) -> 
     return (1 - alpha_bar[1:] / alpha_bar[:-1]).clamp(max=max_beta)
 
 
+def check_steps(steps: object, upper: int | None = None) -> int:
+    """``steps`` as a step count (an int from 1, at most ``upper``), or a one-line :class:`ParameterError`."""
+    top = "" if upper is None else f" to {upper}"
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1 or (upper is not None and steps > upper):
+        raise ParameterError(f"steps {steps!r:.40}: expected a whole number from 1{top}")
+    return steps
+
+
 def make_betas(name: ScheduleName, steps: int) -> Tensor:
     """Betas of the named schedule."""
+    check_steps(steps)
     if name == "linear":
         return linear_betas(steps)
     if name == "cosine":
         return cosine_betas(steps)
-    raise ValueError(f"unknown schedule '{name}'; available: linear, cosine")
+    raise ParameterError(f"unknown schedule {name!r:.40}; available: linear, cosine")
 
 
 @dataclass(frozen=True)
@@ -106,8 +117,7 @@ class NoiseSchedule:
         New betas are ``1 - ᾱ_{t_i} / ᾱ_{t_{i-1}}`` so that ᾱ at every kept
         step equals the trained one; ``timesteps`` keeps the trained indices.
         """
-        if not 1 <= steps <= self.steps:
-            raise ValueError(f"steps must be in 1..{self.steps}, got {steps}")
+        check_steps(steps, self.steps)
         keep = torch.linspace(0, self.steps - 1, steps).round().to(torch.long).unique()
         ab = self.alpha_bars.to(torch.float64)[keep]
         ab_prev = torch.cat([torch.ones(1, dtype=torch.float64), ab[:-1]])

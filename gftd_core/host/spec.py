@@ -78,15 +78,25 @@ def _entries(spec: str | Spec | None, option: str) -> Spec:
     return spec
 
 
+def _named(component: Any, name: str) -> Any:
+    """``component`` called by the name the spec gave it (in losses, traces, warnings and errors)."""
+    if getattr(component, "name", None) != name:
+        try:
+            component.name = name
+        except AttributeError:  # a read-only or slotted object keeps its own name
+            pass
+    return component
+
+
 def build_guidance(spec: str | Spec | None, registries: Registries) -> tuple[list[Any], list[Any]]:
     """Terms and condition operators named by a ``--guidance`` spec."""
     terms: list[Any] = []
     conditioners: list[Any] = []
     for name, params in _entries(spec, "--guidance"):
         if name in registries.guidance:
-            terms.append(registries.guidance.create(name, **params))
+            terms.append(_named(registries.guidance.create(name, **params), name))
         elif name in registries.conditioner:
-            conditioners.append(registries.conditioner.create(name, **params))
+            conditioners.append(_named(registries.conditioner.create(name, **params), name))
         else:
             known = registries.guidance.names() + registries.conditioner.names()
             raise UnknownComponentError(f"unknown guidance '{name}'; available: {', '.join(sorted(known))}")

@@ -49,6 +49,13 @@ def versions() -> dict[str, str]:
     return {"gftd": __version__, "torch": torch.__version__, "python": platform.python_version()}
 
 
+def _file_mode() -> int:
+    """The mode ``open()`` gives a new file under this process's umask (0644 under the usual 022)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def write_checkpoint(folder: Path, files: dict[str, dict[str, Tensor] | dict[str, Any]]) -> None:
     """Write ``{name: tensors or json}`` into ``folder`` atomically (tmp folder + rename).
 
@@ -64,6 +71,7 @@ def write_checkpoint(folder: Path, files: dict[str, dict[str, Tensor] | dict[str
     for name, content in files.items():
         if name.endswith(".safetensors"):
             save_file({k: v.detach().contiguous().cpu() for k, v in content.items()}, str(tmp / name))
+            (tmp / name).chmod(_file_mode())  # safetensors writes 0600: a shared checkpoint must be readable
             hashes[name] = sha256_file(tmp / name)
     for name, content in files.items():
         if not name.endswith(".safetensors"):

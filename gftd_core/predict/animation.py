@@ -13,12 +13,18 @@ future settles; each frame's title names the step, its SNR and the loss of every
 it (an unguided step says so). History, truth, scale bar and the guidance's own drawings are those of
 the plot; the limits are the finished picture's, so early x̂0 (nearly noise) leaves the frame.
 
-Both are written with matplotlib's ``PillowWriter`` (Pillow is a matplotlib dependency).
+Both write a GIF with matplotlib's ``PillowWriter`` (Pillow is a matplotlib dependency), or an MP4
+(H.264) with its ``FFMpegWriter`` where an ffmpeg exists: matplotlib's ``animation.ffmpeg_path`` (by
+default ``ffmpeg`` on the PATH), else the binary that the optional ``imageio-ffmpeg`` package ships
+(``pip install "gftd[mp4]"``). :func:`check_movie_path` refuses any other name before sampling.
 """
 
 from __future__ import annotations
 
+import shutil
+from contextlib import AbstractContextManager
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -44,13 +50,62 @@ X0 = r"$\hat{x}_0$"
 """x̂0 as matplotlib mathtext (the combining hat is not in every font)."""
 
 
+MOVIE_SUFFIXES = (".gif", ".mp4")
+
+
+def ffmpeg_path() -> str | None:
+    """The ffmpeg an MP4 is written with: matplotlib's ``animation.ffmpeg_path`` if it runs, else
+    ``imageio-ffmpeg``'s bundled binary, else None."""
+    import matplotlib
+
+    found = shutil.which(matplotlib.rcParams["animation.ffmpeg_path"])
+    if found:
+        return found
+    try:
+        import imageio_ffmpeg
+    except ImportError:
+        return None
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def check_movie_path(flag: str, path: Path) -> None:
+    """Refuse a movie name that is neither ``.gif`` nor ``.mp4``, or an ``.mp4`` without an ffmpeg."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in MOVIE_SUFFIXES:
+        raise ParameterError(f"{flag} {path}: give a name ending in .gif or .mp4")
+    if suffix == ".mp4" and ffmpeg_path() is None:
+        raise ParameterError(
+            f"{flag} {path}: an MP4 needs ffmpeg, and none was found (install ffmpeg, or "
+            'pip install "gftd[mp4]"); or give a name ending in .gif'
+        )
+
+
+def _save(movie: Any, path: Path, fps: float) -> Path:
+    """Write ``movie`` (a ``FuncAnimation``) atomically as a GIF or, for ``.mp4``, an H.264 MP4."""
+    from matplotlib.animation import FFMpegWriter, PillowWriter
+
+    check_movie_path("animation", path)
+    if Path(path).suffix.lower() == ".gif":
+        return atomic_write(Path(path), lambda tmp: movie.save(tmp, writer=PillowWriter(fps=fps)))
+    even = ["-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt", "yuv420p"]  # what players accept
+    writer = FFMpegWriter(fps=fps, codec="h264", extra_args=even)
+    with _ffmpeg_context():
+        return atomic_write(Path(path), lambda tmp: movie.save(tmp, writer=writer))
+
+
+def _ffmpeg_context() -> AbstractContextManager:
+    import matplotlib
+
+    return matplotlib.rc_context({"animation.ffmpeg_path": ffmpeg_path()})
+
+
 def animate(path: Path, data: PlotInput, fps: float = FPS) -> Path:
-    """Write the GIF of ``data.futures`` (K, N, F, 2) unrolling after its history to ``path``: F + 1 frames."""
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    """Write the GIF or MP4 of ``data.futures`` (K, N, F, 2) unrolling after its history to ``path``: F + 1 frames."""
+    from matplotlib.animation import FuncAnimation
 
     plot = scene_plot(data)
     movie = FuncAnimation(plot.figure, plot.show, frames=range(plot.frames + 1), blit=False, repeat=False)
-    return atomic_write(Path(path), lambda tmp: movie.save(tmp, writer=PillowWriter(fps=fps)))
+    return _save(movie, Path(path), fps)
 
 
 def step_caption(trace: DenoisingTrace, j: int, window: int = 0) -> str:
@@ -72,14 +127,14 @@ def step_caption(trace: DenoisingTrace, j: int, window: int = 0) -> str:
 def animate_denoising(
     path: Path, data: PlotInput, trace: DenoisingTrace, window: int = 0, fps: float = DENOISING_FPS
 ) -> Path:
-    """Write the GIF of x̂0 of ``trace``'s recorded samples over the reverse process to ``path``: S + 1 frames.
+    """Write the GIF or MP4 of x̂0 of ``trace``'s recorded samples over the reverse process to ``path``: S + 1 frames.
 
     ``data`` gives the scene (history, truth, guidance drawn as in the plot; its ``futures`` are not
     drawn), ``window`` the trace's window that is this scene. Each frame redraws one line per
     recorded sample and agent through all T frames of its x̂0 (history part included), and its
     endpoint; the title's last line is :func:`step_caption`.
     """
-    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.animation import FuncAnimation
     from matplotlib.collections import LineCollection
 
     worlds = trace.worlds[:, window].numpy()  # (S + 1, R, N, T, 2)
@@ -123,4 +178,4 @@ def animate_denoising(
     show(trace.steps)
     figure.tight_layout()  # room for the caption line
     movie = FuncAnimation(figure, show, frames=range(trace.steps + 1), blit=False, repeat=False)
-    return atomic_write(Path(path), lambda tmp: movie.save(tmp, writer=PillowWriter(fps=fps)))
+    return _save(movie, Path(path), fps)

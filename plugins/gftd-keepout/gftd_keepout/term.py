@@ -37,7 +37,15 @@ from pydantic import (
 )
 from torch import Tensor
 
-from gftd_core.plugin import ParameterError, StepContext, Term, TermParams, format_validation_error, gaussian_energy
+from gftd_core.plugin import (
+    ParameterError,
+    StepContext,
+    Term,
+    TermParams,
+    check_params,
+    format_validation_error,
+    gaussian_energy,
+)
 from gftd_keepout.geometry import circle_distance, polygon_distance
 
 Point = tuple[FiniteFloat, FiniteFloat]
@@ -169,6 +177,7 @@ class Keepout(Term):
         tolerance: float = 0.05,
         **window: float,
     ) -> None:
+        check_params(KeepoutParams, "guidance 'keepout'", margin=margin, tolerance=tolerance, **window)
         super().__init__(**window)
         self.obstacles = parse_obstacles(list(obstacles)) + (load_obstacles(file) if file else [])
         if not self.obstacles:

@@ -15,7 +15,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.plugin import Registrar, StepContext, Term, gaussian_energy, hookimpl
+from gftd_core.plugin import Registrar, StepContext, Term, check_params, gaussian_energy, hookimpl
 
 __version__ = "0.1.0"
 
@@ -44,6 +44,7 @@ class SpeedLimit(Term):
     step_rule = "energy"
 
     def __init__(self, v_max: float = 2.5, a_max: float = 3.0, tolerance: float = 0.1, **window: float) -> None:
+        check_params(SpeedParams, "guidance 'speed'", v_max=v_max, a_max=a_max, tolerance=tolerance, **window)
         super().__init__(**window)
         self.v_max, self.a_max, self.tolerance = v_max, a_max, tolerance
 
