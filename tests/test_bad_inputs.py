@@ -1021,6 +1021,20 @@ CASES = [
         r"ETH/UCY data root .*nodata \(from --data-root\) does not exist; pass --data-root DIR or set GFTD_DATA_ROOT",
     ),
     Case(
+        "train-data-root-is-a-file",
+        "cli",
+        "gftd train --data-root naming a file",
+        lambda e: ["train", "--data-root", str(e.file("afile.txt", "x")), "--out", str(e.tmp / "o"), "--no-progress"],
+        r"ETH/UCY data root .*afile\.txt \(from --data-root\) is not a folder",
+    ),
+    Case(
+        "train-set-data-root-missing",
+        "cli",
+        "gftd train --set data_root=DIR that does not exist",
+        lambda e: ["train", "--set", f"data_root={e.tmp / 'nodata'}", "--out", str(e.tmp / "o"), "--no-progress"],
+        r"ETH/UCY data root .*nodata \(from data_root in the configuration \(--config or --set\)\) does not exist",
+    ),
+    Case(
         "train-config-missing",
         "cli",
         "--config that does not exist",

@@ -34,3 +34,19 @@ def test_example_runs_and_writes_a_png(tiny_checkpoint, tmp_path, script, expect
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert expect in proc.stdout and f"wrote {png}" in proc.stdout
     assert png.stat().st_size > 10_000
+
+
+def test_the_local_plugin_example_loads_passes_the_contract_kit_and_samples(tiny_checkpoint, tmp_path, capsys):
+    from conftest import run_cli
+
+    from gftd_core.host.loading import load_registries
+    from gftd_core.testing import check_guidance_term
+
+    folder = EXAMPLES / "local_plugins"
+    regs = load_registries(plugins_dirs=[folder])
+    check_guidance_term(regs.guidance.get("corridor"))
+    args = ["--plugins-dir", str(folder), "sample", "--checkpoint", str(tiny_checkpoint), "--samples", "2"]
+    args += ["--guidance", "rec,corridor:y_max=1.5", "--no-progress", "--out", str(tmp_path / "o.json")]
+    code, out, err = run_cli(args, capsys)
+    assert code == 0, err
+    assert "corridor=" in out

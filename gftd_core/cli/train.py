@@ -60,7 +60,7 @@ def train_command(
     """Train the full-trajectory diffusion model on one leave-one-out split, or on --data DIR/train."""
     check_run_folder(out, resume, overwrite)
     fields = {"data_root": data_root, **data_fields(data, fps, scale, split, data_root)}
-    cfg = with_data_root(load_config(config, set_ or [], split=split, epochs=epochs, **fields))
+    cfg = with_data_root(load_config(config, set_ or [], split=split, epochs=epochs, **fields), data_root)
     if resume:
         check_before_resume(out, cfg)
     lead = int(os.environ.get("RANK", "0")) == 0
@@ -88,12 +88,15 @@ def data_fields(
     return {"dataset": "folder", "data_root": str(data), "dataset_params": params}
 
 
-def with_data_root(cfg: TrainConfig) -> TrainConfig:
-    """``cfg`` with the ETH/UCY root it reads recorded (from ``GFTD_DATA_ROOT`` or the default location
-    when neither ``--data-root`` nor the configuration gave one), so that the saved run names its data."""
-    if cfg.dataset != "eth_ucy" or cfg.data_root:
+def with_data_root(cfg: TrainConfig, option: str | None) -> TrainConfig:
+    """``cfg`` with the ETH/UCY root it reads checked and recorded (from ``GFTD_DATA_ROOT`` or the default
+    location when neither ``--data-root`` (``option``) nor the configuration gave one), so that the saved
+    run names its data and a bad root is named with where it came from."""
+    if cfg.dataset != "eth_ucy":
         return cfg
-    return cfg.model_copy(update={"data_root": str(resolve_data_root(None).resolve())})
+    origin = "--data-root" if option else "data_root in the configuration (--config or --set)"
+    root = resolve_data_root(cfg.data_root or None, origin)
+    return cfg if cfg.data_root else cfg.model_copy(update={"data_root": str(root.resolve())})
 
 
 def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:

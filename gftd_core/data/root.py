@@ -44,20 +44,22 @@ def default_data_root() -> Path:
     return base / "gftd" / "eth_ucy"
 
 
-def resolve_data_root(explicit: str | PathLike[str] | None = None) -> Path:
-    """Pick the data root (explicit > ``GFTD_DATA_ROOT`` > default) and check it exists.
+def resolve_data_root(explicit: str | PathLike[str] | None = None, origin: str = "--data-root") -> Path:
+    """Pick the data root (explicit > ``GFTD_DATA_ROOT`` > default) and check it is a folder.
 
-    Raises :class:`DataError` with a one-line hint when the chosen folder is missing.
+    Raises :class:`DataError` with a one-line hint when the chosen folder is missing or a file;
+    ``origin`` names where an explicit root came from.
     """
     if explicit is not None and str(explicit) != "":
-        root, origin = Path(explicit).expanduser(), "--data-root"
+        root = Path(explicit).expanduser()
     elif os.environ.get(ENV_VAR):
         root, origin = Path(os.environ[ENV_VAR]).expanduser(), ENV_VAR
     else:
         root, origin = default_data_root(), "the default location"
     if not root.is_dir():
+        what = "is not a folder" if root.exists() else "does not exist"
         raise DataError(
-            f"ETH/UCY data root {root} (from {origin}) does not exist; "
+            f"ETH/UCY data root {root} (from {origin}) {what}; "
             f"pass --data-root DIR or set {ENV_VAR}=DIR (or run 'gftd data fetch')"
         )
     return root
