@@ -58,6 +58,7 @@ def train_command(
     threads: ThreadsOption = None,
 ) -> None:
     """Train the full-trajectory diffusion model on one leave-one-out split, or on --data DIR/train."""
+    resolve_device(device)  # a device this machine lacks: one line, before the run folder is looked at
     check_run_folder(out, resume, overwrite)
     fields = {"data_root": data_root, **data_fields(data, fps, scale, split, data_root)}
     cfg = with_data_root(load_config(config, set_ or [], split=split, epochs=epochs, **fields), data_root)
