@@ -112,3 +112,39 @@ def test_core_never_imports_gftd_guidance():
         "assert not any(k.startswith('gftd_guidance') for k in sys.modules), 'gftd_guidance imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# -- plugin calls: the time limit ----------------------------------------------------------------------
+
+
+def test_the_time_limit_stops_a_call_and_leaves_sigalrm_as_it_was(monkeypatch):
+    import signal
+    import time
+
+    from gftd_core.host.guard import PluginTimeout, plugin_call, plugin_session
+
+    monkeypatch.setenv("GFTD_PLUGIN_TIMEOUT", "0.2")
+    with pytest.raises(PluginTimeout, match=r"guidance 'slow' took longer than 0\.2 s"):
+        with plugin_session(), plugin_call("guidance 'slow'"):
+            time.sleep(5)
+    assert signal.getsignal(signal.SIGALRM) == signal.SIG_DFL
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+    with plugin_call("guidance 'quick'"):  # a call that ends in time, alone: no timer left behind
+        pass
+    assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+
+
+def test_a_programs_own_sigalrm_handler_is_left_alone(monkeypatch):
+    import signal
+
+    from gftd_core.host.guard import plugin_call
+
+    monkeypatch.setenv("GFTD_PLUGIN_TIMEOUT", "0.2")
+    mine = signal.signal(signal.SIGALRM, lambda *_: None)
+    try:
+        handler = signal.getsignal(signal.SIGALRM)
+        with plugin_call("guidance 'x'"):
+            assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0), "no timer armed under a foreign handler"
+        assert signal.getsignal(signal.SIGALRM) is handler
+    finally:
+        signal.signal(signal.SIGALRM, mine)

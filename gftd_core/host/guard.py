@@ -20,6 +20,7 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 from gftd_core.host.errors import GftdError, ParameterError, PluginError
@@ -54,24 +55,59 @@ def _alarm_free() -> bool:
     return signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None)
 
 
+@dataclass
+class _Alarm:
+    """The installed handler's state: the limit, and the call it is armed for (empty: none)."""
+
+    seconds: float
+    what: str = ""
+    hint: str = ""
+
+
+_alarm: _Alarm | None = None
+
+
+def _on_alarm(signum: int, frame: Any) -> None:
+    seconds, what, hint = (_alarm.seconds, _alarm.what, _alarm.hint) if _alarm else (0.0, "a plugin call", "")
+    raise PluginTimeout(f"{what} took longer than {seconds:g} s ({TIMEOUT_ENV} sets the limit, 0: none){hint}")
+
+
 @contextmanager
-def time_limit(what: str, hint: str = "") -> Iterator[None]:
-    """Stop the body with :class:`PluginTimeout` (``"<what> took longer than S s..."``) past the limit."""
-    seconds = plugin_timeout()
-    if seconds is None or not _alarm_free():  # no limit, or an outer call (or the user) holds the alarm
-        yield
+def plugin_session() -> Iterator[_Alarm | None]:
+    """Install the ``SIGALRM`` handler once for the plugin calls of the body (the sampler's loop makes
+    hundreds: installing a handler costs more than arming the timer); None where no limit applies."""
+    global _alarm
+    if _alarm is not None:  # an outer session holds it
+        yield _alarm
         return
-
-    def on_alarm(signum: int, frame: Any) -> None:
-        raise PluginTimeout(f"{what} took longer than {seconds:g} s ({TIMEOUT_ENV} sets the limit, 0: none){hint}")
-
-    signal.signal(signal.SIGALRM, on_alarm)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    seconds = plugin_timeout()
+    if seconds is None or not _alarm_free():
+        yield None
+        return
+    _alarm = _Alarm(seconds)
+    signal.signal(signal.SIGALRM, _on_alarm)
     try:
-        yield
+        yield _alarm
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        _alarm = None
+
+
+@contextmanager
+def time_limit(what: str, hint: str = "") -> Iterator[None]:
+    """Stop the body with :class:`PluginTimeout` (``"<what> took longer than S s..."``) past the limit."""
+    with plugin_session() as alarm:
+        if alarm is None or alarm.what:  # no limit, or an enclosing call is timed already
+            yield
+            return
+        alarm.what, alarm.hint = what, hint
+        signal.setitimer(signal.ITIMER_REAL, alarm.seconds)
+        try:
+            yield
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            alarm.what = alarm.hint = ""
 
 
 @contextmanager

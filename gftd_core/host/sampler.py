@@ -25,7 +25,7 @@ from torch import Tensor
 
 from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.errors import GftdWarning, SamplingError
-from gftd_core.host.guard import plugin_call
+from gftd_core.host.guard import plugin_call, plugin_session
 from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, StepRule, Term, as_terms
 from gftd_core.host.schedule import NoiseSchedule
 
@@ -322,31 +322,32 @@ class GuidedSampler:
         z = noise.draw(windows * samples, d) * tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         recorder = _X0Recorder(self.options.record_x0, windows, samples, expanded) if self.options.record_x0 else None
-        skipped = 0
-        for i in reversed(range(self.schedule.steps)):
-            for _ in range(self._extra_corrections(i)):
+        with plugin_session():  # one SIGALRM handler for every term and operator call of the run
+            skipped = 0
+            for i in reversed(range(self.schedule.steps)):
+                for _ in range(self._extra_corrections(i)):
+                    ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
+                    z = self._corrected(ctx, cond)
                 ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
-                z = self._corrected(ctx, cond)
-            ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
-            z_prev = self._ancestral_step(ctx, noise, tau)
-            losses: dict[str, Tensor] = {}
-            if self._guided(i):
-                delta, losses, bad = self._guidance(ctx, cond)
-                z_prev = z_prev + delta
-                skipped += bad
-                if self.options.record_traces:
-                    for name, value in losses.items():
-                        traces[name].append(value)
-            if recorder is not None:
-                recorder.step(ctx, losses)
-            for op in self.conditioners:
-                with plugin_call(f"guidance '{_op_name(op)}' at step t={ctx.t}"):
-                    z_prev = op.apply(z_prev, ctx)
-            z = z_prev.detach()
-            if progress is not None:
-                progress(1)
-        self._warn_gradient_free()
-        final = self._final_losses(z, expanded, windows, samples)
+                z_prev = self._ancestral_step(ctx, noise, tau)
+                losses: dict[str, Tensor] = {}
+                if self._guided(i):
+                    delta, losses, bad = self._guidance(ctx, cond)
+                    z_prev = z_prev + delta
+                    skipped += bad
+                    if self.options.record_traces:
+                        for name, value in losses.items():
+                            traces[name].append(value)
+                if recorder is not None:
+                    recorder.step(ctx, losses)
+                for op in self.conditioners:
+                    with plugin_call(f"guidance '{_op_name(op)}' at step t={ctx.t}"):
+                        z_prev = op.apply(z_prev, ctx)
+                z = z_prev.detach()
+                if progress is not None:
+                    progress(1)
+            self._warn_gradient_free()
+            final = self._final_losses(z, expanded, windows, samples)
         stacked = {k: torch.stack(v) for k, v in traces.items() if v}
         denoising = None if recorder is None else recorder.finish(z, self.conditioners)
         return SampleOutput(z, windows, samples, stacked, final, skipped, denoising)
