@@ -16,8 +16,8 @@ import torch
 from torch import Tensor
 
 MOTION_STD = 0.02
-"""Metres the raw estimate reports on noise-free ETH/UCY histories (median over the five
-train parts 0.017-0.021 m, ``benchmarks/sigma_estimate.py``): non-quadratic walking."""
+"""Metres the raw estimate reports on noise-free histories (walking that is not quadratic), subtracted in
+quadrature by :func:`estimate_noise_std` (evidence: docs/choices.md, "Constants of the noise estimate")."""
 
 NOISE_FLOOR = 0.01
 """The smallest σ̂ :func:`estimate_noise_std` returns by default (what the agent-frame rules read)."""

@@ -270,6 +270,23 @@ def unique_names(terms: Sequence[Any]) -> list[str]:
     return names
 
 
+@dataclass
+class _Run:
+    """What every step of one :meth:`GuidedSampler.sample` call reads: the denoiser's prepared context,
+    the expanded problem, ``(windows, samples)``, the noise and its temperature, and what is recorded."""
+
+    cond: Any
+    problem: Problem
+    layout: tuple[int, int]
+    generator: torch.Generator | None
+    exact_rows: Tensor | None
+    noise: AgentNoise
+    tau: Tensor | float
+    traces: dict[str, list[Tensor]]
+    recorder: _X0Recorder | None
+    progress: Callable[[int], None] | None
+
+
 class GuidedSampler:
     """Algorithm 1 over any :class:`Denoiser`, schedule, terms and operators."""
 
@@ -322,35 +339,42 @@ class GuidedSampler:
         z = noise.draw(windows * samples, d) * tau
         traces: dict[str, list[Tensor]] = {name: [] for name in self.names}
         recorder = _X0Recorder(self.options.record_x0, windows, samples, expanded) if self.options.record_x0 else None
+        run = _Run(cond, expanded, (windows, samples), generator, exact_rows, noise, tau, traces, recorder, progress)
         with plugin_session():  # one SIGALRM handler for every term and operator call of the run
             skipped = 0
             for i in reversed(range(self.schedule.steps)):
-                for _ in range(self._extra_corrections(i)):
-                    ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
-                    z = self._corrected(ctx, cond)
-                ctx = self._context(i, z, cond, expanded, (windows, samples), generator, exact_rows)
-                z_prev = self._ancestral_step(ctx, noise, tau)
-                losses: dict[str, Tensor] = {}
-                if self._guided(i):
-                    delta, losses, bad = self._guidance(ctx, cond)
-                    z_prev = z_prev + delta
-                    skipped += bad
-                    if self.options.record_traces:
-                        for name, value in losses.items():
-                            traces[name].append(value)
-                if recorder is not None:
-                    recorder.step(ctx, losses)
-                for op in self.conditioners:
-                    with plugin_call(f"guidance '{_op_name(op)}' at step t={ctx.t}"):
-                        z_prev = op.apply(z_prev, ctx)
-                z = z_prev.detach()
-                if progress is not None:
-                    progress(1)
+                z, bad = self._reverse_step(i, z, run)
+                skipped += bad
             self._warn_gradient_free()
             final = self._final_losses(z, expanded, windows, samples)
         stacked = {k: torch.stack(v) for k, v in traces.items() if v}
         denoising = None if recorder is None else recorder.finish(z, self.conditioners)
         return SampleOutput(z, windows, samples, stacked, final, skipped, denoising)
+
+    def _reverse_step(self, i: int, z: Tensor, run: _Run) -> tuple[Tensor, int]:
+        """z_t -> z_{t-1} (Alg. 1 lines 3–8): the extra corrections, the ancestral step, the guidance step and
+        the condition operators; returns z_{t-1} and the rows whose guidance was skipped as non-finite."""
+        for _ in range(self._extra_corrections(i)):
+            ctx = self._context(i, z, run.cond, run.problem, run.layout, run.generator, run.exact_rows)
+            z = self._corrected(ctx, run.cond)
+        ctx = self._context(i, z, run.cond, run.problem, run.layout, run.generator, run.exact_rows)
+        z_prev = self._ancestral_step(ctx, run.noise, run.tau)
+        losses: dict[str, Tensor] = {}
+        bad = 0
+        if self._guided(i):
+            delta, losses, bad = self._guidance(ctx, run.cond)
+            z_prev = z_prev + delta
+            if self.options.record_traces:
+                for name, value in losses.items():
+                    run.traces[name].append(value)
+        if run.recorder is not None:
+            run.recorder.step(ctx, losses)
+        for op in self.conditioners:
+            with plugin_call(f"guidance '{_op_name(op)}' at step t={ctx.t}"):
+                z_prev = op.apply(z_prev, ctx)
+        if run.progress is not None:
+            run.progress(1)
+        return z_prev.detach(), bad
 
     def _context(
         self,
@@ -378,7 +402,7 @@ class GuidedSampler:
             eps = self._epsilon(z, steps, cond, free, exact_rows) if graph else self.denoiser(z, steps, cond)
         with torch.set_grad_enabled(need_grad):
             x0 = self.schedule.predict_x0(z, i, eps)
-        return StepContext(i, t, self._progress(i), self.schedule, z, eps, x0, problem, *layout, generator)
+        return StepContext(i, t, self.progress(i), self.schedule, z, eps, x0, problem, *layout, generator)
 
     def _epsilon(self, z: Tensor, t: Tensor, cond: Any, free: bool, exact_rows: Tensor | None) -> Tensor:
         """ε with the graph a guided step differentiates (Alg. 1 line 6).
@@ -417,12 +441,12 @@ class GuidedSampler:
         c = self.options.corrections
         if c is None or self.schedule.steps >= c or not self._guided(i):
             return 0
-        progress = self._progress(i)
+        progress = self.progress(i)
         if not any(t.rule() == "energy" and t.active(progress) for t in self.terms):
             return 0
         return math.ceil(c / self.schedule.steps) - 1
 
-    def _progress(self, i: int) -> float:
+    def progress(self, i: int) -> float:
         """``t / (T_train - 1)`` of step ``i``: 1 at pure noise, 0 at the last step."""
         return int(self.schedule.timesteps[i]) / max(self.trained_steps - 1, 1)
 

@@ -98,7 +98,7 @@ def idle_terms(sampler: GuidedSampler) -> list[str]:
     lines = []
     steps = range(sampler.schedule.steps)
     for name, term in zip(sampler.names, sampler.terms, strict=True):
-        in_window = [i for i in steps if term.active(sampler._progress(i))]
+        in_window = [i for i in steps if term.active(sampler.progress(i))]
         if getattr(term, "weight", 1.0) == 0:
             lines.append(f"guidance '{name}' has weight 0: it guides no step")
         elif not in_window:
