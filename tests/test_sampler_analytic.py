@@ -144,3 +144,27 @@ def test_temperature_keeps_the_prior_mean_and_scales_the_covariance_by_its_squar
 def test_temperature_must_be_positive():
     with pytest.raises(ValueError, match="temperature"):
         SamplerOptions(temperature=0.0)
+
+
+def test_ddim_maps_the_noise_onto_the_prior_without_adding_any():
+    """DDIM (η = 0) with the exact ε transports N(0, I) onto the prior: its moments match, and two runs
+    from the same z_T agree to the bit whatever the generator's later state (no noise is drawn)."""
+    schedule, denoiser, context, problem = _setup(1000)
+    sampler = GuidedSampler(denoiser, schedule.respaced(100), options=SamplerOptions(variance="ddim"))
+    mean, cov = _run(sampler, context, problem)
+    assert torch.allclose(mean, MEAN.double(), atol=0.08), mean
+    assert torch.allclose(cov, COV.double(), atol=0.12), cov
+    a = sampler.sample(context, problem, 50, generator=torch.Generator().manual_seed(3)).z0
+    b = sampler.sample(context, problem, 50, generator=torch.Generator().manual_seed(3)).z0
+    assert torch.equal(a, b)
+
+
+def test_ddim_with_the_clamp_stays_within_it_on_a_far_prior():
+    """A prior centred at 8 with the clamp at 5: every DDIM sample ends within the clamp."""
+    schedule = NoiseSchedule.named("linear", 200)
+    denoiser = GaussianDenoiser(torch.full((3,), 8.0), torch.eye(3) * 0.1, schedule)
+    context = SceneContext(edges=torch.zeros(1, 1, 1, 6), mask=torch.ones(1, 1, dtype=torch.bool))
+    problem = Problem(agent_mask=torch.ones(1, 1, dtype=torch.bool))
+    sampler = GuidedSampler(denoiser, schedule.respaced(10), options=SamplerOptions(variance="ddim", x0_clip=5.0))
+    z0 = sampler.sample(context, problem, 200, generator=torch.Generator().manual_seed(0)).z0
+    assert float(z0.abs().max()) <= 5.0 + 1e-4

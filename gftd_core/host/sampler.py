@@ -30,8 +30,9 @@ from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, Ste
 from gftd_core.host.schedule import NoiseSchedule
 
 StepSize = Literal["constant", "annealed", "posterior"]
-Variance = Literal["beta", "posterior"]
-"""The ancestral step's noise variance: ``beta`` (σ_t² = β_t, Alg. 1) or ``posterior`` (β̃_t)."""
+Variance = Literal["beta", "posterior", "ddim"]
+"""The reverse step's noise: ``beta`` (σ_t² = β_t, Alg. 1), ``posterior`` (β̃_t) or ``ddim`` (none: DDIM's
+deterministic step, η = 0)."""
 MIN_SNR = 1e-5
 """The sampler's own guidance floor: below the cosine schedule's clamped first step only."""
 NonFinitePolicy = Literal["raise", "skip"]
@@ -62,7 +63,8 @@ class SamplerOptions:
     exact posterior score. Terms with ``likelihood = True`` (true negative
     log-likelihoods such as ``gauss``) always get β_t/√α_t. ``clip`` bounds the per-row norm of the guidance
     change of one step (None: no bound). ``variance``: ``"beta"`` (σ_t² = β_t,
-    Alg. 1) or ``"posterior"`` (β̃_t). ``guide_last_step``: also guide at t=0.
+    Alg. 1), ``"posterior"`` (β̃_t) or ``"ddim"`` (DDIM's deterministic step, no noise after z_T).
+    ``guide_last_step``: also guide at t=0.
     ``min_snr``: no guidance at steps with SNR(t) = ᾱ/(1-ᾱ) below this: x̂0
     is pure noise there and its Jacobian is amplified by 1/√ᾱ (the clamped
     last step of the cosine schedule has SNR 2e-7 and would throw samples
@@ -476,6 +478,8 @@ class GuidedSampler:
 
     def _ancestral_step(self, ctx: StepContext, noise: AgentNoise, tau: Tensor | float) -> Tensor:
         """x_{t-1} = (x_t - β_t/√(1-ᾱ_t) ε)/√α_t + τσ_t ε' (Alg. 1 lines 3–4, temperature τ)."""
+        if self.options.variance == "ddim":
+            return self._ddim_step(ctx)
         s, i = self.schedule, ctx.i
         z, eps = ctx.z_t.detach(), ctx.eps.detach()
         mean = (z - s.betas[i] / s.sqrt_one_minus_alpha_bars[i] * eps) / s.alphas[i].sqrt()
@@ -487,6 +491,17 @@ class GuidedSampler:
             return mean
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
         return mean + tau * var.sqrt() * noise.draw(z.shape[0], z.shape[2])
+
+    def _ddim_step(self, ctx: StepContext) -> Tensor:
+        """z_{t-1} = √ᾱ_{t-1} x̂0 + √(1-ᾱ_{t-1}) ε̂ (DDIM, Song et al. 2021, Eq. 12 with η = 0): no noise is
+        added, so the samples differ only through z_T. With ``x0_clip`` x̂0 is clamped and ε̂ re-derived
+        from it, ε̂ = (z_t - √ᾱ_t x̂0)/√(1-ᾱ_t), so that the step stays on the line through z_t and x̂0."""
+        s, i = self.schedule, ctx.i
+        z, x0, eps = ctx.z_t.detach(), ctx.x0.detach(), ctx.eps.detach()
+        if self.options.x0_clip is not None:
+            x0 = x0.clamp(-self.options.x0_clip, self.options.x0_clip)
+            eps = (z - s.sqrt_alpha_bars[i] * x0) / s.sqrt_one_minus_alpha_bars[i]
+        return s.alpha_bars_prev[i].sqrt() * x0 + (1 - s.alpha_bars_prev[i]).sqrt() * eps
 
     def _posterior_step(self, i: int) -> float:
         """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""

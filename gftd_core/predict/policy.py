@@ -88,7 +88,9 @@ class SamplingPolicy(BaseModel):
     step_size: StepSize = Field(
         description="guidance step λ_t of constant-rule terms: constant (Alg. 1), annealed or posterior"
     )
-    variance: Variance = Field(description="ancestral noise variance: beta (σ² = β_t, Alg. 1) or posterior (β̃_t)")
+    variance: Variance = Field(
+        description="reverse-step noise: beta (σ² = β_t, Alg. 1), posterior (β̃_t) or ddim (none: DDIM, η = 0)"
+    )
     clip: float | None = Field(
         None, gt=0, allow_inf_nan=False, description="bound on each row's guidance change in one step (unset: none)"
     )
