@@ -44,9 +44,9 @@ def test_the_local_plugin_example_loads_passes_the_contract_kit_and_samples(tiny
 
     folder = EXAMPLES / "local_plugins"
     regs = load_registries(plugins_dirs=[folder])
-    check_guidance_term(regs.guidance.get("corridor"))
+    check_guidance_term(regs.guidance.get("endzone"), {"x_min": 0.0, "x_max": 4.0})
     args = ["--plugins-dir", str(folder), "sample", "--checkpoint", str(tiny_checkpoint), "--samples", "2"]
-    args += ["--guidance", "rec,corridor:y_max=1.5", "--no-progress", "--out", str(tmp_path / "o.json")]
+    args += ["--guidance", "rec,endzone:x_min=0:x_max=4", "--no-progress", "--out", str(tmp_path / "o.json")]
     code, out, err = run_cli(args, capsys)
     assert code == 0, err
-    assert "corridor=" in out
+    assert "endzone=" in out
