@@ -972,6 +972,8 @@ def holdout_choices() -> list[str]:
 
 
 COMPOSITION_STEPS = (50, 25, 100)
+COMPOSITION_RECORD = "composition_val_{steps}_r10.json"
+"""The current code's composition records (after issue 22's per-agent noise and interaction radius)."""
 REACHABLE = ("true", "side", "one")
 """Goal setups whose goals can be reached (``far`` is 30 m away)."""
 
@@ -1048,7 +1050,7 @@ def composition_table(record: dict) -> list[str]:
 
 def composition() -> list[str]:
     """The composition benchmark (``composition.py``) at each step count, and before the energy semantics."""
-    records = {s: RESULTS / f"composition_val_{s}.json" for s in COMPOSITION_STEPS}
+    records = {s: RESULTS / COMPOSITION_RECORD.format(steps=s) for s in COMPOSITION_STEPS}
     records = {s: json.loads(p.read_text()) for s, p in records.items() if p.exists()}
     if not records:
         return []
