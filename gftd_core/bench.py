@@ -192,7 +192,7 @@ def score_condition(
         "min_snr": options.min_snr,
         "fast_jacobian": options.fast_jacobian,
         "agent_frame": policy.agent_frame,
-        "select": select or policy.select,
+        "select": select,
         "metrics": ours.metrics,
         "cv": cv.metrics,
     }

@@ -139,6 +139,7 @@ def paper_command(
         part=part,
         samples=samples,
         seed=seed,
+        select=sampling.select,
         shard=shard,
         extra={"policy": policy},
         echo=typer.echo,

@@ -22,7 +22,6 @@ default ``ffmpeg`` on the PATH), else the binary that the optional ``imageio-ffm
 from __future__ import annotations
 
 import shutil
-from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
@@ -82,6 +81,7 @@ def check_movie_path(flag: str, path: Path) -> None:
 
 def _save(movie: Any, path: Path, fps: float) -> Path:
     """Write ``movie`` (a ``FuncAnimation``) atomically as a GIF or, for ``.mp4``, an H.264 MP4."""
+    import matplotlib
     from matplotlib.animation import FFMpegWriter, PillowWriter
 
     check_movie_path("animation", path)
@@ -89,14 +89,8 @@ def _save(movie: Any, path: Path, fps: float) -> Path:
         return atomic_write(Path(path), lambda tmp: movie.save(tmp, writer=PillowWriter(fps=fps)))
     even = ["-vf", "scale=trunc(iw/2)*2:trunc(ih/2)*2", "-pix_fmt", "yuv420p"]  # what players accept
     writer = FFMpegWriter(fps=fps, codec="h264", extra_args=even)
-    with _ffmpeg_context():
+    with matplotlib.rc_context({"animation.ffmpeg_path": ffmpeg_path()}):
         return atomic_write(Path(path), lambda tmp: movie.save(tmp, writer=writer))
-
-
-def _ffmpeg_context() -> AbstractContextManager:
-    import matplotlib
-
-    return matplotlib.rc_context({"animation.ffmpeg_path": ffmpeg_path()})
 
 
 def animate(path: Path, data: PlotInput, fps: float = FPS) -> Path:
