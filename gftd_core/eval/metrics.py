@@ -60,7 +60,12 @@ def joint_errors(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> tuple[Tensor, 
 def best_joint_sample(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> Tensor:
     """``(W,)`` index of each window's minJADE sample (the first on a tie: ``argmin``, as the harness's
     ``np.argmin``)."""
-    return joint_sample_errors(pred, gt, agent_mask)[0].argmin(dim=1)
+    return _best(joint_sample_errors(pred, gt, agent_mask)[0])
+
+
+def _best(sample_ade: Tensor) -> Tensor:
+    """``(W,)`` the first sample of least joint ADE ``(W, K)`` in each window."""
+    return sample_ade.argmin(dim=1)
 
 
 def marginal_errors(pred: Tensor, gt: Tensor, agent_mask: Tensor) -> tuple[Tensor, Tensor]:
@@ -140,7 +145,7 @@ class MetricAccumulator:
         sample_ade, sample_fde = joint_sample_errors(pred, gt, agent_mask)
         ade, fde = marginal_errors(pred, gt, agent_mask)
         col = collision_rates(pred, agent_mask, self.radius)
-        best = sample_ade.argmin(dim=1, keepdim=True)  # the first minJADE sample, as best_joint_sample
+        best = _best(sample_ade).unsqueeze(1)
         per_window = {
             "min_jade": sample_ade.min(dim=1).values,
             "min_jfde": sample_fde.min(dim=1).values,
