@@ -1,10 +1,12 @@
 """Training throughput: windows/s and seconds per epoch for each split's train part.
 
-    python benchmarks/train_speed.py [--threads 1] [--batches 40]
+    python benchmarks/train_speed.py [--threads 1] [--batches 40] [--dense]
 
 Times ``--batches`` optimizer steps of the bundled configuration
 (configs/bundled.toml) on each split and extrapolates to one epoch; writes
-``benchmarks/results/train_speed.{json,md}``.
+``benchmarks/results/train_speed.{json,md}`` (``--name``). With ``--dense``, the same steps
+again through the plain dense denoiser (:func:`~gftd_core.testing.gat_reference.dense_batched`:
+every edge embedding materialised, the same weights), and the ratio of the two rates.
 """
 
 from __future__ import annotations
@@ -17,18 +19,37 @@ import _record
 import torch
 
 from gftd_core.data.batching import collate
+from gftd_core.host.denoiser import SceneContext
 from gftd_core.host.loading import load_registries
+from gftd_core.testing.gat_reference import dense_batched
 from gftd_core.train.config import load_config
 from gftd_core.train.trainer import Trainer
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "bundled.toml"
 
 
-def measure(split: str, batches: int, regs) -> dict:
+class DenseDenoiser(torch.nn.Module):
+    """The model's weights through :func:`dense_batched`, in the place the trainer calls its denoiser."""
+
+    def __init__(self, model: torch.nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def prepare(self, context: SceneContext, samples: int) -> SceneContext:
+        return context
+
+    def forward(self, z: torch.Tensor, t: torch.Tensor, context: SceneContext) -> torch.Tensor:
+        return dense_batched(self.model, z, t, context.edges, context.mask)
+
+
+def measure(split: str, batches: int, regs, dense: bool = False) -> dict:
+    """Windows per second over the first ``batches`` optimizer steps of epoch 0 (``dense``: the dense denoiser)."""
     cfg = load_config(CONFIG, [], split=split, data_root=_record.data_root())
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=split)
     train = source.windows("train")
     trainer = Trainer(cfg, train, source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
+    if dense:
+        trainer.loss.denoiser = DenseDenoiser(trainer.loss.denoiser)
     chunks = trainer.batches(0)
     gen = torch.Generator().manual_seed(0)
     used = chunks[:batches]
@@ -51,24 +72,35 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--batches", type=int, default=40)
+    parser.add_argument("--dense", action="store_true", help="also time the plain dense denoiser")
+    parser.add_argument("--splits", default="eth,hotel,univ,zara1,zara2")
+    parser.add_argument("--name", default="train_speed")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
-    rows = [measure(s, args.batches, regs) for s in ("eth", "hotel", "univ", "zara1", "zara2")]
-    record = {**_record.header(), "rows": rows}
+    rows = []
+    for split in args.splits.split(","):
+        row = measure(split, args.batches, regs)
+        if args.dense:
+            row["dense_windows_per_s"] = measure(split, args.batches, regs, dense=True)["windows_per_s"]
+        rows.append(row)
+    record = {**_record.header(), "threads": args.threads, "rows": rows}
     md = [
         "# Training throughput",
         "",
         f"`{record['command']}` at {record['commit']} on {record['date']}, torch threads {args.threads}.",
         "",
-        "| split | train windows | windows/s | s/epoch |",
-        "|---|---|---|---|",
+        "| split | train windows | windows/s | s/epoch | dense windows/s | × dense |",
+        "|---|---|---|---|---|---|",
     ]
-    md += [
-        f"| {r['split']} | {r['train_windows']} | {r['windows_per_s']:.0f} | {r['seconds_per_epoch']:.1f} |"
-        for r in rows
-    ]
-    print(_record.write("train_speed", record, "\n".join(md) + "\n"))
+    md += [_md_row(r) for r in rows]
+    print(_record.write(args.name, record, "\n".join(md) + "\n"))
+
+
+def _md_row(r: dict) -> str:
+    dense = r.get("dense_windows_per_s")
+    tail = f"{dense:.0f} | {r['windows_per_s'] / dense:.2f}" if dense else "- | -"
+    return f"| {r['split']} | {r['train_windows']} | {r['windows_per_s']:.0f} | {r['seconds_per_epoch']:.1f} | {tail} |"
 
 
 if __name__ == "__main__":

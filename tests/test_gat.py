@@ -12,7 +12,7 @@ from gftd_core.data.edges import edge_features
 from gftd_core.host.denoiser import SceneContext
 from gftd_core.model import edge_kernels
 from gftd_core.model.gat import GATDenoiser, GATParams, Mish
-from gftd_core.testing.gat_reference import dense_reference
+from gftd_core.testing.gat_reference import dense_batched, dense_reference
 
 D, F_EDGE = 3, 6
 
@@ -82,6 +82,20 @@ def test_matches_dense_reference_values_and_gradients(heads: int, block: int, mo
     torch.testing.assert_close(fast_z, ref_z, rtol=0, atol=1e-10)
     for fast_g, ref_g in zip(fast_p, ref_p, strict=True):
         torch.testing.assert_close(fast_g, ref_g, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("heads", [1, 2])
+def test_batched_dense_reference_matches_the_row_reference(heads: int) -> None:
+    """The padded batch reference (train_speed's dense baseline) equals the per-row one on real agents."""
+    model = tiny(heads)
+    ctx, (z, t) = scene(3, 5), inputs(3, 5)
+    ctx.mask[0, [1, 3]] = False
+    ctx.mask[2, 4] = False
+    out = dense_batched(model, z, t, ctx.edges, ctx.mask)
+    for b in range(3):
+        keep = ctx.mask[b]
+        ref = dense_reference(model, z[b, keep], t[b], ctx.edges[b][keep][:, keep])
+        torch.testing.assert_close(out[b, keep], ref, rtol=0, atol=1e-10)
 
 
 def test_mish_matches_aten() -> None:

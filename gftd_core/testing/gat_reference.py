@@ -36,3 +36,29 @@ def dense_reference(model: nn.Module, z: Tensor, t: Tensor, edges: Tensor) -> Te
             outs.append((alpha[..., None] * (wx[None, :, k] + ve[:, :, k])).sum(dim=1))
         x = layer.ff(layer.norm(x + torch.cat(outs, dim=-1)))
     return z + model.head(x)
+
+
+def dense_batched(model: nn.Module, z: Tensor, t: Tensor, edges: Tensor, mask: Tensor) -> Tensor:
+    """:func:`dense_reference` for a padded batch: ``(B, N, D)``, ``(B,)``, ``(B, N, N, F)``, ``(B, N)`` bool.
+
+    The dense graph (no radius); padding agents neither attend nor are attended, and their rows come out
+    as zeros plus the head's output. ``benchmarks/train_speed.py --dense`` trains through it as the plain
+    dense implementation the folded forward is measured against.
+    """
+    b, n, _ = z.shape
+    hid, h = model.params.hidden, model.params.heads
+    pairs = (mask[:, :, None] & mask[:, None, :])[..., None]
+    z = torch.where(mask[..., None], z, 0.0)
+    tau = model.time_mlp(sinusoidal_embedding(t, model.params.time_embed_dim).to(z))
+    x = model.node_mlp(torch.cat([z, tau[:, None].expand(-1, n, -1)], dim=-1))
+    clean = edges.masked_fill(~pairs, 0.0)
+    e = model.edge_out(F.mish(model.edge_in(torch.cat([clean, x[:, :, None].expand(b, n, n, hid)], dim=-1))))
+    for layer in model.layers:
+        wx = layer.proj(x).view(b, n, h, -1)
+        ve = layer.edge_msg(e).view(b, n, n, h, -1)
+        nodes = (wx * layer.att_dst).sum(-1)[:, :, None] + (wx * layer.att_src).sum(-1)[:, None]
+        s = F.leaky_relu(nodes + torch.einsum("bijc,kc->bijk", e, layer.att_edge), 0.2)
+        alpha = s.masked_fill(~pairs, -torch.inf).softmax(dim=2).nan_to_num(0.0)
+        out = torch.einsum("bijk,bjkd->bikd", alpha, wx) + torch.einsum("bijk,bijkd->bikd", alpha, ve)
+        x = layer.ff(layer.norm(x + out.reshape(b, n, hid)))
+    return z + model.head(x)
