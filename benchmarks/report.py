@@ -1198,8 +1198,9 @@ def benchmarks(record: dict | None) -> list[str]:
     return lines
 
 
-STRESS_RECORDS = ("stress_r10", "stress_all")
-"""The stress suite's records of the shipped models (``benchmarks/stress.py``); ``stress_dense`` is before."""
+STRESS_RECORDS = ("stress_r10", "stress_all", "stress_zara1")
+"""The stress suite's records of the shipped models (``benchmarks/stress.py``), a later record's model replacing
+an earlier one's (``stress_zara1``: the speed-augmented ``zara1``); ``stress_dense`` is before."""
 
 
 def _stress_cell(case: dict) -> str:

@@ -41,14 +41,15 @@ def _val_rows(split: str, results: list[Path]) -> list[str]:
             if r["split"] == split and record.get("part") == "val":
                 m, c = r["metrics"], r["cv"]
                 rows.append(
-                    f"| `{r['guidance']}` | {record.get('steps') or 'default'} | {record.get('limit') or 'all'} "
+                    f"| {r.get('condition', '-')} | `{r['guidance']}` | {record.get('steps') or 'default'} "
+                    f"| {record.get('limit') or 'all'} "
                     f"| {m['min_jade']:.3f} / {m['min_jfde']:.3f} | {c['min_jade']:.3f} / {c['min_jfde']:.3f} |"
                 )
     if not rows:
         return ["(no val evaluation recorded yet)"]
     return [
-        "| guidance | steps | windows | minJADE / minJFDE | CV baseline |",
-        "|---|---|---|---|---|",
+        "| condition | guidance | steps | windows | minJADE / minJFDE | CV baseline |",
+        "|---|---|---|---|---|---|",
         *rows,
     ]
 

@@ -14,9 +14,7 @@ SCHEMA = {"condition", "table", "split", "guidance", "corruption", "seconds", "t
 """Row keys ``benchmarks/paper.py`` writes and ``benchmarks/report.py`` reads (among others)."""
 
 
-def _bench(
-    tiny_checkpoint: Path, out: Path, policy: str, capsys: pytest.CaptureFixture[str], *extra: str
-) -> dict:
+def _bench(tiny_checkpoint: Path, out: Path, policy: str, capsys: pytest.CaptureFixture[str], *extra: str) -> dict:
     root = tiny_checkpoint.parents[1] / "eth_ucy"
     code, stdout, err = run_cli(
         [
