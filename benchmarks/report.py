@@ -736,7 +736,7 @@ def _preset_line(rows: list[dict], entries: list[Entry], previous: dict) -> str:
             " The closest records are earlier test runs of the exact sampler at temperature 1 (`@T1@exact` rows), "
             'shown as "Algorithm 1 (previous runs)" and differing from the preset as stated: '
             + "; ".join(f"{e.name}: {_algorithm1_details(rows, previous[e.base])}" for e in shown)
-            + "."
+            + ". Their ZARA1 entries come from the `zara1` model before its speed augmentation (issue 22)."
         )
     return text
 
