@@ -869,6 +869,8 @@ def merged(part: str) -> dict | None:
             for r in rec["rows"]:
                 r["condition"] = r["condition"] if "@" in r["condition"] else f"{r['condition']}@observed"
         for r in rec["rows"]:
+            if r.get("select") and "@select=" not in r["condition"]:  # gftd bench wrote no tag before 2026-12-18
+                r["condition"] += f"@select={r['select']}"
             r.update(
                 _record=rec["_name"], _commit=rec["commit"], _date=rec["date"], _machine=rec["machine"],
                 _command=r.get("command", rec["command"]), _runs=_runs(r, rec), _samples=rec["samples"],
@@ -881,6 +883,10 @@ def merged(part: str) -> dict | None:
             r["condition"] = _without_current_guidance_tag(r)
             r["condition"] += _legacy_label(r, r.get("agent_frame", rec.get("agent_frame")))
     rows = {(r["condition"], r["split"]): r for rec in sorted(records, key=lambda x: x["date"]) for r in rec["rows"]}
+    for entry in ENTRIES:  # a scene rerun under the current settings replaces the older row that stood for them
+        if entry.current:
+            rerun = {s: r for (c, s), r in rows.items() if c == entry.base}
+            rows.update({(entry.current, s): {**r, "condition": entry.current} for s, r in rerun.items()})
     newest = max(records, key=lambda x: x["date"])
     commands = sorted({clean_command(r["_command"]) for rec in records for r in rec["rows"]})
     return {**newest, "commands": commands, "rows": list(rows.values())}

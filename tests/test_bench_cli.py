@@ -63,6 +63,10 @@ def test_set_and_select_change_the_policy_of_every_row(tiny_checkpoint, tmp_path
     )
     assert record["settings"]["temperature"] == 1.0 and record["settings"]["select"] == "kmeans:candidates=4"
     assert all(r["select"] == "kmeans:candidates=4" for r in record["rows"])
+    # rows of their own: the report must not merge them into the policy's plain rows of the same condition
+    assert {r["condition"] for r in record["rows"]} == {
+        f"{c}@temperature=1.0@select=kmeans:candidates=4" for c in ("pred", "missing0.5")
+    }
     code, _, err = run_cli(["bench", "paper", "--name", "paper_val_x", "--set", "guidance=rec"], capsys)
     assert code == 2 and "--set guidance: each table condition samples its own guidance" in err
 
