@@ -10,6 +10,16 @@ v_k the prior spread of frame k: a Gaussian energy of the intrusion
 like every built-in energy. The squared hinge is zero beyond the margin and
 has a continuous gradient that points out of the nearest obstacle boundary.
 
+The gradient reaches each walking frame across its path only (:func:`sideways`):
+the component along the agent's direction of travel there is dropped, as in
+CHOMP's functional gradient of an obstacle cost along a path (Ratliff et al.,
+ICRA 2009, without its curvature term). An obstacle on the straight way to a goal
+then bends the path around itself instead of pushing the frames back along the
+way, where they would stop short of the goal and the goal term would pull them
+straight back in. A frame that moves less than the tolerance between its
+neighbours has no direction and takes the whole gradient (a standing agent inside
+an obstacle is pushed straight out). The energy's value is unchanged.
+
 Obstacles are world metres, ``{"center": [x, y], "radius": r}`` or
 ``{"points": [[x, y], ...]}``, given inline (Python API) or in a JSON/YAML
 file ``{"obstacles": [...]}`` (``file``, the form the CLI needs:
@@ -160,6 +170,19 @@ def load_obstacles(path: Path) -> list[Circle | Polygon]:
         raise ParameterError(f"keepout file {path}: {format_validation_error(exc)}") from None
 
 
+def sideways(path: Tensor, still: float) -> Tensor:
+    """``path`` ``(B, N, F, 2)`` unchanged in value; its gradient keeps, at each frame, only the part across the
+    path's direction there (central differences; one-sided at the ends). Frames whose step is under ``still``
+    metres keep the whole gradient."""
+    fixed = path.detach()
+    ends = fixed[:, :, 1:2] - fixed[:, :, :1], fixed[:, :, -1:] - fixed[:, :, -2:-1]
+    step = torch.cat([ends[0], (fixed[:, :, 2:] - fixed[:, :, :-2]) / 2, ends[1]], dim=2)
+    length = step.norm(dim=-1, keepdim=True)
+    tangent = torch.where(length > still, step / length.clamp_min(1e-12), torch.zeros_like(step))
+    change = path - fixed
+    return fixed + change - (change * tangent).sum(-1, keepdim=True) * tangent
+
+
 class Keepout(Term):
     """Keep generated futures out of static circles and polygons (Gaussian energy of the intrusion).
 
@@ -191,7 +214,7 @@ class Keepout(Term):
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob = ctx.problem
         world, h = ctx.world, prob.history_steps
-        future = world[:, :, h:]
+        future = sideways(world[:, :, h - 1 :], self.tolerance)[:, :, 1:]  # the current frame gives the first step
         rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
         intrusion = torch.relu(self.margin - self.signed_distances(future)).movedim(-1, -2)  # (B, N, O, F)
         active = (intrusion > 0) & prob.agent_mask[..., None, None]

@@ -141,3 +141,23 @@ def test_draw_adds_one_hatched_patch_per_obstacle_and_one_legend_entry():
     _keepout(obstacles=[CIRCLE, SQUARE]).draw(ax, SimpleNamespace())  # keepout reads nothing of the view
     assert [type(p) for p in ax.patches] == [Circle, Polygon] and all(p.get_hatch() for p in ax.patches)
     assert ax.get_legend_handles_labels()[1] == ["keep-out (keepout)"]
+
+
+def test_a_walker_is_pushed_across_its_path_never_back_along_it():
+    """Frames walking through a disc are pushed sideways only (the along-path part is dropped) and the energy is
+    the plain one; the same frames standing still are pushed straight out (radially)."""
+    xs = torch.arange(5, dtype=torch.float32) * 0.5 - 1.0  # along +x at 0.5 m a frame, 0.1 m beside the centre
+    walk = torch.stack([xs, torch.full_like(xs, 0.1)], -1).view(1, 1, 5, 2).requires_grad_(True)
+    problem = Problem(agent_mask=torch.ones(1, 1, dtype=torch.bool), decoder=lambda z, p: z, history_steps=1)
+    ctx = StepContext(0, 0, 0.0, NoiseSchedule.named("cosine", 10), walk, walk, walk, problem, 1, 1)
+    term = _keepout(obstacles=[CIRCLE], margin=0.2)
+    loss = term.loss(ctx)
+    depth = 0.2 + 1.0 - walk.detach()[0, 0, 1:].norm(dim=-1)
+    assert float(loss[0]) == pytest.approx(float((depth.clamp_min(0) ** 2).sum() / (2 * 0.05**2)), rel=1e-5)
+    loss.sum().backward()
+    descent = -walk.grad[0, 0, 1:]
+    assert torch.all(descent[:, 0].abs() < 1e-6) and torch.all(descent[:, 1] > 0)
+    standing = _ctx([[0.5, 0.1]])
+    term.loss(standing).sum().backward()
+    push = -standing.z_t.grad[0, 0, 1:].sum(0)
+    assert torch.allclose(push / push.norm(), torch.tensor([0.5, 0.1]) / torch.tensor([0.5, 0.1]).norm(), atol=1e-5)
