@@ -25,6 +25,8 @@ from pathlib import Path
 
 import _record
 
+from gftd_core.data.root import resolve_data_root
+
 WINDOW = ("univ/test/students003.txt", 3590)
 """The 26-agent scene (file under the data root, current frame)."""
 
@@ -80,7 +82,7 @@ def main() -> None:
     if args.dense_child:
         dense_child(args.dense_child[0], int(args.dense_child[1]))
         return
-    scene = Path(_record.data_root()) / WINDOW[0]
+    scene = resolve_data_root(_record.data_root()) / WINDOW[0]
     timed = commands(scene, WINDOW[1], Path("/tmp/gftd_startup_sample.json"))
     seconds: dict[str, list[float]] = {label: [] for label in timed}
     for _ in range(args.repeats):
