@@ -3,9 +3,9 @@
 Each command runs as a fresh process, so it pays for Python, ``import torch``, loading the model and,
 for ``gftd sample``, one guided sampling of a UNIV window (students003 at frame 3590: 26 agents, every
 frame observed; K = 20, ``rec``). Beside it, the same window through the plain dense denoiser
-(``speed.py``'s "dense (before)": :func:`~gftd_core.testing.gat_reference.dense_reference` row by
-row, every edge embedding materialised) under Algorithm 1 with all of the model's trained steps, also
-as a whole process: the reference the sampler is measured against. The rounds are interleaved (every
+(:func:`~gftd_core.testing.gat_reference.dense_batched`: the paper's dense graph, every edge embedding
+materialised, all rows at once) under Algorithm 1 with all of the model's trained steps, also as a
+whole process: the reference the sampler is measured against. The rounds are interleaved (every
 command once, then again) so that a change in the machine's load touches all of them alike; the load
 average is recorded.
 
@@ -46,20 +46,36 @@ def commands(scene: Path, frame: int, out: Path) -> dict[str, list[str]]:
 
 
 def dense_child(scene_path: str, frame: int) -> None:
-    """One sampling of the scene by ``speed.py``'s dense reference (run as its own process by :func:`main`)."""
+    """One sampling of the scene through the batched dense denoiser under Alg. 1 with all trained steps
+    (run as its own process by :func:`main`)."""
     import torch
-    from speed import dense_predictor
+    from speed import ALGORITHM_1
 
     from gftd_core.data.scene import load_scene
+    from gftd_core.host.denoiser import Denoiser, SceneContext
     from gftd_core.host.loading import load_registries
     from gftd_core.host.spec import build_guidance
     from gftd_core.model.checkpoint import load_model
+    from gftd_core.predict.predictor import DiffusionPredictor
+    from gftd_core.testing.gat_reference import dense_batched
 
     regs = load_registries()
     model, _ = load_model("univ", regs)
+    gat = model.denoiser
+
+    class Dense(Denoiser):
+        latent_dim = gat.latent_dim
+
+        def prepare(self, context: SceneContext, samples: int) -> SceneContext:
+            return SceneContext(context.edges.repeat_interleave(samples, 0), context.mask.repeat_interleave(samples, 0))
+
+        def forward(self, z: torch.Tensor, t: torch.Tensor, context: SceneContext) -> torch.Tensor:
+            return dense_batched(gat, z, t, context.edges, context.mask)
+
     terms, _ = build_guidance("rec", regs)
-    batch = load_scene(Path(scene_path), frame=frame).to_batch()
-    dense_predictor(model, terms).predict(batch, 20, torch.Generator().manual_seed(0))
+    predictor = DiffusionPredictor(type(model)(Dense(), model.pca, model.schedule), terms,
+                                   steps=model.schedule.steps, options=ALGORITHM_1)  # fmt: skip
+    predictor.predict(load_scene(Path(scene_path), frame=frame).to_batch(), 20, torch.Generator().manual_seed(0))
 
 
 def run(argv: list[str], threads: int) -> float:
