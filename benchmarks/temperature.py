@@ -5,7 +5,8 @@ be right for all of them) and per-sample accuracy in crowds (no single sample is
 30 agents at once). This script measures that trade-off on ``val`` windows, stratified by
 agent count, for each temperature (``SamplerOptions.temperature``), so the predictor's
 crowd temperature is chosen on val. With ``--part test --checkpoint`` and a pseudo data root
-it scores a scene held out of training (``benchmarks/holdout.py``).
+it scores a scene held out of training (``benchmarks/holdout.py``). ``--policy default`` samples
+that policy (its guidance, steps and frames) with every window at T instead of ``rec``.
 
     python benchmarks/temperature.py [--splits eth,zara1] [--per-bucket 24] [--temperatures 1,0.75,0.5]
     GFTD_DATA_ROOT=runs/holdout/eth-hotel/data python benchmarks/temperature.py --splits eth --part test \
@@ -24,6 +25,8 @@ from gftd_core.eval.evaluation import evaluate
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.model.checkpoint import load_model
+from gftd_core.predict.build import build_predictor
+from gftd_core.predict.policy import resolve_policy
 from gftd_core.predict.predictor import DiffusionPredictor
 
 BUCKETS = ((1, 1), (2, 3), (4, 6), (7, 14), (15, 10_000))
@@ -43,15 +46,24 @@ def stratified(windows: list, per_bucket: int, seed: int = 0) -> tuple[list, np.
     return chosen, np.array(labels)
 
 
+def _predictor(model, temperature: float, args, regs) -> DiffusionPredictor:
+    """``rec`` at ``temperature`` (the original study), or, with ``--policy``, that policy with every window's
+    temperature rule (crowd, single agent, noisy) set to ``temperature`` and everything else as the policy has it."""
+    if args.policy is None:
+        options = SamplerOptions(temperature=temperature)
+        return DiffusionPredictor(model, [regs.guidance.create("rec")], options=options, agent_frame=args.agent_frame)
+    rules = {key: temperature for key in ("temperature", "solo_temperature", "noisy_temperature")}
+    policy = resolve_policy(args.policy).with_overrides(rules)
+    return build_predictor(model, policy.guidance, registries=regs, policy=policy)
+
+
 def run_split(split: str, args, regs) -> list[dict]:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
     windows, labels = stratified(source.windows(args.part), args.per_bucket)
     rows = []
     for temperature in (float(t) for t in args.temperatures.split(",")):
-        options = SamplerOptions(temperature=temperature)
-        guidance = [regs.guidance.create("rec")]
-        predictor = DiffusionPredictor(model, guidance, options=options, agent_frame=args.agent_frame)
+        predictor = _predictor(model, temperature, args, regs)
         result = evaluate(predictor, windows, samples=20, seed=args.seed)
         for b, (lo, hi) in enumerate(BUCKETS):
             mask = labels == b
@@ -64,12 +76,19 @@ def run_split(split: str, args, regs) -> list[dict]:
     return rows
 
 
+def _sampled(rec: dict) -> str:
+    """How the rows were sampled, in words."""
+    if rec.get("policy"):
+        return f"the `{rec['policy']}` policy with every temperature rule set to T"
+    return f"`rec`, default steps, agent frame `{rec.get('agent_frame', 'auto')}`"
+
+
 def markdown(rec: dict) -> str:
     temps = sorted({r["temperature"] for r in rec["rows"]}, reverse=True)
     part = rec.get("part", "val")
     lines = [
         f"# {part.capitalize()} minJADE / minJFDE against temperature, by agent count\n\n`{rec['command']}` at "
-        f"{rec['commit']} on {rec['date']}; K=20, `rec`, default steps, agent frame `{rec.get('agent_frame', 'auto')}`;"
+        f"{rec['commit']} on {rec['date']}; K=20, {_sampled(rec)};"
         f" up to {rec['per_bucket']} {part} windows per bucket and split.\n",
         "| split | agents | windows | " + " | ".join(f"T={t:g}" for t in temps) + " |",
         "|---|---|---|" + "---|" * len(temps),
@@ -95,12 +114,13 @@ def main() -> None:
     parser.add_argument("--part", default="val", choices=["val", "test"])
     parser.add_argument("--checkpoint", default="{split}", help="checkpoint name/path pattern")
     parser.add_argument("--agent-frame", default="auto", choices=["auto", "observed", "fitted"])
+    parser.add_argument("--policy", default=None, help="score this sampling policy (default: `rec`, no policy)")
     parser.add_argument("--name", default="temperature_by_n")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
     record = {**_record.header(), "per_bucket": args.per_bucket, "part": args.part, "agent_frame": args.agent_frame,
-              "checkpoint": args.checkpoint, "rows": []}  # fmt: skip
+              "checkpoint": args.checkpoint, "policy": args.policy, "rows": []}  # fmt: skip
     for split in args.splits.split(","):
         record["rows"] += run_split(split, args, regs)
         _record.write(args.name, record, markdown(record))
