@@ -754,9 +754,10 @@ PROTOCOL = """## Protocol
   it for every row on this page, and "not recorded" where a record has no such count. A commit marked `+dirty`
   had uncommitted changes when the row ran.
 - **Known exceptions.**
-  - The single-agent temperature rule (`solo_temperature` = 1, in every `default` row) was chosen on held-out
-    recordings, `biwi_hotel` and `crowds_zara01`-`03`, that include the HOTEL, ZARA1 and ZARA2 test recordings
-    (docs/choices.md); re-choosing it on val or on a recording that is no split's test recording is open.
+  - The single-agent temperature rule (`solo_temperature` = 1, in every `default` row) was first chosen on
+    held-out recordings, `biwi_hotel` and `crowds_zara01`-`03`, that include the HOTEL, ZARA1 and ZARA2 test
+    recordings. It was re-chosen on `crowds_zara03` alone, which is no split's test recording, and kept: single
+    agents 0.246 at T = 1 against 0.314 at 0.75 (`holdout_eth-zara03_temperature`, docs/choices.md).
   - Table I `pred` rows were scored on test many times in earlier sessions, mostly from uncommitted code; the
     count is not recorded per row (issue 21).
   - The ETH model's `speed_ramp` augmentation was an idea taken from the ETH test futures (the `along_track_test`
