@@ -1167,7 +1167,7 @@ def benchmarks(record: dict | None) -> list[str]:
         "Contents: [summary](#summary-test-average-of-the-five-scenes) · [paper tables](#paper-tables-test) · "
         "[protocol](#protocol) · [commands](#commands) · "
         "[composition](#composition-guidance-terms-together-at-their-defaults-val) · "
-        "[stress suite](#stress-suite-other-sites-kinds-of-scene-val) · "
+        "[stress suite](#stress-suite-other-sites-kinds-of-scene-val) · [speed](#speed-2-core-cpu) · "
         f"everything else (superseded rows, the full command list, the evidence behind each choice, the val and "
         f"held-out sweeps, the studies) in {APPENDIX_LINK}.",
         "",
@@ -1202,6 +1202,54 @@ def benchmarks(record: dict | None) -> list[str]:
     ]
     lines += composition()
     lines += stress()
+    lines += speed()
+    return lines
+
+
+SPEED_RECORDS = ("startup", "latency", "train_speed_dense")
+"""The speed records (``benchmarks/startup.py``, ``latency.py``, ``train_speed.py --dense``), on the 2-core CPU."""
+
+
+def _source(record: dict) -> str:
+    commit = record.get("commit", "not recorded")
+    return f"`{clean_command(record['command'])}` ({record['date'][:10]}, commit {commit})"
+
+
+def speed() -> list[str]:
+    """Whole-process time, per-call latency and training throughput against issue 24's targets."""
+    paths = [RESULTS / f"{n}.json" for n in SPEED_RECORDS]
+    if not all(p.exists() for p in paths):
+        return []
+    startup, latency, train = (json.loads(p.read_text()) for p in paths)
+    best = {r["command"].split(" (")[0]: r["best_s"] for r in startup["rows"]}
+    sample, dense = best["gftd sample"], best["dense reference, Alg. 1, all trained steps"]
+    torch_import = best["python -c 'import torch'"]
+    calls = {(r["policy"], r["agents"]): r["best_s"] for r in latency["rows"] if r["threads"] == 2}
+    lines = [
+        "## Speed (2-core CPU)",
+        "",
+        "Best of several runs on a quiet 2-core x86_64 machine, 2 threads, K = 20; targets from issue 24.",
+        "",
+        "| what | measured | target |",
+        "|---|---|---|",
+        f"| `gftd sample`, whole process (26-agent UNIV window, `rec`) | {sample:.2f} s: {dense / sample:.1f} × the "
+        f"dense reference's {dense:.2f} s; `import torch` alone {torch_import:.2f} s | ≤ 2.5 s |",
+    ]
+    for policy, target in (("default", "≤ 0.1 s at 6, ≤ 0.5 s at 26"), ("fast", "-")):
+        shown = ", ".join(f"{calls[(policy, n)]:.3f} s at {n}" for n in (1, 6, 26, 60) if (policy, n) in calls)
+        lines.append(f"| per call, kept `Sampler`, `{policy}` policy | {shown} agents | {target} |")
+    ratios = ", ".join(
+        f"{r['split'].upper()} {r['windows_per_s'] / r['dense_windows_per_s']:.2f} ×" for r in train["rows"]
+    )
+    lines += [
+        f"| training windows/s against the dense denoiser | {ratios} | ≥ 1.5 × |",
+        "",
+        "`fast` is 10 steps with the x̂0 clamp (`gftd_core/policies/fast.toml`; docs/choices.md has its accuracy "
+        "cost). The dense reference is `gftd_core.testing.gat_reference.dense_batched`. Commands: "
+        + "; ".join(_source(r) for r in (startup, latency, train))
+        + ".",
+        "",
+    ]
     return lines
 
 
