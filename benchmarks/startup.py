@@ -52,28 +52,16 @@ def dense_child(scene_path: str, frame: int) -> None:
     from speed import ALGORITHM_1
 
     from gftd_core.data.scene import load_scene
-    from gftd_core.host.denoiser import Denoiser, SceneContext
     from gftd_core.host.loading import load_registries
     from gftd_core.host.spec import build_guidance
     from gftd_core.model.checkpoint import load_model
     from gftd_core.predict.predictor import DiffusionPredictor
-    from gftd_core.testing.gat_reference import dense_batched
+    from gftd_core.testing.gat_reference import DenseGAT
 
     regs = load_registries()
     model, _ = load_model("univ", regs)
-    gat = model.denoiser
-
-    class Dense(Denoiser):
-        latent_dim = gat.latent_dim
-
-        def prepare(self, context: SceneContext, samples: int) -> SceneContext:
-            return SceneContext(context.edges.repeat_interleave(samples, 0), context.mask.repeat_interleave(samples, 0))
-
-        def forward(self, z: torch.Tensor, t: torch.Tensor, context: SceneContext) -> torch.Tensor:
-            return dense_batched(gat, z, t, context.edges, context.mask)
-
     terms, _ = build_guidance("rec", regs)
-    predictor = DiffusionPredictor(type(model)(Dense(), model.pca, model.schedule), terms,
+    predictor = DiffusionPredictor(type(model)(DenseGAT(model.denoiser), model.pca, model.schedule), terms,
                                    steps=model.schedule.steps, options=ALGORITHM_1)  # fmt: skip
     predictor.predict(load_scene(Path(scene_path), frame=frame).to_batch(), 20, torch.Generator().manual_seed(0))
 

@@ -5,7 +5,7 @@
 Times ``--batches`` optimizer steps of the bundled configuration
 (configs/bundled.toml) on each split and extrapolates to one epoch; writes
 ``benchmarks/results/train_speed.{json,md}`` (``--name``). With ``--dense``, the same steps
-again through the plain dense denoiser (:func:`~gftd_core.testing.gat_reference.dense_batched`:
+again through the plain dense denoiser (:class:`~gftd_core.testing.gat_reference.DenseGAT`:
 every edge embedding materialised, the same weights), and the ratio of the two rates.
 """
 
@@ -19,40 +19,27 @@ import _record
 import torch
 
 from gftd_core.data.batching import collate
-from gftd_core.host.denoiser import SceneContext
 from gftd_core.host.loading import load_registries
-from gftd_core.testing.gat_reference import dense_batched
+from gftd_core.testing.gat_reference import DenseGAT
 from gftd_core.train.config import load_config
 from gftd_core.train.trainer import Trainer
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "bundled.toml"
 
 
-class DenseDenoiser(torch.nn.Module):
-    """The model's weights through :func:`dense_batched`, in the place the trainer calls its denoiser."""
-
-    def __init__(self, model: torch.nn.Module) -> None:
-        super().__init__()
-        self.model = model
-
-    def prepare(self, context: SceneContext, samples: int) -> SceneContext:
-        return context
-
-    def forward(self, z: torch.Tensor, t: torch.Tensor, context: SceneContext) -> torch.Tensor:
-        return dense_batched(self.model, z, t, context.edges, context.mask)
-
-
 def measure(split: str, batches: int, regs, dense: bool = False) -> dict:
-    """Windows per second over the first ``batches`` optimizer steps of epoch 0 (``dense``: the dense denoiser)."""
+    """Windows per second over the first ``batches`` optimizer steps of epoch 0 (``dense``: the dense denoiser),
+    after one untimed step on another batch (first-call allocations go to neither side)."""
     cfg = load_config(CONFIG, [], split=split, data_root=_record.data_root())
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=split)
     train = source.windows("train")
     trainer = Trainer(cfg, train, source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
     if dense:
-        trainer.loss.denoiser = DenseDenoiser(trainer.loss.denoiser)
+        trainer.loss.denoiser = DenseGAT(trainer.loss.denoiser)
     chunks = trainer.batches(0)
     gen = torch.Generator().manual_seed(0)
     used = chunks[:batches]
+    trainer.train_step(collate([train[i] for i in chunks[-1]]), torch.Generator().manual_seed(1), 0.5)
     start = time.perf_counter()
     for chunk in used:
         trainer.train_step(collate([train[i] for i in chunk]), gen, 0.5)

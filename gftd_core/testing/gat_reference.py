@@ -12,6 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.model.gat import sinusoidal_embedding
 
 
@@ -62,3 +63,20 @@ def dense_batched(model: nn.Module, z: Tensor, t: Tensor, edges: Tensor, mask: T
         out = torch.einsum("bijk,bjkd->bikd", alpha, wx) + torch.einsum("bijk,bijkd->bikd", alpha, ve)
         x = layer.ff(layer.norm(x + out.reshape(b, n, hid)))
     return z + model.head(x)
+
+
+class DenseGAT(Denoiser):
+    """A :class:`~gftd_core.model.gat.GATDenoiser`'s weights evaluated by :func:`dense_batched`: the plain dense
+    implementation that ``benchmarks/train_speed.py --dense`` and ``benchmarks/startup.py`` measure against."""
+
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model
+        self.latent_dim = model.latent_dim
+
+    def prepare(self, context: SceneContext, samples: int) -> SceneContext:
+        """Each window's edges and mask repeated for its ``samples`` rows."""
+        return SceneContext(context.edges.repeat_interleave(samples, 0), context.mask.repeat_interleave(samples, 0))
+
+    def forward(self, z: Tensor, t: Tensor, context: SceneContext) -> Tensor:
+        return dense_batched(self.model, z, t, context.edges, context.mask)
