@@ -206,7 +206,6 @@ def main() -> None:
         solo_default = temperature or args.exact or args.solo_temperature == DEFAULT.solo_temperature
         label += "" if solo_default else _solo_tag(args)
         label += "" if cond.guidance == base.guidance else f"@{cond.guidance}"  # --set: a row of its own
-        label += f"@select={args.select}" if args.select else ""
         rows.append((name, label, cond))
     bench.run_tables(
         rows, args.splits.split(","), lambda cond, split: make_predictor(cond, split, args, regs),

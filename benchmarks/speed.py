@@ -93,8 +93,9 @@ def guided_step_flops(predictor: DiffusionPredictor, n: int, k: int) -> float:
     return 2.0 * float(counter.get_total_flops())
 
 
-def dense_predictor(model, terms) -> DiffusionPredictor:
-    """The same weights evaluated by the plain per-edge dense reference under Alg. 1, all trained steps ("before")."""
+def dense_predictor(model, terms, denoiser=None) -> DiffusionPredictor:
+    """The same weights evaluated by the plain per-edge dense reference under Alg. 1, all trained steps ("before");
+    ``denoiser`` in place of the row-by-row reference (``startup.py``: the batched one)."""
     from gftd_core.host.denoiser import Denoiser
     from gftd_core.testing.gat_reference import dense_reference
 
@@ -107,7 +108,7 @@ def dense_predictor(model, terms) -> DiffusionPredictor:
         def forward(self, z, t, edges):
             return torch.stack([dense_reference(model.denoiser, z[b], t[b], edges[b]) for b in range(z.shape[0])])
 
-    dense = type(model)(Dense(), model.pca, model.schedule)
+    dense = type(model)(denoiser or Dense(), model.pca, model.schedule)
     return DiffusionPredictor(dense, terms, steps=model.schedule.steps, options=ALGORITHM_1)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -49,27 +50,23 @@ def dense_child(scene_path: str, frame: int) -> None:
     """One sampling of the scene through the batched dense denoiser under Alg. 1 with all trained steps
     (run as its own process by :func:`main`)."""
     import torch
-    from speed import ALGORITHM_1
+    from speed import dense_predictor
 
     from gftd_core.data.scene import load_scene
     from gftd_core.host.loading import load_registries
     from gftd_core.host.spec import build_guidance
     from gftd_core.model.checkpoint import load_model
-    from gftd_core.predict.predictor import DiffusionPredictor
     from gftd_core.testing.gat_reference import DenseGAT
 
     regs = load_registries()
     model, _ = load_model("univ", regs)
     terms, _ = build_guidance("rec", regs)
-    predictor = DiffusionPredictor(type(model)(DenseGAT(model.denoiser), model.pca, model.schedule), terms,
-                                   steps=model.schedule.steps, options=ALGORITHM_1)  # fmt: skip
+    predictor = dense_predictor(model, terms, DenseGAT(model.denoiser))
     predictor.predict(load_scene(Path(scene_path), frame=frame).to_batch(), 20, torch.Generator().manual_seed(0))
 
 
 def run(argv: list[str], threads: int) -> float:
     """Wall seconds of one process (a failure stops the benchmark)."""
-    import subprocess
-
     env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
     start = time.perf_counter()
     subprocess.run(argv, check=True, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -286,12 +286,14 @@ def run_tables(
     """Score each ``(name, label, condition)`` of ``rows`` on each split and write ``record`` to ``path``
     after every row (a stopped run keeps what finished).
 
-    ``label`` is the row's name in the record (``name`` with the tags of its settings); ``extra`` is
+    ``label`` is the row's name in the record (``name`` with the tags of its settings, and ``@select=...`` added
+    here for a ``select`` run, so that its rows never stand in for the plain ones); ``extra`` is
     added to each row (``policy``, say). Only the lead process (``shard[0] == 0``) writes and prints;
     under ``torchrun`` the others score their share of the batches. Returns the record.
     """
     lead = shard[0] == 0
     for name, label, cond in rows:
+        label += f"@select={select}" if select else ""
         for split in splits:
             predictor = predictor_for(cond, split)
             windows = windows_for(split)

@@ -124,7 +124,7 @@ def paper_command(
         steps=sampling.steps, samples=samples, limit=limit, min_agents=1, agent_frame=sampling.agent_frame,
         policy=policy, settings=sampling.model_dump(),
     )  # fmt: skip
-    tags = "".join(f"@{item}" for item in set_ or []) + (f"@select={sampling.select}" if sampling.select else "")
+    tags = "".join(f"@{item}" for item in set_ or [])
     rows = [(c, c + tags, bench.condition_guidance(bench.CONDITIONS[c], policy)) for c in chosen]  # a row of its own
     root = str(data_root) if data_root else None
     bench.run_tables(

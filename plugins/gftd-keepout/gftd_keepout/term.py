@@ -173,7 +173,10 @@ def load_obstacles(path: Path) -> list[Circle | Polygon]:
 def sideways(path: Tensor, still: float) -> Tensor:
     """``path`` ``(B, N, F, 2)`` unchanged in value; its gradient keeps, at each frame, only the part across the
     path's direction there (central differences; one-sided at the ends). Frames whose step is under ``still``
-    metres keep the whole gradient."""
+    metres keep the whole gradient. A path that carries no gradient (the line search's evaluations) is returned as
+    it is."""
+    if not path.requires_grad:
+        return path
     fixed = path.detach()
     ends = fixed[:, :, 1:2] - fixed[:, :, :1], fixed[:, :, -1:] - fixed[:, :, -2:-1]
     step = torch.cat([ends[0], (fixed[:, :, 2:] - fixed[:, :, :-2]) / 2, ends[1]], dim=2)
