@@ -5,12 +5,15 @@ for ``gftd sample``, one guided sampling of a UNIV window (students003 at frame 
 frame observed; K = 20, ``rec``). Beside it, the same window through the plain dense denoiser
 (:func:`~gftd_core.testing.gat_reference.dense_batched`: the paper's dense graph, every edge embedding
 materialised, all rows at once) under Algorithm 1 with all of the model's trained steps, also as a
-whole process: the reference the sampler is measured against. The rounds are interleaved (every
+whole process: the reference the sampler is measured against. ``gftd plugins`` is timed twice: with
+``--refresh`` (every plugin imported, torch with them) and from the listing the previous call stored
+(:mod:`gftd_core.host.listing`). The rounds are interleaved (every
 command once, then again) so that a change in the machine's load touches all of them alike; the load
 average is recorded.
 
     python benchmarks/startup.py                     # 3 rounds, 2 threads
     python benchmarks/startup.py --repeats 5 --threads 1
+    python benchmarks/startup.py --only "python" "gftd plugins" --name startup_plugins
 
 Writes ``benchmarks/results/startup.{json,md}`` (``--name``).
 """
@@ -32,6 +35,9 @@ WINDOW = ("univ/test/students003.txt", 3590)
 """The 26-agent scene (file under the data root, current frame)."""
 
 
+SAMPLE, DENSE = "gftd sample (26 agents, rec, K = 20)", "dense reference, Alg. 1, all trained steps"
+
+
 def commands(scene: Path, frame: int, out: Path) -> dict[str, list[str]]:
     """The timed commands by label."""
     sample = ["gftd", "sample", str(scene), "--frame", str(frame), "--checkpoint", "univ", "--guidance", "rec"]
@@ -40,9 +46,10 @@ def commands(scene: Path, frame: int, out: Path) -> dict[str, list[str]]:
     return {
         "python -c 'import torch'": [sys.executable, "-c", "import torch"],
         "gftd --help": ["gftd", "--help"],
-        "gftd plugins": ["gftd", "plugins"],
-        "gftd sample (26 agents, rec, K = 20)": sample,
-        "dense reference, Alg. 1, all trained steps": dense,
+        "gftd plugins --refresh (every plugin imported)": ["gftd", "plugins", "--refresh"],
+        "gftd plugins (the stored listing)": ["gftd", "plugins"],
+        SAMPLE: sample,
+        DENSE: dense,
     }
 
 
@@ -78,6 +85,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--name", default="startup")
+    parser.add_argument("--only", nargs="+", help="time only the commands whose labels start with these")
     parser.add_argument("--dense-child", nargs=2, metavar=("SCENE", "FRAME"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.dense_child:
@@ -85,13 +93,15 @@ def main() -> None:
         return
     scene = resolve_data_root(_record.data_root()) / WINDOW[0]
     timed = commands(scene, WINDOW[1], Path("/tmp/gftd_startup_sample.json"))
+    if args.only:
+        timed = {label: argv for label, argv in timed.items() if label.startswith(tuple(args.only))}
     seconds: dict[str, list[float]] = {label: [] for label in timed}
     for _ in range(args.repeats):
         for label, argv in timed.items():
             seconds[label].append(run(argv, args.threads))
     rows = [{"command": label, "best_s": min(s), "runs_s": s} for label, s in seconds.items()]
     record = {**_record.header(), "threads": args.threads, "window": list(WINDOW), "rows": rows}
-    sample, dense = rows[3]["best_s"], rows[4]["best_s"]
+    best = {r["command"]: r["best_s"] for r in rows}
     md = [
         "# Whole-process wall time",
         "",
@@ -101,9 +111,10 @@ def main() -> None:
         "| command | best (s) | runs (s) |",
         "|---|---|---|",
         *[f"| {r['command']} | {r['best_s']:.2f} | {', '.join(f'{x:.2f}' for x in r['runs_s'])} |" for r in rows],
-        "",
-        f"`gftd sample` is {dense / sample:.1f} × faster than the dense reference as a whole process.",
     ]
+    if SAMPLE in best and DENSE in best:
+        ratio = best[DENSE] / best[SAMPLE]
+        md += ["", f"`gftd sample` is {ratio:.1f} × faster than the dense reference as a whole process."]
     print(_record.write(args.name, record, "\n".join(md) + "\n"))
 
 

@@ -25,6 +25,7 @@ import json
 import os
 import platform
 import resource
+import shlex
 import subprocess
 import time
 from collections.abc import Callable, Sequence
@@ -225,7 +226,7 @@ def commit() -> str:
 def header(command: Sequence[str]) -> dict[str, Any]:
     """Command, commit, machine and date of a run, the keys every result record starts with."""
     return {
-        "command": " ".join(command),
+        "command": shlex.join(command),  # quoted where needed, so that it can be pasted back
         "commit": commit(),
         "machine": machine(),
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),

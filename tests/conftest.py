@@ -14,6 +14,13 @@ from gftd_core.train.config import load_config
 from gftd_core.train.trainer import Trainer
 
 
+@pytest.fixture(autouse=True)
+def _own_cache_dir(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Each test gets an empty gftd cache folder (the stored ``gftd plugins`` listing): the user's stays untouched
+    and no test reads another's listing."""
+    monkeypatch.setenv("GFTD_CACHE_DIR", str(tmp_path_factory.mktemp("gftd-cache")))
+
+
 @pytest.fixture
 def install_fake_plugin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Callable[..., Path]:
     """Write ``module.py`` plus a ``.dist-info`` with a ``gftd`` entry point.

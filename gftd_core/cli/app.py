@@ -23,7 +23,8 @@ from rich.table import Table
 from typer.core import TyperCommand, TyperGroup
 
 from gftd_core import __version__
-from gftd_core.cli.state import CliState, registries
+from gftd_core.cli.state import CliState
+from gftd_core.host import listing
 from gftd_core.host.errors import GftdError, GftdWarning
 from gftd_core.host.registry import Component, format_validation_error
 from gftd_core.host.runtime import check_compile_env
@@ -64,7 +65,7 @@ class LazyGroup(TyperGroup):
 
     ``gftd eval`` imports :mod:`gftd_core.cli.eval` (and torch) when it runs; ``gftd --help`` lists
     every command from :data:`LAZY_COMMANDS` without importing any of them, and ``gftd plugins``
-    imports none of them (it still imports torch through the plugins it lists). A command's own
+    imports none of them (nor, while its stored listing holds, any plugin or torch). A command's own
     ``--help`` imports its module, as running it does.
     """
 
@@ -148,13 +149,24 @@ def _component_row(comp: Component) -> dict:
 def plugins_command(
     ctx: typer.Context,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    refresh: Annotated[
+        bool, typer.Option("--refresh", help="Load every plugin again instead of reading the stored listing.")
+    ] = False,
 ) -> None:
-    """List every component by kind with its provider, version and parameters."""
-    with contextlib.redirect_stdout(sys.stderr):  # a plugin's print() must not corrupt --json
-        regs = registries(ctx)
-    rows = [_component_row(c) for kind in regs.by_kind.values() for c in kind]
+    """List every component by kind with its provider, version and parameters.
+
+    The listing is stored in gftd's cache folder and read back while nothing it depends on has changed
+    (gftd_core.host.listing), so a repeated call imports no plugin."""
+    state = ctx.find_object(CliState) or CliState()
+    key = listing.fingerprint(state.plugins_dirs)
+    rows = None if refresh else listing.cached_rows(key)
+    if rows is None:
+        with contextlib.redirect_stdout(sys.stderr):  # a plugin's print() must not corrupt --json
+            regs = state.registries()
+        rows = listing.json_rows([_component_row(c) for kind in regs.by_kind.values() for c in kind])
+        listing.store_rows(key, rows)
     if as_json:
-        typer.echo(json.dumps(rows, indent=2, default=str))
+        typer.echo(json.dumps(rows, indent=2))
         return
     table = Table("kind", "name", "provider", "version", "parameters (defaults)", "description")
     for r in rows:
