@@ -13,7 +13,8 @@ for noisy histories) on the same windows, corruptions and seeds. Goal setups, fr
 
 Per scenario: the goal agents' mean final distance to their goals; the history fit (mean distance
 of the samples' observed frames to the observation); minJADE of the agents without a goal against
-the ground truth; the collision rate (``col_mean``); the 95th percentiles of speed and acceleration
+the ground truth; the collision rate (``col_mean``), and how much of it the goal agents' own collisions
+are (``col_goal``, against ``col_free`` among the others); the 95th percentiles of speed and acceleration
 over the samples' futures (the data's own beside them); for the ``one`` setup, the share of the first
 agent's samples that enter a disc half-way along its straight path to the goal (the ``keepout``
 scenario's obstacle); time per window.
@@ -38,7 +39,7 @@ from paper import subset
 from gftd_core.data.batching import Batch, collate
 from gftd_core.data.root import SPLITS
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.eval.metrics import collision_rates
+from gftd_core.eval.metrics import colliding_agents, collision_rates
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
 from gftd_core.host.spec import build_corruptions, build_guidance
@@ -137,6 +138,19 @@ def goal_implied_collisions(batch: Batch, goals: torch.Tensor, goal_mask: torch.
     return float(collision_rates(world[:, None, :, OBS_LEN:], batch.agent_mask).mean())
 
 
+def goal_agent_collisions(world: torch.Tensor, batch: Batch, goal_mask: torch.Tensor) -> dict[str, float]:
+    """Who the collisions of one window's samples ``(1, K, N, 20, 2)`` involve: ``col_goal``, the share of
+    the goal agents' sampled futures that collide with anyone; ``col_free``, the collision rate of the other
+    agents among themselves (a goal agent walking into another shows in the first only)."""
+    future = world[:, :, :, OBS_LEN:]
+    hits = colliding_agents(future, batch.agent_mask)[0]  # (K, N)
+    scores = {"col_goal": float(hits[:, goal_mask[0]].float().mean())}
+    free = batch.agent_mask & ~goal_mask
+    if int(free.sum()) > 1:
+        scores["col_free"] = float(collision_rates(future, free).mean())
+    return scores
+
+
 def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles) -> dict[str, float]:
     """Scores of one window's samples ``(1, K, N, 20, 2)``."""
     mask = batch.agent_mask[0]
@@ -158,6 +172,7 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
         scores["goal_dist"] = float(final.mean())
         travelled = (samples[:, gm, -1] - samples[:, gm, OBS_LEN - 1]).norm(dim=-1)
         scores["goal_travel"] = float(travelled.mean())
+        scores.update(goal_agent_collisions(world, batch, goal_mask))
         others = ~gm
         if bool(others.any()):
             err = (samples[:, others, OBS_LEN:] - gt[others, OBS_LEN:]).norm(dim=-1).mean((1, 2))

@@ -77,6 +77,9 @@ class GoalParams(TermParams):
     max_speed: float = Field(
         3.0, gt=0, allow_inf_nan=False, description="goals beyond reach at this speed: aim on the way, m/s"
     )
+    clearance: float = Field(
+        0.0, ge=0, allow_inf_nan=False, description="distance a goal agent keeps from every other agent, metres"
+    )
 
 
 def future_frame(step: int, history_steps: int, frames: int) -> int:
@@ -126,10 +129,15 @@ class Goal(Term):
     step_rule = "energy"
     uses_goals = True
 
-    def __init__(self, step: int = -1, tolerance: float = 0.1, max_speed: float = 3.0, **window: float) -> None:
-        check_params(GoalParams, "guidance 'goal'", step=step, tolerance=tolerance, max_speed=max_speed, **window)
+    def __init__(
+        self, step: int = -1, tolerance: float = 0.1, max_speed: float = 3.0, clearance: float = 0.0, **window: float
+    ) -> None:
+        check_params(
+            GoalParams, "guidance 'goal'", step=step, tolerance=tolerance, max_speed=max_speed, clearance=clearance,
+            **window,
+        )  # fmt: skip
         super().__init__(**window)
-        self.step, self.tolerance, self.max_speed = step, tolerance, max_speed
+        self.step, self.tolerance, self.max_speed, self.clearance = step, tolerance, max_speed, clearance
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         prob, world = ctx.problem, ctx.world
@@ -138,11 +146,29 @@ class Goal(Term):
         rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1]
         residual = (world[:, :, frame] - target).unsqueeze(-2)  # (B, N, 1, 2)
         energy = gaussian_energy(residual, self.tolerance, ctx, rows, (prob.goal_mask & prob.agent_mask)[..., None])
+        if self.clearance > 0:
+            return energy.sum(-1) + pair_intrusion_energy(ctx, self.clearance, self.tolerance, prob.goal_mask)
         return energy.sum(-1)
 
     def draw(self, ax: Any, view: Any) -> None:
         """The goals the term pulls towards, as stars."""
         draw_goals(ax, view, f"goal ({self.name} term)")
+
+
+def pair_intrusion_energy(ctx: StepContext, radius: float, tolerance: float, involved: Tensor) -> Tensor:
+    """``(B,)`` Σ_{i<j} ½ ρ_ijᵀ (s² I + (1-ᾱ_t) 2C)⁻¹ ρ_ij, ρ_ij,k = relu(r - d^{ij}_k), over pairs of real agents
+    at least one of which is ``involved`` ``(B, N)`` (all of them: the repeller), at the future frames k."""
+    world, mask, h = ctx.world, ctx.problem.agent_mask, ctx.problem.history_steps
+    future = world[:, :, h:]
+    dist = safe_norm(future.unsqueeze(2) - future.unsqueeze(1), (-1,))  # (B, N, N, F)
+    n = mask.shape[1]
+    upper = torch.ones(n, n, dtype=torch.bool, device=mask.device).triu(1)
+    involved = involved & mask
+    pair = mask.unsqueeze(2) & mask.unsqueeze(1) & upper & (involved.unsqueeze(2) | involved.unsqueeze(1))
+    rows = math.sqrt(2) * torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]  # a difference
+    intrusion = torch.relu(radius - dist)
+    energy = gaussian_energy(intrusion.unsqueeze(-1), tolerance, ctx, rows, (intrusion > 0) & pair[..., None])
+    return energy.sum((1, 2))
 
 
 class RepParams(TermParams):
@@ -172,13 +198,4 @@ class Repeller(Term):
         self.radius, self.tolerance = radius, tolerance
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
-        world, mask, h = ctx.world, ctx.problem.agent_mask, ctx.problem.history_steps
-        future = world[:, :, h:]
-        dist = safe_norm(future.unsqueeze(2) - future.unsqueeze(1), (-1,))  # (B, N, N, F)
-        n = mask.shape[1]
-        upper = torch.ones(n, n, dtype=torch.bool, device=mask.device).triu(1)
-        pair = mask.unsqueeze(2) & mask.unsqueeze(1) & upper
-        rows = math.sqrt(2) * torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]  # a difference
-        intrusion = torch.relu(self.radius - dist)
-        energy = gaussian_energy(intrusion.unsqueeze(-1), self.tolerance, ctx, rows, (intrusion > 0) & pair[..., None])
-        return energy.sum((1, 2))
+        return pair_intrusion_energy(ctx, self.radius, self.tolerance, ctx.problem.agent_mask)

@@ -214,6 +214,51 @@ def test_repeller_value_radius_and_padding():
     assert Repeller(radius=0.2).loss(_context(world, problem)).item() == 0.0
 
 
+def test_goal_clearance_repels_the_goal_agents_pairs_only():
+    """A goal agent standing on its goal with a neighbour 0.25 m away and clearance 0.4 m pays the repeller's
+    (c - d)²/(2s²) at each of the 12 future frames; two agents without goals 0.1 m apart pay nothing."""
+    world = torch.zeros(1, 4, 20, 2)
+    world[0, 1, :, 0] = 0.25
+    world[0, 2:, :, 1] = 5.0
+    world[0, 3, :, 0] = 0.1
+    mask = torch.ones(1, 4, dtype=torch.bool)
+    goals, goal_mask = torch.zeros(1, 4, 2), torch.tensor([[True, False, False, False]])
+    problem = Problem(
+        agent_mask=mask, decoder=lambda z, p: z, history=world[:, :, :8], goals=goals, goal_mask=goal_mask
+    )
+    assert Goal().loss(_context(world, problem)).item() == 0.0  # off by default
+    loss = Goal(clearance=0.4).loss(_context(world, problem)).item()
+    assert loss == pytest.approx(12 * 0.15**2 / (2 * 0.1**2))
+
+
+def test_gaussian_energy_of_masked_entries_matches_the_full_system():
+    """Solving only the entries with a counted residual gives the full masked system's energies and gradients."""
+    from gftd_core.host.guidance import gaussian_energy
+
+    gen = torch.Generator().manual_seed(0)
+    frames = 20
+    basis = torch.randn(frames, frames, generator=gen, dtype=torch.float64)
+    problem = Problem(agent_mask=torch.ones(1, 1, dtype=torch.bool), frame_cov=basis @ basis.T / frames)
+    ctx = _context(torch.zeros(1, 1, frames, 2, dtype=torch.float64), problem)
+    rows = torch.eye(frames, dtype=torch.float64)[8:]
+    residual = torch.randn(3, 4, 12, 1, generator=gen, dtype=torch.float64, requires_grad=True)
+    mask = torch.rand(3, 4, 12, generator=gen) > 0.6
+    mask[0] = False  # entries with nothing counted
+    energy = gaussian_energy(residual, 0.1, ctx, rows, mask)
+    system = 0.01 * torch.eye(12, dtype=torch.float64) + ctx.uncertainty * ctx.covariance(rows)
+    expected = torch.zeros(3, 4, dtype=torch.float64)
+    for b in range(3):
+        for n in range(4):
+            keep = mask[b, n]
+            r = residual[b, n, keep]
+            expected[b, n] = 0.5 * (r * torch.linalg.solve(system[keep][:, keep], r)).sum()
+    torch.testing.assert_close(energy, expected)
+    (grad,) = torch.autograd.grad(energy.sum(), residual)
+    (want,) = torch.autograd.grad(expected.sum(), residual)
+    torch.testing.assert_close(grad, want)
+    assert bool((energy[0] == 0).all()) and bool((grad[0] == 0).all())
+
+
 # -- rec and gauss: masks --------------------------------------------------------------------------
 
 

@@ -8,6 +8,7 @@ import torch
 from gftd_core.eval.metrics import (
     MetricAccumulator,
     best_joint_sample,
+    colliding_agents,
     collision_rates,
     joint_errors,
     marginal_errors,
@@ -86,6 +87,13 @@ def test_collision_between_steps_is_detected() -> None:
     pred = torch.stack([crossing, parallel]).unsqueeze(0)  # (1, K=2, N=3, T=2, 2)
     rates = collision_rates(pred, torch.ones(1, 3, dtype=torch.bool))
     assert rates.tolist() == [[pytest.approx(2 / 3), 0.0]]
+
+
+def test_colliding_agents_names_who_collides() -> None:
+    crossing = paths([(-1.0, 0.0), (1.0, 0.0)], [(1.0, 0.1), (-1.0, 0.1)], [(0.0, 10.0), (0.0, 10.0)])
+    flags = colliding_agents(crossing[None, None], torch.ones(1, 3, dtype=torch.bool))
+    assert flags.tolist() == [[[True, True, False]]]
+    assert colliding_agents(crossing[None, None], torch.tensor([[True, False, True]])).tolist() == [[[False] * 3]]
 
 
 def test_collision_threshold_is_twice_the_radius() -> None:

@@ -83,10 +83,20 @@ def collision_rates(
     Pairwise work is done a few windows at a time (about ``chunk_elements``
     pair-steps per chunk) to bound memory on UNIV-sized scenes.
     """
+    hit = colliding_agents(pred, agent_mask, radius, chunk_elements)
+    count = agent_mask.sum(dim=-1).clamp_min(1).unsqueeze(1).to(torch.float64)
+    return hit.to(torch.float64).sum(dim=-1) / count
+
+
+def colliding_agents(
+    pred: Tensor, agent_mask: Tensor, radius: float = COLLISION_RADIUS, chunk_elements: int = 2**22
+) -> Tensor:
+    """``(W, K, N)`` bool: agent ``n`` of sample ``k`` collides with at least one other real agent (the
+    harness's test, module docstring); padding is never colliding."""
     w, k, n, t = pred.shape[:4]
     step = max(1, chunk_elements // max(1, k * n * (n - 1) // 2 * t))
-    parts = [_collisions(pred[i : i + step], agent_mask[i : i + step], radius) for i in range(0, w, step)]
-    return torch.cat(parts, dim=0) if parts else pred.new_zeros((0, k))
+    parts = [_colliding(pred[i : i + step], agent_mask[i : i + step], radius) for i in range(0, w, step)]
+    return torch.cat(parts, dim=0) if parts else torch.zeros(pred.shape[:3], dtype=torch.bool, device=pred.device)
 
 
 def _segments_close(rel: Tensor, limit: float) -> Tensor:
@@ -104,7 +114,7 @@ def _segments_close(rel: Tensor, limit: float) -> Tensor:
     return dist2 < limit * limit
 
 
-def _collisions(pred: Tensor, agent_mask: Tensor, radius: float) -> Tensor:
+def _colliding(pred: Tensor, agent_mask: Tensor, radius: float) -> Tensor:
     n = pred.shape[2]
     i, j = torch.triu_indices(n, n, offset=1, device=pred.device)
     pred = pred.float()
@@ -121,11 +131,10 @@ def _collisions(pred: Tensor, agent_mask: Tensor, radius: float) -> Tensor:
         near = near | _segments_close(cand, limit).any(dim=-1)
     close = torch.zeros_like(maybe)
     close[maybe] = near
-    hit = torch.zeros(pred.shape[:3], dtype=pred.dtype, device=pred.device)
-    hit.index_add_(2, i, close.to(pred.dtype))
-    hit.index_add_(2, j, close.to(pred.dtype))
-    count = agent_mask.sum(dim=-1).clamp_min(1).unsqueeze(1).to(torch.float64)
-    return (hit > 0).to(torch.float64).sum(dim=-1) / count
+    hit = torch.zeros(pred.shape[:3], dtype=torch.int32, device=pred.device)
+    hit.index_add_(2, i, close.to(torch.int32))
+    hit.index_add_(2, j, close.to(torch.int32))
+    return hit > 0
 
 
 @dataclass

@@ -168,19 +168,26 @@ def gaussian_energy(
     correlations, so that the sampler's energy step (``step_rule = "energy"``) moves the residuals of
     a linear constraint by the factor (1-ᾱ_t)G (s² I + (1-ᾱ_t)G)⁻¹, G = R C Rᵀ, whose eigenvalues
     are all below 1, whatever s and however many correlated residuals (docs/guidance.md).
-    Returns the energies, shape ``(...)``.
+    Returns the energies, shape ``(...)``. Only the entries of ``(...)`` with a residual in ``mask`` are
+    solved for (a repeller's pairs are mostly apart); the others are zero.
     """
     _check_energy_args(residual, rows, mask)
     lead, f = residual.shape[:-2], rows.shape[0]
     s2 = torch.as_tensor(tolerance, dtype=residual.dtype, device=residual.device).square()[..., None, None]
     eye = torch.eye(f, dtype=residual.dtype, device=residual.device)
     system = (s2 * eye + ctx.uncertainty * ctx.covariance(rows)).expand(*lead, f, f)
-    if mask is not None:
-        pair = mask.unsqueeze(-1) & mask.unsqueeze(-2)
-        system = torch.where(pair, system, s2 * eye)
-        residual = residual * mask.unsqueeze(-1).to(residual.dtype)
-    solved = torch.linalg.solve(system, residual)
-    return 0.5 * (residual * solved).sum((-2, -1))
+    if mask is None:
+        return 0.5 * (residual * torch.linalg.solve(system, residual)).sum((-2, -1))
+    mask = mask.expand(residual.shape[:-1])
+    residual = residual * mask.unsqueeze(-1).to(residual.dtype)
+    energy = residual.sum((-2, -1)) * 0  # zero where nothing counts, still on the autograd graph
+    active = mask.any(-1)
+    if not bool(active.any()):
+        return energy
+    pair = mask.unsqueeze(-1) & mask.unsqueeze(-2)
+    system = torch.where(pair, system, s2 * eye).expand(*lead, f, f)[active]
+    chosen = residual[active]
+    return energy.masked_scatter(active, 0.5 * (chosen * torch.linalg.solve(system, chosen)).sum((-2, -1)))
 
 
 class TermParams(BaseModel):
