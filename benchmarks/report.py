@@ -981,6 +981,10 @@ def holdout_choices() -> list[str]:
 COMPOSITION_STEPS = (50, 25, 100)
 COMPOSITION_RECORD = "composition_val_{steps}_r10.json"
 """The current code's composition records (after issue 22's per-agent noise and interaction radius)."""
+CANDIDATE = "composition_val_50_clearance0.4"
+"""A candidate default measured beside the current one: the goal agents keep 0.4 m from the others."""
+
+
 REACHABLE = ("true", "side", "one")
 """Goal setups whose goals can be reached (``far`` is 30 m away)."""
 
@@ -1096,7 +1100,32 @@ def composition() -> list[str]:
         ]
     if (RESULTS / "composition_val_50_before.json").exists():
         out += [f'The same benchmark before issue 19\'s terms: {APPENDIX_LINK}, "Composition before issue 19".', ""]
+    if (RESULTS / f"{CANDIDATE}.json").exists():
+        out += [
+            "With `goal:clearance=0.4` (the goal agents keep 0.4 m from the others; not the default yet, "
+            f'docs/choices.md): {APPENDIX_LINK}, "Composition with `goal:clearance=0.4`".',
+            "",
+        ]
     return out
+
+
+def composition_candidate() -> list[str]:
+    """The composition benchmark under a candidate default (``--term-params goal:clearance=0.4``), for the appendix."""
+    path = RESULTS / f"{CANDIDATE}.json"
+    if not path.exists():
+        return []
+    record = json.loads(path.read_text())
+    return [
+        "## Composition with `goal:clearance=0.4` (a candidate default), 50 steps",
+        "",
+        'Columns and targets as in BENCHMARKS.md, "Composition"; the same windows and seeds as its 50-step table. '
+        f"`{clean_command(record['command'])}` at commit {record['commit']}, {record['date']} (one core of two was "
+        "busy with a test evaluation, so its seconds per window are high). docs/choices.md says why it is not "
+        "the default yet.",
+        "",
+        *composition_table(record),
+        "",
+    ]
 
 
 def composition_before() -> list[str]:
@@ -1353,6 +1382,7 @@ def appendix(record: dict | None) -> list[str]:
     lines += val_choices()
     lines += holdout_choices()
     lines += composition_before()
+    lines += composition_candidate()
     for path in sorted(RESULTS.glob("*.md")):
         if path.stem == FIG4:  # on BENCHMARKS.md
             continue
