@@ -981,7 +981,7 @@ def holdout_choices() -> list[str]:
 COMPOSITION_STEPS = (50, 25, 100)
 COMPOSITION_RECORD = "composition_val_{steps}_r10.json"
 """The current code's composition records (after issue 22's per-agent noise and interaction radius)."""
-CANDIDATE = "composition_val_50_clearance0.4"
+CANDIDATE = "composition_val_{steps}_clearance0.4.json"
 """A candidate default measured beside the current one: the goal agents keep 0.4 m from the others."""
 
 
@@ -1100,7 +1100,7 @@ def composition() -> list[str]:
         ]
     if (RESULTS / "composition_val_50_before.json").exists():
         out += [f'The same benchmark before issue 19\'s terms: {APPENDIX_LINK}, "Composition before issue 19".', ""]
-    if (RESULTS / f"{CANDIDATE}.json").exists():
+    if (RESULTS / CANDIDATE.format(steps=50)).exists():
         out += [
             "With `goal:clearance=0.4` (the goal agents keep 0.4 m from the others; not the default yet, "
             f'docs/choices.md): {APPENDIX_LINK}, "Composition with `goal:clearance=0.4`".',
@@ -1111,21 +1111,24 @@ def composition() -> list[str]:
 
 def composition_candidate() -> list[str]:
     """The composition benchmark under a candidate default (``--term-params goal:clearance=0.4``), for the appendix."""
-    path = RESULTS / f"{CANDIDATE}.json"
-    if not path.exists():
-        return []
-    record = json.loads(path.read_text())
-    return [
-        "## Composition with `goal:clearance=0.4` (a candidate default), 50 steps",
-        "",
-        'Columns and targets as in BENCHMARKS.md, "Composition"; the same windows and seeds as its 50-step table. '
-        f"`{clean_command(record['command'])}` at commit {record['commit']}, {record['date']} (one core of two was "
-        "busy with a test evaluation, so its seconds per window are high). docs/choices.md says why it is not "
-        "the default yet.",
-        "",
-        *composition_table(record),
-        "",
-    ]
+    out = []
+    for steps in COMPOSITION_STEPS:
+        path = RESULTS / CANDIDATE.format(steps=steps)
+        if not path.exists():
+            continue
+        record = json.loads(path.read_text())
+        out += [
+            f"## Composition with `goal:clearance=0.4` (a candidate default), {steps} steps",
+            "",
+            f'Columns and targets as in BENCHMARKS.md, "Composition"; the same windows and seeds as its {steps}-step '
+            f"table. `{clean_command(record['command'])}` at commit {record['commit']}, {record['date']} (one core of "
+            "two was busy with a test evaluation, so its seconds per window are high). docs/choices.md says why it "
+            "is not the default yet.",
+            "",
+            *composition_table(record),
+            "",
+        ]
+    return out
 
 
 def composition_before() -> list[str]:
