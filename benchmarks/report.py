@@ -658,8 +658,8 @@ def summary(rows: list[dict]) -> list[str]:
     selected = {
         e.base: _average({s: r["metrics"] for s, r in _by_split(rows, e.label + KMEANS).items()}) for e in entries
     }
-    previous = {e.base: _algorithm1_previous(rows, e.base) for e in entries}
     preset = {e.base: _by_split(rows, f"{e.base}@policy=paper") for e in entries}
+    previous = {e.base: None if preset[e.base] else _algorithm1_previous(rows, e.base) for e in entries}
 
     def line(label: str, cells: list[str]) -> str:
         return f"| {label} | " + " | ".join(cells) + " |"
