@@ -693,8 +693,8 @@ def summary(rows: list[dict]) -> list[str]:
         ]
     if any(preset.values()):
         out.append(line("gftd, `paper` preset (Algorithm 1 as published)", [_cell(preset[e.base]) for e in entries]))
-    if any(previous.values()):
-        cells = ["-" if previous[e.base] is None else _cell(_by_split(rows, previous[e.base])) for e in entries]
+    cells = ["-" if previous[e.base] is None else _cell(_by_split(rows, previous[e.base])) for e in entries]
+    if any(c != "-" for c in cells):
         out.append(line("Algorithm 1 (previous runs, see the note below)", cells))
     out += [
         line("constant velocity", [_cell(_by_split(rows, e.label), "cv") for e in entries]),
