@@ -145,10 +145,11 @@ class Goal(Term):
         target = reachable_goals(prob, frame, self.max_speed)
         rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1]
         residual = (world[:, :, frame] - target).unsqueeze(-2)  # (B, N, 1, 2)
-        energy = gaussian_energy(residual, self.tolerance, ctx, rows, (prob.goal_mask & prob.agent_mask)[..., None])
+        mask = (prob.goal_mask & prob.agent_mask)[..., None]
+        energy = gaussian_energy(residual, self.tolerance, ctx, rows, mask).sum(-1)
         if self.clearance > 0:
-            return energy.sum(-1) + pair_intrusion_energy(ctx, self.clearance, self.tolerance, prob.goal_mask)
-        return energy.sum(-1)
+            energy = energy + pair_intrusion_energy(ctx, self.clearance, self.tolerance, prob.goal_mask)
+        return energy
 
     def draw(self, ax: Any, view: Any) -> None:
         """The goals the term pulls towards, as stars."""

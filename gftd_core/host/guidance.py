@@ -184,8 +184,9 @@ def gaussian_energy(
     active = mask.any(-1)
     if not bool(active.any()):
         return energy
-    pair = mask.unsqueeze(-1) & mask.unsqueeze(-2)
-    system = torch.where(pair, system, s2 * eye).expand(*lead, f, f)[active]
+    counted = mask[active]  # (A, F): only these entries' systems are built and solved
+    pair = counted.unsqueeze(-1) & counted.unsqueeze(-2)
+    system = torch.where(pair, system[active], (s2 * eye).expand(*lead, f, f)[active])
     chosen = residual[active]
     return energy.masked_scatter(active, 0.5 * (chosen * torch.linalg.solve(system, chosen)).sum((-2, -1)))
 

@@ -24,6 +24,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
+from gftd_core import __version__
 from gftd_core.host.loading import BLOCK_ENV, ENTRY_POINT_GROUP, PLUGINS_DIR_ENV
 from gftd_core.host.runtime import cache_dir
 
@@ -44,8 +45,6 @@ def fingerprint(plugins_dirs: Iterable[Path] = ()) -> str:
 
 
 def _fingerprint_parts(plugins_dirs: list[Path]) -> Iterator[str]:
-    from gftd_core import __version__
-
     yield f"gftd {__version__}"
     yield f"block {os.environ.get(BLOCK_ENV, '')}"
     yield from sorted(f"dist {d.metadata['Name']} {d.version}" for d in md.distributions())
