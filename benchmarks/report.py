@@ -22,6 +22,7 @@ from paper import CONDITIONS
 from stress import judge
 
 from gftd_core.data.root import SPLITS
+from gftd_core.host.spec import parse_spec
 from gftd_core.predict.policy import SamplingPolicy
 from gftd_guidance.terms import GoalParams
 
@@ -823,7 +824,14 @@ def _legacy_label(row: dict, frame: str | None) -> str:
     label = row["condition"] + (f"@T{tau:g}" if tau != default and "@T" not in row["condition"] else "")
     for labeller in (_jacobian_label, _solo_label):  # each reads the tags added before it
         label += labeller({**row, "condition": label})
-    return label[len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row)
+    return label[len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row) + _clearance_label(row)
+
+
+def _clearance_label(row: dict) -> str:
+    """``@clearance0`` for a row guided by ``goal`` from before its ``clearance`` default of 0.4 m (a row that
+    stores no ``guidance_params`` ran with the term's clearance off)."""
+    uses_goal = any(name == "goal" for name, _ in parse_spec(row["guidance"]))
+    return "@clearance0" if uses_goal and "guidance_params" not in row else ""
 
 
 def _without_current_guidance_tag(row: dict) -> str:
@@ -979,10 +987,12 @@ def holdout_choices() -> list[str]:
 
 
 COMPOSITION_STEPS = (50, 25, 100)
-COMPOSITION_RECORD = "composition_val_{steps}_r10.json"
-"""The current code's composition records (after issue 22's per-agent noise and interaction radius)."""
-CANDIDATE = "composition_val_{steps}_clearance0.4.json"
-"""A candidate default measured beside the current one: the goal agents keep 0.4 m from the others."""
+COMPOSITION_RECORD = "composition_val_{steps}_clearance0.4.json"
+"""The current defaults' composition records: run with ``--term-params goal:clearance=0.4`` before 0.4 m became
+``goal``'s default clearance, the same sampling as the default since."""
+PREVIOUS = "composition_val_{steps}_r10.json"
+"""The same benchmark under the previous default, the goal agents' clearance off (after issue 22's per-agent noise
+and interaction radius)."""
 
 
 REACHABLE = ("true", "side", "one")
@@ -1093,37 +1103,38 @@ def composition() -> list[str]:
         out += [
             f"### {steps} steps",
             "",
-            f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']}.",
+            f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']} "
+            "(`goal:clearance=0.4` is the default since; one core of two was busy with a test evaluation, so the "
+            "seconds per window are high).",
             "",
             *composition_table(record),
             "",
         ]
     if (RESULTS / "composition_val_50_before.json").exists():
         out += [f'The same benchmark before issue 19\'s terms: {APPENDIX_LINK}, "Composition before issue 19".', ""]
-    if (RESULTS / CANDIDATE.format(steps=50)).exists():
+    if (RESULTS / PREVIOUS.format(steps=50)).exists():
         out += [
-            "With `goal:clearance=0.4` (the goal agents keep 0.4 m from the others; not the default yet, "
-            f'docs/choices.md): {APPENDIX_LINK}, "Composition with `goal:clearance=0.4`".',
+            f"The same benchmark before the goal agents kept a clearance (`goal:clearance=0`): {APPENDIX_LINK}, "
+            '"Composition with `goal:clearance=0`".',
             "",
         ]
     return out
 
 
-def composition_candidate() -> list[str]:
-    """The composition benchmark under a candidate default (``--term-params goal:clearance=0.4``), for the appendix."""
+def composition_previous() -> list[str]:
+    """The composition benchmark under the previous default (``goal:clearance=0``), for the appendix."""
     out = []
     for steps in COMPOSITION_STEPS:
-        path = RESULTS / CANDIDATE.format(steps=steps)
+        path = RESULTS / PREVIOUS.format(steps=steps)
         if not path.exists():
             continue
         record = json.loads(path.read_text())
         out += [
-            f"## Composition with `goal:clearance=0.4` (a candidate default), {steps} steps",
+            f"## Composition with `goal:clearance=0` (the previous default), {steps} steps",
             "",
             f'Columns and targets as in BENCHMARKS.md, "Composition"; the same windows and seeds as its {steps}-step '
-            f"table. `{clean_command(record['command'])}` at commit {record['commit']}, {record['date']} (one core of "
-            "two was busy with a test evaluation, so its seconds per window are high). docs/choices.md says why it "
-            "is not the default yet.",
+            f"table. `{clean_command(record['command'])}` at commit {record['commit']}, {record['date']}. "
+            "docs/choices.md (`goal:clearance`) compares the two.",
             "",
             *composition_table(record),
             "",
@@ -1385,7 +1396,7 @@ def appendix(record: dict | None) -> list[str]:
     lines += val_choices()
     lines += holdout_choices()
     lines += composition_before()
-    lines += composition_candidate()
+    lines += composition_previous()
     for path in sorted(RESULTS.glob("*.md")):
         if path.stem == FIG4:  # on BENCHMARKS.md
             continue

@@ -41,7 +41,7 @@ from gftd_core.data.windows import OBS_LEN, Window
 from gftd_core.eval.evaluation import evaluate
 from gftd_core.host.loading import Registries
 from gftd_core.host.sampler import SamplerOptions
-from gftd_core.host.spec import build_corruptions
+from gftd_core.host.spec import build_corruptions, resolved_guidance
 from gftd_core.predict.baselines import ConstantVelocity
 from gftd_core.predict.build import build_predictor
 from gftd_core.predict.policy import SamplingPolicy
@@ -68,8 +68,9 @@ class Condition:
 CONDITIONS: dict[str, Condition] = {
     "pred": Condition("I", "gauss:weight=0.05"),  # chosen on val, as every guidance below
     "repaint": Condition("I", "rec:weight=0.05,repaint", published="rec,repaint"),
-    # the soft goal energy at its defaults (paper Table II); goalpin is a hard projection
-    "goal": Condition("II", "rec,goal", oracle_goals=True, published="rec,goal"),
+    # the soft goal energy at its defaults (paper Table II; the paper's term keeps no clearance); goalpin is a
+    # hard projection
+    "goal": Condition("II", "rec,goal", oracle_goals=True, published="rec,goal:clearance=0"),
     "goalpin": Condition("II", "rec,goalpin", oracle_goals=True, published="rec,goalpin"),
     "noise0.05": Condition("III", "gauss:weight=0.1", "noise:sigma=0.05"),  # T: the predictor's rules
     "noise0.15": Condition("III", "gauss:weight=0.1", "noise:sigma=0.15"),
@@ -180,6 +181,7 @@ def score_condition(
         "table": cond.table,
         "split": split,
         "guidance": cond.guidance,
+        "guidance_params": resolved_guidance(cond.guidance, regs),
         "corruption": cond.corruption,
         "seconds": seconds,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,

@@ -78,7 +78,7 @@ class GoalParams(TermParams):
         3.0, gt=0, allow_inf_nan=False, description="goals beyond reach at this speed: aim on the way, m/s"
     )
     clearance: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="distance a goal agent keeps from every other agent, metres"
+        0.4, ge=0, allow_inf_nan=False, description="distance a goal agent keeps from the others, metres (0: off)"
     )
 
 
@@ -122,7 +122,10 @@ class Goal(Term):
     The paper's attraction term as an energy: a Gaussian likelihood of the goal g_i with tolerance
     s metres around the agent's position at ``step`` (-1: the final one, frame f), C_ff that frame's
     prior variance (:func:`~gftd_core.plugin.gaussian_energy`). A goal further from the agent's current position
-    than ``max_speed`` can cover by then is aimed at the reachable point on the way to it.
+    than ``max_speed`` can cover by then is aimed at the reachable point on the way to it. With
+    ``clearance`` c > 0 (not in the paper) the goal agents also pay the repeller's energy for every other
+    agent closer than c at a future frame (:func:`pair_intrusion_energy`), so that a goal does not drag
+    its agent through the others.
     """
 
     name = "goal"
@@ -130,7 +133,7 @@ class Goal(Term):
     uses_goals = True
 
     def __init__(
-        self, step: int = -1, tolerance: float = 0.1, max_speed: float = 3.0, clearance: float = 0.0, **window: float
+        self, step: int = -1, tolerance: float = 0.1, max_speed: float = 3.0, clearance: float = 0.4, **window: float
     ) -> None:
         check_params(
             GoalParams, "guidance 'goal'", step=step, tolerance=tolerance, max_speed=max_speed, clearance=clearance,

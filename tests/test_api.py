@@ -42,7 +42,7 @@ def _sample(checkpoint: Path, guidance, seed: int = 0, **options) -> SampleResul
 
 def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_path):
     """``Sampler(path).sample(scene)`` returns metres, per-term final losses, per-step traces, JSON, PNG."""
-    guidance = Reconstruction() + Repeller() + Goal()
+    guidance = Reconstruction() + Repeller() + Goal(clearance=0)  # the goal energy alone, to be checked below
     result = _sample(tiny_checkpoint, guidance, record_traces=True)
     scene = result.scene
     assert result.futures.shape == (SAMPLES, 4, 12, 2) and result.world.shape == (SAMPLES, 4, 20, 2)

@@ -43,6 +43,9 @@ def test_bench_paper_writes_one_row_per_condition_and_split(tiny_checkpoint, tmp
         assert row["metrics"]["windows"] == 2 and "min_col_pred" in row["metrics"]
         assert row["cv"]["windows"] == 2
     assert rows["pred", "eth"]["guidance"] == CONDITIONS["pred"].guidance
+    params = rows["pred", "eth"]["guidance_params"]
+    assert [name for name, _ in params] == ["gauss"] and params[0][1]["weight"] == 0.05
+    assert "floor" in params[0][1]  # every parameter, the defaults filled in
     assert rows["missing0.5", "eth"]["corruption"] == "missing:ratio=0.5"
 
 
@@ -53,6 +56,7 @@ def test_the_paper_preset_samples_the_papers_own_guidance(tiny_checkpoint, tmp_p
     assert rows["pred"]["temperature"] == 1.0 and rows["pred"]["policy"] == "paper"
     assert condition_guidance(CONDITIONS["repaint"], "paper").guidance == "rec,repaint"
     assert condition_guidance(CONDITIONS["repaint"], "default") == CONDITIONS["repaint"]
+    assert condition_guidance(CONDITIONS["goal"], "paper").guidance == "rec,goal:clearance=0"  # the paper's term
 
 
 def test_set_and_select_change_the_policy_of_every_row(tiny_checkpoint, tmp_path, capsys):

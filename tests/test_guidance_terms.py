@@ -145,14 +145,14 @@ def test_a_weak_goal_still_helps_and_never_breaks_the_history(gaussian_model):
 
 
 def test_goal_needs_goals_and_ignores_agents_without_one():
-    """No goals is a one-line ParameterError; agents without a goal get exactly zero gradient."""
+    """No goals is a one-line ParameterError; without a clearance, agents without a goal get exactly zero gradient."""
     world = torch.zeros(1, 2, 20, 2, requires_grad=True)
     problem = Problem(agent_mask=torch.ones(1, 2, dtype=torch.bool), decoder=lambda z, p: z)
     with pytest.raises(ParameterError, match="needs goals"):
         Goal().loss(_context(world, problem))
     problem.goals = torch.tensor([[[3.0, 4.0], [9.0, 9.0]]])
     problem.goal_mask = torch.tensor([[True, False]])
-    loss = Goal(weight=2.0).loss(_context(world, problem))
+    loss = Goal(weight=2.0, clearance=0).loss(_context(world, problem))
     (grad,) = torch.autograd.grad(loss.sum(), world)
     assert loss.item() == pytest.approx(2 * 5.0**2 / (2 * 0.1**2))  # no frame covariance: plain Gaussian
     assert torch.count_nonzero(grad[0, 1]) == 0 and torch.count_nonzero(grad[0, 0, :-1]) == 0
@@ -226,8 +226,8 @@ def test_goal_clearance_repels_the_goal_agents_pairs_only():
     problem = Problem(
         agent_mask=mask, decoder=lambda z, p: z, history=world[:, :, :8], goals=goals, goal_mask=goal_mask
     )
-    assert Goal().loss(_context(world, problem)).item() == 0.0  # off by default
-    loss = Goal(clearance=0.4).loss(_context(world, problem)).item()
+    assert Goal(clearance=0).loss(_context(world, problem)).item() == 0.0  # off: the goal alone
+    loss = Goal().loss(_context(world, problem)).item()  # 0.4 m by default
     assert loss == pytest.approx(12 * 0.15**2 / (2 * 0.1**2))
 
 

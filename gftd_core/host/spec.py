@@ -103,6 +103,16 @@ def build_guidance(spec: str | Spec | None, registries: Registries) -> tuple[lis
     return terms, conditioners
 
 
+def resolved_guidance(spec: str | Spec | None, registries: Registries) -> list[list[Any]]:
+    """Each ``[name, params]`` of a ``--guidance`` spec with every parameter, defaults filled in (what a result
+    record stores, so that a later change of a default does not change what the record says it ran)."""
+    out: list[list[Any]] = []
+    for name, params in _entries(spec, "--guidance"):
+        kind = registries.guidance if name in registries.guidance else registries.conditioner
+        out.append([name, kind.get(name).validate(params).model_dump()])
+    return out
+
+
 def build_selector(spec: str | Spec | None, registries: Registries) -> Any:
     """The selector named by a ``--select`` spec such as ``kmeans:candidates=100`` (None: no selector)."""
     entries = _entries(spec, "--select")
