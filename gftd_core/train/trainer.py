@@ -177,7 +177,9 @@ class Trainer:
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.step_loss = nn.parallel.DistributedDataParallel(self.loss, device_ids=ids)
-        self.opt = torch.optim.Adam(self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+        self.opt = torch.optim.Adam(  # foreach: one multi-tensor call per update (CPU defaults to a loop; same values)
+            self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True
+        )
         self.ema = {k: v.detach().clone() for k, v in self.model.denoiser.state_dict().items()}
         self.state = TrainState()
         self.lr_epochs = config.epochs
@@ -216,18 +218,23 @@ class Trainer:
         self.opt.zero_grad(set_to_none=True)
         loss.backward()
         if self.config.grad_clip is not None:
-            nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip)
+            nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.grad_clip, foreach=True)
         self.opt.step()
         self._update_ema()
         return float(loss.detach())
 
     @torch.no_grad()
     def _update_ema(self) -> None:
+        """ema ← d·ema + (1 - d)·θ for the denoiser's floating tensors in two multi-tensor calls (the values of
+        a loop over them); tensors of other dtypes are copied."""
         decay = self.config.ema_decay
-        for k, v in self.model.denoiser.state_dict().items():
-            if v.dtype.is_floating_point:
-                self.ema[k].mul_(decay).add_(v.detach(), alpha=1 - decay)
-            else:
+        live = self.model.denoiser.state_dict()
+        floats = [k for k, v in live.items() if v.dtype.is_floating_point]
+        ema = [self.ema[k] for k in floats]
+        torch._foreach_mul_(ema, decay)
+        torch._foreach_add_(ema, [live[k] for k in floats], alpha=1 - decay)
+        for k, v in live.items():
+            if not v.dtype.is_floating_point:
                 self.ema[k].copy_(v)
 
     def train_epoch(self, epoch: int, on_batch: Callable[[float], None] | None = None) -> float:
