@@ -42,7 +42,7 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.eval.metrics import colliding_agents, collision_rates
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
-from gftd_core.host.spec import build_corruptions, build_guidance
+from gftd_core.host.spec import build_corruptions, build_guidance, parse_spec
 from gftd_core.model.checkpoint import load_model
 from gftd_core.predict.build import build_predictor
 
@@ -196,7 +196,7 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
         spec = scenario.guidance.replace("keepout", "").strip(",") if scenario.keepout else scenario.guidance
         terms, ops = build_guidance(with_params(spec, args.term_params), regs)
         if scenario.keepout:
-            terms.append(regs.guidance.create("keepout", obstacles=[obstacles]))
+            terms.append(regs.guidance.create("keepout", obstacles=[obstacles], **keepout_params(args.term_params)))
         options = SamplerOptions(line_search=args.line_search, corrections=args.corrections)
         predictor = build_predictor(model, terms, conditioners=ops, steps=args.steps, options=options)
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)
@@ -219,6 +219,11 @@ def with_params(spec: str, extra: list[str]) -> str:
         name, _, params = item.partition(":")
         entries = [f"{e}:{params}" if e.split(":")[0] == name else e for e in entries]
     return ",".join(entries)
+
+
+def keepout_params(extra: list[str]) -> dict:
+    """The ``keepout:k=v`` parameters of ``extra`` (the keep-out term is built here, not from a spec)."""
+    return dict(parse_spec(with_params("keepout", extra))[0][1])
 
 
 def _line_search(text: str) -> float | None:
