@@ -39,7 +39,7 @@ from paper import subset
 from gftd_core.data.batching import Batch, collate
 from gftd_core.data.root import SPLITS
 from gftd_core.data.windows import OBS_LEN
-from gftd_core.eval.metrics import colliding_agents, collision_rates
+from gftd_core.eval.metrics import colliding_agents, colliding_share, collision_rates
 from gftd_core.host.loading import load_registries
 from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
 from gftd_core.host.spec import build_corruptions, build_guidance, parse_spec
@@ -138,13 +138,13 @@ def goal_implied_collisions(batch: Batch, goals: torch.Tensor, goal_mask: torch.
     return float(collision_rates(world[:, None, :, OBS_LEN:], batch.agent_mask).mean())
 
 
-def goal_agent_collisions(world: torch.Tensor, batch: Batch, goal_mask: torch.Tensor) -> dict[str, float]:
-    """Who the collisions of one window's samples ``(1, K, N, 20, 2)`` involve: ``col_goal``, the share of
-    the goal agents' sampled futures that collide with anyone; ``col_free``, the collision rate of the other
-    agents among themselves (a goal agent walking into another shows in the first only)."""
+def goal_agent_collisions(world: torch.Tensor, hits: torch.Tensor, batch: Batch, goal_mask: torch.Tensor) -> dict:
+    """Who the collisions of one window's samples ``(1, K, N, 20, 2)`` involve, from their colliding agents
+    ``hits`` ``(1, K, N)``: ``col_goal``, the share of the goal agents' sampled futures that collide with anyone;
+    ``col_free``, the collision rate of the other agents among themselves (a goal agent walking into another
+    shows in the first only)."""
     future = world[:, :, :, OBS_LEN:]
-    hits = colliding_agents(future, batch.agent_mask)[0]  # (K, N)
-    scores = {"col_goal": float(hits[:, goal_mask[0]].float().mean())}
+    scores = {"col_goal": float(hits[0][:, goal_mask[0]].float().mean())}
     free = batch.agent_mask & ~goal_mask
     if int(free.sum()) > 1:
         scores["col_free"] = float(collision_rates(future, free).mean())
@@ -159,8 +159,8 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
     hist_mask = batch.history_mask[0][mask]
     fit = (samples[:, :, :OBS_LEN] - batch.history[0][mask]).norm(dim=-1)
     scores = {"hist_fit": float(fit[:, hist_mask].mean())}
-    col = collision_rates(world[:, :, :, OBS_LEN:], batch.agent_mask)
-    scores["col"] = float(col.mean())
+    hits = colliding_agents(world[:, :, :, OBS_LEN:], batch.agent_mask)  # (1, K, N), read again below
+    scores["col"] = float(colliding_share(hits, batch.agent_mask).mean())
     future = samples[:, :, OBS_LEN - 1 :]
     dt = 0.4
     scores["speed_p95"], scores["acc_p95"] = percentile95(future, dt)
@@ -172,7 +172,7 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
         scores["goal_dist"] = float(final.mean())
         travelled = (samples[:, gm, -1] - samples[:, gm, OBS_LEN - 1]).norm(dim=-1)
         scores["goal_travel"] = float(travelled.mean())
-        scores.update(goal_agent_collisions(world, batch, goal_mask))
+        scores.update(goal_agent_collisions(world, hits, batch, goal_mask))
         others = ~gm
         if bool(others.any()):
             err = (samples[:, others, OBS_LEN:] - gt[others, OBS_LEN:]).norm(dim=-1).mean((1, 2))

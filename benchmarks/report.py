@@ -990,6 +990,11 @@ COMPOSITION_STEPS = (50, 25, 100)
 COMPOSITION_RECORD = "composition_val_{steps}_clearance0.4.json"
 """The current defaults' composition records: run with ``--term-params goal:clearance=0.4`` before 0.4 m became
 ``goal``'s default clearance, the same sampling as the default since."""
+CANDIDATE_RUN = (
+    " (`goal:clearance=0.4` is the default since; one core of two was busy with a test evaluation, so the seconds "
+    "per window are high)."
+)
+"""What the report adds to the command of a record run with the clearance as a candidate (``--term-params``)."""
 PREVIOUS = "composition_val_{steps}_r10.json"
 """The same benchmark under the previous default, the goal agents' clearance off (after issue 22's per-agent noise
 and interaction radius)."""
@@ -1103,9 +1108,8 @@ def composition() -> list[str]:
         out += [
             f"### {steps} steps",
             "",
-            f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']} "
-            "(`goal:clearance=0.4` is the default since; one core of two was busy with a test evaluation, so the "
-            "seconds per window are high).",
+            f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']}"
+            + (CANDIDATE_RUN if "goal:clearance=0.4" in record["command"] else "."),
             "",
             *composition_table(record),
             "",

@@ -83,7 +83,11 @@ def collision_rates(
     Pairwise work is done a few windows at a time (about ``chunk_elements``
     pair-steps per chunk) to bound memory on UNIV-sized scenes.
     """
-    hit = colliding_agents(pred, agent_mask, radius, chunk_elements)
+    return colliding_share(colliding_agents(pred, agent_mask, radius, chunk_elements), agent_mask)
+
+
+def colliding_share(hit: Tensor, agent_mask: Tensor) -> Tensor:
+    """``(W, K)`` the fraction of each window's real agents that :func:`colliding_agents` marks ``(W, K, N)``."""
     count = agent_mask.sum(dim=-1).clamp_min(1).unsqueeze(1).to(torch.float64)
     return hit.to(torch.float64).sum(dim=-1) / count
 

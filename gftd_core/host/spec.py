@@ -14,6 +14,7 @@ from typing import Any
 
 from gftd_core.host.errors import ParameterError, UnknownComponentError
 from gftd_core.host.loading import Registries
+from gftd_core.host.registry import Component
 
 Spec = list[tuple[str, dict[str, Any]]]
 """Parsed entries: ``[(name, params), ...]``."""
@@ -88,29 +89,31 @@ def _named(component: Any, name: str) -> Any:
     return component
 
 
+def _guidance_component(name: str, registries: Registries) -> Component:
+    """The guidance term or condition operator called ``name``, or a one-line error listing both kinds."""
+    for registry in (registries.guidance, registries.conditioner):
+        if name in registry:
+            return registry.get(name)
+    known = registries.guidance.names() + registries.conditioner.names()
+    raise UnknownComponentError(f"unknown guidance '{name}'; available: {', '.join(sorted(known))}")
+
+
 def build_guidance(spec: str | Spec | None, registries: Registries) -> tuple[list[Any], list[Any]]:
     """Terms and condition operators named by a ``--guidance`` spec."""
     terms: list[Any] = []
     conditioners: list[Any] = []
     for name, params in _entries(spec, "--guidance"):
-        if name in registries.guidance:
-            terms.append(_named(registries.guidance.create(name, **params), name))
-        elif name in registries.conditioner:
-            conditioners.append(_named(registries.conditioner.create(name, **params), name))
-        else:
-            known = registries.guidance.names() + registries.conditioner.names()
-            raise UnknownComponentError(f"unknown guidance '{name}'; available: {', '.join(sorted(known))}")
+        component = _guidance_component(name, registries)
+        built = _named(component.create(**params), name)
+        (terms if component.kind == registries.guidance.kind else conditioners).append(built)
     return terms, conditioners
 
 
 def resolved_guidance(spec: str | Spec | None, registries: Registries) -> list[list[Any]]:
     """Each ``[name, params]`` of a ``--guidance`` spec with every parameter, defaults filled in (what a result
     record stores, so that a later change of a default does not change what the record says it ran)."""
-    out: list[list[Any]] = []
-    for name, params in _entries(spec, "--guidance"):
-        kind = registries.guidance if name in registries.guidance else registries.conditioner
-        out.append([name, kind.get(name).validate(params).model_dump()])
-    return out
+    entries = _entries(spec, "--guidance")
+    return [[name, _guidance_component(name, registries).validate(params).model_dump()] for name, params in entries]
 
 
 def build_selector(spec: str | Spec | None, registries: Registries) -> Any:
