@@ -5,7 +5,9 @@ components: guidance terms (:class:`Term` subclasses with a :class:`TermParams` 
 condition operators (:class:`ConditionOperator`), selectors (:class:`Selector`), denoisers,
 datasets and corruptions. Terms read the sampler's state through :class:`StepContext` and the
 observations through :class:`Problem`; :func:`gaussian_energy` turns a residual with a physical
-tolerance into an energy that composes with the built-ins (docs/guidance.md). The contract kit
+tolerance into an energy that composes with the built-ins, and :class:`AgentResiduals` (with
+:func:`joint_energy`) lets the sampler solve one agent's residuals from several terms together
+(docs/guidance.md). The contract kit
 (:func:`check_guidance_term`, :func:`check_conditioner`, :func:`check_selector`,
 :func:`make_step_context`) tests a component the way the core uses it;
 :func:`load_registries` and :func:`build_guidance` build terms by name as ``gftd sample`` does.
@@ -28,6 +30,7 @@ from gftd_core.host.guidance import (
     gaussian_energy,
 )
 from gftd_core.host.hookspecs import hookimpl
+from gftd_core.host.joint import AgentResiduals, joint_energy
 from gftd_core.host.loading import Registries, load_registries
 from gftd_core.host.registry import Registrar, check_params, format_validation_error
 from gftd_core.host.schedule import NoiseSchedule
@@ -43,6 +46,7 @@ from gftd_core.testing import (
 
 __all__ = [
     "AffineMap",
+    "AgentResiduals",
     "ConditionOperator",
     "DataError",
     "Denoiser",
@@ -72,6 +76,7 @@ __all__ = [
     "gaussian_energy",
     "guidance_cases",
     "hookimpl",
+    "joint_energy",
     "load_registries",
     "make_step_context",
     "to_local",

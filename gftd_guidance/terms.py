@@ -14,7 +14,16 @@ import torch
 from pydantic import Field
 from torch import Tensor
 
-from gftd_core.plugin import ParameterError, Problem, StepContext, Term, TermParams, check_params, gaussian_energy
+from gftd_core.plugin import (
+    AgentResiduals,
+    ParameterError,
+    Problem,
+    StepContext,
+    Term,
+    TermParams,
+    check_params,
+    gaussian_energy,
+)
 
 TINY = 1e-12
 
@@ -142,17 +151,34 @@ class Goal(Term):
         super().__init__(**window)
         self.step, self.tolerance, self.max_speed, self.clearance = step, tolerance, max_speed, clearance
 
-    def raw_loss(self, ctx: StepContext) -> Tensor:
+    def _offsets(self, ctx: StepContext) -> tuple[Tensor, Tensor, Tensor]:
+        """Each agent's position at ``step`` minus its goal ``(B, N, 2)``, the goal agents ``(B, N)`` and the
+        one-hot row of that frame ``(1, T)``."""
         prob, world = ctx.problem, ctx.world
         frame = future_frame(self.step, prob.history_steps, world.shape[2])
         target = reachable_goals(prob, frame, self.max_speed)
         rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[frame : frame + 1]
-        residual = (world[:, :, frame] - target).unsqueeze(-2)  # (B, N, 1, 2)
-        mask = (prob.goal_mask & prob.agent_mask)[..., None]
-        energy = gaussian_energy(residual, self.tolerance, ctx, rows, mask).sum(-1)
-        if self.clearance > 0:
-            energy = energy + pair_intrusion_energy(ctx, self.clearance, self.tolerance, prob.goal_mask)
-        return energy
+        return world[:, :, frame] - target, prob.goal_mask & prob.agent_mask, rows
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        offset, goal_agents, rows = self._offsets(ctx)
+        energy = gaussian_energy(offset.unsqueeze(-2), self.tolerance, ctx, rows, goal_agents[..., None]).sum(-1)
+        pair = self.pair_energy(ctx)
+        return energy if pair is None else energy + pair
+
+    def agent_residuals(self, ctx: StepContext) -> AgentResiduals:
+        """The two coordinates of the offset from the goal, along e_x and e_y."""
+        offset, goal_agents, rows = self._offsets(ctx)
+        axes = torch.eye(2, dtype=offset.dtype, device=offset.device).expand(*offset.shape[:2], 2, 2)
+        return AgentResiduals(
+            offset, rows.expand(2, -1), axes, self.tolerance, goal_agents[..., None].expand_as(offset)
+        )
+
+    def pair_energy(self, ctx: StepContext) -> Tensor | None:
+        """The clearance's repeller energy (None with ``clearance=0``)."""
+        if self.clearance <= 0:
+            return None
+        return pair_intrusion_energy(ctx, self.clearance, self.tolerance, ctx.problem.goal_mask)
 
     def draw(self, ax: Any, view: Any) -> None:
         """The goals the term pulls towards, as stars."""

@@ -7,6 +7,7 @@ import torch
 from pydantic import BaseModel, ConfigDict
 
 from gftd_core.host.guidance import StepContext, Term, TermParams
+from gftd_core.host.joint import AgentResiduals, joint_energy
 from gftd_core.host.registry import Component, Provider, Registrar, Registry
 from gftd_core.testing import check_guidance_term, example_params, make_step_context
 
@@ -125,6 +126,40 @@ class MissingFrames(Spread):
         return (residual**2).sum((1, 2, 3))
 
 
+class EndAtStart(Spread):
+    """An energy that gives agent residuals: each agent's final position pulled to its current one."""
+
+    step_rule = "energy"
+
+    def agent_residuals(self, ctx):
+        world, prob = ctx.world, ctx.problem
+        offset = world[:, :, -1] - world[:, :, prob.history_steps - 1].detach()
+        rows = torch.eye(world.shape[2])[-1:].expand(2, -1)
+        axes = torch.eye(2).expand(*offset.shape[:2], 2, 2)
+        return AgentResiduals(offset, rows, axes, 0.1, prob.agent_mask[..., None].expand_as(offset))
+
+    def raw_loss(self, ctx):
+        return joint_energy([(self.agent_residuals(ctx), 1.0)], ctx)
+
+
+class JoinsDifferently(EndAtStart):
+    """Its loss is not the energy of the residuals it gives."""
+
+    def raw_loss(self, ctx):
+        return Spread.raw_loss(self, ctx)
+
+
+class MisshapenResiduals(EndAtStart):
+    """Gives one direction per agent instead of one per residual."""
+
+    def agent_residuals(self, ctx):
+        good = super().agent_residuals(ctx)
+        return AgentResiduals(good.value, good.rows, good.direction[:, :, 0], 0.1, good.mask)
+
+    def raw_loss(self, ctx):
+        return joint_energy([(EndAtStart.agent_residuals(self, ctx), 1.0)], ctx)
+
+
 BROKEN = [
     (Spread, Loose, "strict_parameters"),
     (Spread, NoWindow, "strict_parameters"),
@@ -139,11 +174,17 @@ BROKEN = [
     (BatchStatistic, TermParams, "independent_rows"),
     (Unmasked, TermParams, "padding_ignored"),
     (MissingFrames, TermParams, "padding_ignored"),
+    (JoinsDifferently, TermParams, "joins_as_alone"),
+    (MisshapenResiduals, TermParams, "joins_as_alone"),
 ]
 
 
 def test_a_well_behaved_term_passes():
     check_guidance_term(_component(Spread))
+
+
+def test_a_term_that_gives_agent_residuals_passes():
+    check_guidance_term(_component(EndAtStart))
 
 
 @pytest.mark.parametrize("factory,params,check", BROKEN, ids=[b[0].__name__ + "-" + b[2] for b in BROKEN])

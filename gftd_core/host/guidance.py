@@ -13,7 +13,7 @@ import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
-from typing import Any, Literal, NamedTuple, Protocol
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, Protocol
 
 import torch
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -21,6 +21,9 @@ from torch import Tensor
 
 from gftd_core.host.errors import ParameterError
 from gftd_core.host.schedule import NoiseSchedule
+
+if TYPE_CHECKING:
+    from gftd_core.host.joint import AgentResiduals
 
 Decoder = Callable[[Tensor, "Problem"], Tensor]
 """Latent ``(B, N, D)`` -> world metres ``(B, N, T, 2)``, differentiable."""
@@ -262,6 +265,21 @@ class Term:
 
     def raw_loss(self, ctx: StepContext) -> Tensor:
         raise NotImplementedError
+
+    def agent_residuals(self, ctx: StepContext) -> AgentResiduals | None:
+        """The residuals this energy puts on each agent's own trajectory, or None (the default).
+
+        An energy that gives them is solved in one system with the other such energies active at
+        the same step (:func:`gftd_core.host.joint.joint_energy`, docs/guidance.md): their sum is
+        replaced by the joint likelihood of all their residuals, plus each one's :meth:`pair_energy`.
+        Alone, the term's :meth:`raw_loss` is used, which must then equal that joint energy of its
+        own residuals plus its pair energy.
+        """
+        return None
+
+    def pair_energy(self, ctx: StepContext) -> Tensor | None:
+        """``(B,)`` the part of the energy over pairs of agents, kept out of the joint system (None: none)."""
+        return None
 
     def loss(self, ctx: StepContext) -> Tensor:
         return self.weight * self.raw_loss(ctx)

@@ -27,6 +27,7 @@ from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.errors import GftdWarning, SamplingError
 from gftd_core.host.guard import plugin_call, plugin_session
 from gftd_core.host.guidance import ConditionOperator, Problem, StepContext, StepRule, Term, as_terms
+from gftd_core.host.joint import group_energy, joinable
 from gftd_core.host.schedule import NoiseSchedule
 
 StepSize = Literal["constant", "annealed", "posterior"]
@@ -550,20 +551,36 @@ class GuidedSampler:
         if not losses:
             return torch.zeros_like(ctx.z_t), {}, 0
         step = self._step_size(ctx.i)
-        factors = [self._rule_step(ctx.i, t.rule()) / step for _, t in active]
-        total = sum(loss * f for loss, f in zip(losses.values(), factors, strict=True))
+        weighted = [(n, t, self._rule_step(ctx.i, t.rule()) / step) for n, t in active]
+        total = self._objective(ctx, weighted, losses)
         (grad,) = torch.autograd.grad(total.sum(), ctx.z_t, allow_unused=True)
         grad = torch.zeros_like(ctx.z_t) if grad is None else grad
         delta = -step * grad
         bad = self._check_finite(delta, losses, ctx, dict(active))
         if self.options.line_search is not None and any(t.rule() == "energy" for _, t in active):
-            weighted = [(n, t, f) for (n, t), f in zip(active, factors, strict=True)]
             delta = delta * self._step_length(ctx, cond, delta, weighted)
         if self.options.clip is not None:
             norm = delta.flatten(1).norm(dim=1).clamp_min(1e-12)
             delta = delta * (self.options.clip / norm).clamp(max=1.0).view(-1, 1, 1)
         detached = {n: _unweighted(t, losses[n]).detach() for n, t in active}
         return delta.detach(), detached, bad
+
+    def _objective(
+        self, ctx: StepContext, weighted: list[tuple[str, Any, float]], losses: dict[str, Tensor] | None = None
+    ) -> Tensor:
+        """``(B,)`` Σ_k f_k L_k, the sum whose gradient is the guidance step (``losses``: the L_k already
+        evaluated at ``ctx``). Where two or more active energies give agent residuals, their L_k are
+        replaced by one energy of all their residuals (:func:`~gftd_core.host.joint.group_energy`)."""
+        joined = [(n, t, f) for n, t, f in weighted if joinable(t)]
+        joined = joined if len(joined) > 1 else []
+        names = [n for n, _, _ in joined]
+        parts = [
+            (losses[n] if losses is not None else self._loss(n, t, ctx)) * f for n, t, f in weighted if n not in names
+        ]
+        if joined:
+            with plugin_call(f"guidance '{'+'.join(names)}' at step t={ctx.t}"):
+                parts.append(group_energy([t for _, t, _ in joined], ctx) * joined[0][2])
+        return sum(parts[1:], parts[0])
 
     def _step_length(
         self, ctx: StepContext, cond: Any, delta: Tensor, weighted: list[tuple[str, Any, float]]
@@ -586,12 +603,7 @@ class GuidedSampler:
             gain = _attenuation_gain(response, delta / float(s.alpha_bars_prev[i].sqrt()), self.options.line_search)
             direction, x0 = response * gain, ctx.x0.detach()
             lengths = [a for a in STEP_LENGTHS if a < self.options.line_search] + [self.options.line_search]
-            values = torch.stack(
-                [
-                    sum(self._loss(n, term, replace(ctx, x0=x0 + a * direction)) * f for n, term, f in weighted)
-                    for a in lengths
-                ]
-            )
+            values = torch.stack([self._objective(replace(ctx, x0=x0 + a * direction), weighted) for a in lengths])
             best = torch.tensor(lengths, dtype=delta.dtype, device=delta.device)[
                 torch.nan_to_num(values, nan=math.inf).argmin(0)
             ]

@@ -43,6 +43,7 @@ from torch import Tensor
 
 from gftd_core.host.errors import GftdError, ParameterError
 from gftd_core.host.guidance import Problem, StepContext
+from gftd_core.host.joint import group_energy, joinable
 from gftd_core.host.registry import Component
 from gftd_core.testing.drawing import check_draw
 from gftd_core.testing.synthetic import DEFAULT_STEP, SAMPLING_STEPS, context_at, make_step_context
@@ -288,6 +289,25 @@ def energy_semantics(case: Case) -> None:
     )
 
 
+def joins_as_alone(case: Case) -> None:
+    """A term that gives agent residuals (``Term.agent_residuals``) has them well formed, and its loss equals
+    the joint energy of its own residuals plus its pair energy, which is what the sampler uses beside others."""
+    term = case.term()
+    if not joinable(term):
+        return
+    ctx = case.context()
+    try:
+        joined = group_energy([term], ctx).detach()
+    except ParameterError as exc:
+        raise AssertionError(str(exc)) from None
+    loss = term.loss(ctx).detach()
+    _require(
+        _close(joined, loss),
+        f"loss differs from the joint energy of agent_residuals() plus pair_energy() by {_gap(joined, loss):.2e}: "
+        "the sampler would change the term's meaning when it is solved beside another",
+    )
+
+
 def draws(case: Case) -> None:
     """A term that defines ``draw(ax, view)`` draws the synthetic scene onto a fresh Axes without error."""
     term = case.term()
@@ -303,6 +323,7 @@ CHECKS: tuple[Check, ...] = (
     independent_rows,
     padding_ignored,
     energy_semantics,
+    joins_as_alone,
     draws,
 )
 """The contract, in the order :func:`check_guidance_term` runs it."""

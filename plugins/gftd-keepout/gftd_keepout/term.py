@@ -48,13 +48,14 @@ from pydantic import (
 from torch import Tensor
 
 from gftd_core.plugin import (
+    AgentResiduals,
     ParameterError,
     StepContext,
     Term,
     TermParams,
     check_params,
     format_validation_error,
-    gaussian_energy,
+    joint_energy,
 )
 from gftd_keepout.geometry import circle_distance, polygon_distance
 
@@ -170,18 +171,23 @@ def load_obstacles(path: Path) -> list[Circle | Polygon]:
         raise ParameterError(f"keepout file {path}: {format_validation_error(exc)}") from None
 
 
-def sideways(path: Tensor, still: float) -> Tensor:
-    """``path`` ``(B, N, F, 2)`` unchanged in value; its gradient keeps, at each frame, only the part across the
-    path's direction there (central differences; one-sided at the ends). Frames whose step is under ``still``
-    metres keep the whole gradient. A path that carries no gradient (the line search's evaluations) is returned as
-    it is."""
-    if not path.requires_grad:
-        return path
+def tangents(path: Tensor, still: float) -> Tensor:
+    """``(B, N, F, 2)`` unit directions of travel of ``path`` at each frame (central differences; one-sided at
+    the ends), zero where a frame's step is under ``still`` metres; without gradient."""
     fixed = path.detach()
     ends = fixed[:, :, 1:2] - fixed[:, :, :1], fixed[:, :, -1:] - fixed[:, :, -2:-1]
     step = torch.cat([ends[0], (fixed[:, :, 2:] - fixed[:, :, :-2]) / 2, ends[1]], dim=2)
     length = step.norm(dim=-1, keepdim=True)
-    tangent = torch.where(length > still, step / length.clamp_min(1e-12), torch.zeros_like(step))
+    return torch.where(length > still, step / length.clamp_min(1e-12), torch.zeros_like(step))
+
+
+def sideways(path: Tensor, still: float) -> Tensor:
+    """``path`` ``(B, N, F, 2)`` unchanged in value; its gradient keeps, at each frame, only the part across the
+    path's direction there (:func:`tangents`). Frames whose step is under ``still`` metres keep the whole gradient.
+    A path that carries no gradient (the line search's evaluations) is returned as it is."""
+    if not path.requires_grad:
+        return path
+    fixed, tangent = path.detach(), tangents(path, still)
     change = path - fixed
     return fixed + change - (change * tangent).sum(-1, keepdim=True) * tangent
 
@@ -214,15 +220,41 @@ class Keepout(Term):
         """``(..., 2)`` -> ``(..., O)``: the signed distance to every obstacle."""
         return torch.stack([o.signed_distance(points) for o in self.obstacles], -1)
 
+    def outward(self, points: Tensor) -> Tensor:
+        """``(..., 2)`` -> ``(..., O, 2)``: the gradient of each obstacle's signed distance at ``points``, without
+        gradient (a unit vector out of the nearest boundary)."""
+        with torch.enable_grad():
+            leaf = points.detach().requires_grad_(True)
+            distances = self.signed_distances(leaf)
+            grads = [
+                torch.autograd.grad(distances[..., o].sum(), leaf, retain_graph=True)[0]
+                for o in range(len(self.obstacles))
+            ]
+        return torch.stack(grads, -2)
+
+    def agent_residuals(self, ctx: StepContext) -> AgentResiduals:
+        """The intrusions ``relu(m - d_o(p_k))`` of each future frame k into each obstacle o, growing along minus
+        the distance's gradient, across the path (:func:`sideways`)."""
+        prob, world, h = ctx.problem, ctx.world, ctx.problem.history_steps
+        path = world[:, :, h - 1 :]  # the current frame gives the first step's direction
+        future = sideways(path, self.tolerance)[:, :, 1:]
+        intrusion = torch.relu(self.margin - self.signed_distances(future))  # (B, N, F, O)
+        tangent = tangents(path, self.tolerance)[:, :, 1:].unsqueeze(-2)
+        normal = self.outward(future)
+        inward = (tangent * normal).sum(-1, keepdim=True) * tangent - normal  # across the path
+        b, n, f, o = intrusion.shape
+        rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:].repeat_interleave(o, dim=0)
+        mask = (intrusion > 0) & prob.agent_mask[..., None, None]
+        return AgentResiduals(
+            intrusion.reshape(b, n, f * o),
+            rows,
+            inward.reshape(b, n, f * o, 2),
+            self.tolerance,
+            mask.reshape(b, n, f * o),
+        )
+
     def raw_loss(self, ctx: StepContext) -> Tensor:
-        prob = ctx.problem
-        world, h = ctx.world, prob.history_steps
-        future = sideways(world[:, :, h - 1 :], self.tolerance)[:, :, 1:]  # the current frame gives the first step
-        rows = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[h:]
-        intrusion = torch.relu(self.margin - self.signed_distances(future)).movedim(-1, -2)  # (B, N, O, F)
-        active = (intrusion > 0) & prob.agent_mask[..., None, None]
-        energy = gaussian_energy(intrusion.unsqueeze(-1), self.tolerance, ctx, rows, active).sum(-1)
-        return (energy * prob.agent_mask.to(future.dtype)).sum(-1)
+        return joint_energy([(self.agent_residuals(ctx), 1.0)], ctx)
 
     def draw(self, ax: Any, view: Any) -> None:
         """The obstacles as hatched patches, with one legend entry."""
