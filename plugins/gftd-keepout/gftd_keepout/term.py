@@ -1,14 +1,17 @@
 """``keepout``: keep generated futures out of static obstacles (circles and polygons).
 
-    L_keepout = Σ_i Σ_{k ≥ H} Σ_o relu(m - d_o(p_k^i))² / (2(s² + (1-ᾱ_t) v_k))
+    L_keepout = Σ_i ½ ρ_iᵀ (s² I + (1-ᾱ_t) G_i)⁻¹ ρ_i,   ρ_i,ko = relu(m - d_o(p_k^i))
 
-over the real agents i of a row, the generated future frames k ≥ H and the
-obstacles o, with d_o the signed distance to obstacle o in metres (negative
-inside, see :mod:`gftd_keepout.geometry`), m the margin, s the tolerance and
-v_k the prior spread of frame k: a Gaussian energy of the intrusion
-(:func:`gftd_core.plugin.gaussian_energy`), taken with the posterior step
-like every built-in energy. The squared hinge is zero beyond the margin and
-has a continuous gradient that points out of the nearest obstacle boundary.
+over the real agents i of a row, with one residual per generated future frame
+k ≥ H and obstacle o: d_o the signed distance to obstacle o in metres (negative
+inside, see :mod:`gftd_keepout.geometry`), m the margin, s the tolerance and G_i
+the prior covariance of the intrusions, C_kk' (u_ko · u_k'o'), with u the
+direction in which an intrusion grows (:func:`gftd_core.plugin.joint_energy`):
+a Gaussian energy of the intrusions, taken with the posterior step like every
+built-in energy. The term gives these residuals to the sampler
+(``agent_residuals``), so beside a goal they are solved in one system with the
+goal's. The squared hinge is zero beyond the margin and has a continuous
+gradient that points out of the nearest obstacle boundary.
 
 The gradient reaches each walking frame across its path only (:func:`sideways`):
 the component along the agent's direction of travel there is dropped, as in
@@ -195,7 +198,8 @@ def sideways(path: Tensor, still: float) -> Tensor:
 class Keepout(Term):
     """Keep generated futures out of static circles and polygons (Gaussian energy of the intrusion).
 
-    L_keepout = Σ_i Σ_{k≥H} Σ_o relu(m - d_o(p_k^i))² / (2(s² + (1-ᾱ_t) v_k)), d_o the signed distance.
+    L_keepout = Σ_i ½ ρ_iᵀ (s² I + (1-ᾱ_t) G_i)⁻¹ ρ_i over the intrusions ρ_i,ko = relu(m - d_o(p_k^i)) (module
+    docstring).
     """
 
     name = "keepout"

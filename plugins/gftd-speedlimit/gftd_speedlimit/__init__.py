@@ -1,12 +1,15 @@
 """``speed``: penalise future speeds above ``v_max`` and accelerations above ``a_max``.
 
-L_speed = Σ_i [ E(relu(‖v^i‖ - v_max); s) + E(relu(‖a^i‖ - a_max); s/dt) ]
+L_speed = Σ_i E([relu(‖v^i_k‖ - v_max)]_k, [relu(‖a^i_k‖ - a_max)]_k; s, s/dt)
 
 with v_k = (p_{k} - p_{k-1}) / dt over the generated future (starting from
 the current frame) and a_k = (v_k - v_{k-1}) / dt, in m/s and m/s², and E
-the Gaussian energy of the excesses over all frames of an agent with
-tolerance s (:func:`gftd_core.plugin.gaussian_energy`, whose rows are the
-frame differences that make a velocity and an acceleration).
+the Gaussian energy of all of an agent's excesses together, tolerance s for a
+speed and s/dt for an acceleration (:func:`gftd_core.plugin.joint_energy`:
+the rows are the frame differences that make a velocity and an acceleration,
+each read along its own direction). The term gives these residuals to the
+sampler (``agent_residuals``), so beside a goal or a keep-out they are solved
+in one system with theirs.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import Tensor
 
-from gftd_core.plugin import Registrar, StepContext, Term, check_params, gaussian_energy, hookimpl
+from gftd_core.plugin import AgentResiduals, Registrar, StepContext, Term, check_params, hookimpl, joint_energy
 
 __version__ = "0.1.0"
 
@@ -48,7 +51,9 @@ class SpeedLimit(Term):
         super().__init__(**window)
         self.v_max, self.a_max, self.tolerance = v_max, a_max, tolerance
 
-    def raw_loss(self, ctx: StepContext) -> Tensor:
+    def agent_residuals(self, ctx: StepContext) -> AgentResiduals:
+        """The speed excesses (tolerance s) then the acceleration excesses (s/dt) of each agent's future, each
+        growing along its velocity's (acceleration's) direction."""
         world, prob = ctx.world, ctx.problem
         first = prob.history_steps - 1
         future = world[:, :, first:]
@@ -57,11 +62,17 @@ class SpeedLimit(Term):
         eye = torch.eye(world.shape[2], dtype=world.dtype, device=world.device)[first:]
         d1 = torch.diff(eye, dim=0) / prob.dt  # rows: the velocities as frame combinations
         d2 = torch.diff(d1, dim=0) / prob.dt
-        real = prob.agent_mask[..., None]
-        excess_v, excess_a = torch.relu(_norm(vel) - self.v_max), torch.relu(_norm(acc) - self.a_max)
-        over_v = gaussian_energy(excess_v.unsqueeze(-1), self.tolerance, ctx, d1, (excess_v > 0) & real)
-        over_a = gaussian_energy(excess_a.unsqueeze(-1), self.tolerance / prob.dt, ctx, d2, (excess_a > 0) & real)
-        return (over_v + over_a).sum(-1)
+        speed, rate = _norm(vel), _norm(acc)
+        excess = torch.cat([torch.relu(speed - self.v_max), torch.relu(rate - self.a_max)], -1)
+        direction = torch.cat([vel / speed.unsqueeze(-1), acc / rate.unsqueeze(-1)], -2).detach()
+        tolerance = torch.cat(
+            [torch.full((d1.shape[0],), self.tolerance), torch.full((d2.shape[0],), self.tolerance / prob.dt)]
+        )
+        mask = (excess > 0) & prob.agent_mask[..., None]
+        return AgentResiduals(excess, torch.cat([d1, d2]), direction, tolerance.to(world), mask)
+
+    def raw_loss(self, ctx: StepContext) -> Tensor:
+        return joint_energy([(self.agent_residuals(ctx), 1.0)], ctx)
 
 
 @hookimpl
