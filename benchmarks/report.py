@@ -429,7 +429,7 @@ def clean_command(command: str) -> str:
     """A recorded command without machine paths (:func:`strip_paths`), and ``python paper.py`` (run from
     ``benchmarks/``) as ``python benchmarks/paper.py`` where no argument is a relative path (the same command
     from the repository root)."""
-    command = strip_paths(command)
+    command = re.sub(r"--name \S*/results/(\S+)", r"--name \1", strip_paths(command))  # written to results/
     if "./" not in command:
         command = re.sub(r"^python (\w+\.py)\b", r"python benchmarks/\1", command)
     return command
@@ -987,17 +987,28 @@ def holdout_choices() -> list[str]:
 
 
 COMPOSITION_STEPS = (50, 25, 100)
-COMPOSITION_RECORD = "composition_val_{steps}_clearance0.4.json"
-"""The current defaults' composition records: run with ``--term-params goal:clearance=0.4`` before 0.4 m became
-``goal``'s default clearance, the same sampling as the default since."""
+COMPOSITION_RECORD = "composition_val_{steps}_joint.json"
+"""The current defaults' composition records (each agent's energies in one system, docs/guidance.md)."""
 CANDIDATE_RUN = (
-    " (`goal:clearance=0.4` is the default since; one core of two was busy with a test evaluation, so the seconds "
-    "per window are high)."
+    " (`goal:clearance=0.4` is the default's value; other runs shared the 2-core machine, so the seconds per window "
+    "are not a speed measurement)."
 )
-"""What the report adds to the command of a record run with the clearance as a candidate (``--term-params``)."""
-PREVIOUS = "composition_val_{steps}_r10.json"
-"""The same benchmark under the previous default, the goal agents' clearance off (after issue 22's per-agent noise
-and interaction radius)."""
+"""What the report adds to the command of a record run with ``--term-params goal:clearance=0.4``."""
+PREVIOUS = (
+    (
+        "composition_val_{steps}_clearance0.4.json",
+        "Composition with each energy in a system of its own",
+        "the same defaults before an agent's energies were solved in one system",
+        "`joint energy`",
+    ),
+    (
+        "composition_val_{steps}_r10.json",
+        "Composition with `goal:clearance=0`",
+        "the goal agents keeping no clearance, before the joint system",
+        "`goal:clearance`",
+    ),
+)
+"""Earlier defaults' composition records for the appendix: file pattern, title, what differed, docs/choices.md row."""
 
 
 REACHABLE = ("true", "side", "one")
@@ -1116,33 +1127,31 @@ def composition() -> list[str]:
         ]
     if (RESULTS / "composition_val_50_before.json").exists():
         out += [f'The same benchmark before issue 19\'s terms: {APPENDIX_LINK}, "Composition before issue 19".', ""]
-    if (RESULTS / PREVIOUS.format(steps=50)).exists():
-        out += [
-            f"The same benchmark before the goal agents kept a clearance (`goal:clearance=0`): {APPENDIX_LINK}, "
-            '"Composition with `goal:clearance=0`".',
-            "",
-        ]
+    for pattern, title, differed, _ in PREVIOUS:
+        if (RESULTS / pattern.format(steps=50)).exists():
+            out += [f'The same benchmark with {differed}: {APPENDIX_LINK}, "{title}".', ""]
     return out
 
 
 def composition_previous() -> list[str]:
-    """The composition benchmark under the previous default (``goal:clearance=0``), for the appendix."""
+    """The composition benchmark under the earlier defaults (:data:`PREVIOUS`), for the appendix."""
     out = []
-    for steps in COMPOSITION_STEPS:
-        path = RESULTS / PREVIOUS.format(steps=steps)
-        if not path.exists():
-            continue
-        record = json.loads(path.read_text())
-        out += [
-            f"## Composition with `goal:clearance=0` (the previous default), {steps} steps",
-            "",
-            f'Columns and targets as in BENCHMARKS.md, "Composition"; the same windows and seeds as its {steps}-step '
-            f"table. `{clean_command(record['command'])}` at commit {record['commit']}, {record['date']}. "
-            "docs/choices.md (`goal:clearance`) compares the two.",
-            "",
-            *composition_table(record),
-            "",
-        ]
+    for pattern, title, differed, choice in PREVIOUS:
+        for steps in COMPOSITION_STEPS:
+            path = RESULTS / pattern.format(steps=steps)
+            if not path.exists():
+                continue
+            record = json.loads(path.read_text())
+            out += [
+                f"## {title}, {steps} steps",
+                "",
+                f'{differed[0].upper()}{differed[1:]}. Columns and targets as in BENCHMARKS.md, "Composition"; the '
+                f"same windows and seeds as its {steps}-step table. `{clean_command(record['command'])}` at commit "
+                f"{record['commit']}, {record['date']}. docs/choices.md ({choice}) compares them.",
+                "",
+                *composition_table(record),
+                "",
+            ]
     return out
 
 
