@@ -722,6 +722,10 @@ def _preset_line(rows: list[dict], entries: list[Entry], previous: dict) -> str:
         f"temperature {policy.temperature:g}, the {jacobian} Jacobian at every step down to SNR {snr}, "
         f"the {policy.agent_frame} agent frame, {policy.steps} steps, `{policy.guidance}` guidance"
     )
+    described += (
+        "; on a noisy history too, since the paper's Table III uses the same L_rec and does not publish the "
+        "'adjustable variance' of its noise model (§IV)"
+    )
     missing = [e for e in entries if not _by_split(rows, f"{e.base}@policy=paper")]
     if not missing:
         return f"The `paper` preset (`--policy paper`, `gftd_core/policies/paper.toml`): {described}."
