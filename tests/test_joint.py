@@ -16,17 +16,19 @@ T, K = 20, 13  # frames; the mid future frame a sideways residual reads
 
 
 def _linear_context(gen: torch.Generator) -> tuple[StepContext, torch.Tensor]:
-    """One agent whose world trajectory is L z (z ``(1, 1, T, 2)`` standardised), so frame_cov = L Lᵀ."""
-    basis = torch.randn(T, T, generator=gen, dtype=torch.float64) / T**0.5
-    lower = torch.linalg.cholesky(basis @ basis.T + 0.1 * torch.eye(T, dtype=torch.float64))
+    """One agent whose world trajectory ``(1, 1, T, 2)`` is W z for a latent z ``(1, 1, 2T)``, W ``(2T, 2T)`` mixing
+    frames and coordinates (as a rotated PCA does), so that only the exact Jacobian W gives the prior covariance."""
+    mixing = torch.randn(2 * T, 2 * T, generator=gen, dtype=torch.float64) / T**0.5
 
     def decoder(z: torch.Tensor, problem: Problem) -> torch.Tensor:
-        return torch.einsum("tk,bnkc->bntc", lower, z)
+        return (z @ mixing.T).unflatten(-1, (T, 2))
 
-    problem = Problem(agent_mask=torch.ones(1, 1, dtype=torch.bool), decoder=decoder, frame_cov=lower @ lower.T)
+    per_axis = mixing.view(T, 2, -1)
+    frame_cov = torch.einsum("fck,gck->fg", per_axis, per_axis) / 2  # x and y averaged, as gaussian_energy reads
+    problem = Problem(agent_mask=torch.ones(1, 1, dtype=torch.bool), decoder=decoder, frame_cov=frame_cov)
     schedule = NoiseSchedule.named("cosine", 10)
-    z = torch.randn(1, 1, T, 2, generator=gen, dtype=torch.float64, requires_grad=True)
-    return StepContext(4, 4, 4 / 9, schedule, z, torch.zeros_like(z), z, problem, 1, 1), lower
+    z = torch.randn(1, 1, 2 * T, generator=gen, dtype=torch.float64, requires_grad=True)
+    return StepContext(4, 4, 4 / 9, schedule, z, torch.zeros_like(z), z, problem, 1, 1), mixing
 
 
 def _end_and_side(ctx: StepContext, side: torch.Tensor) -> tuple[AgentResiduals, AgentResiduals]:
@@ -46,14 +48,12 @@ def test_the_step_of_the_joint_energy_is_the_kalman_update_of_both_constraints()
     """For residuals linear in the latent, ρ = ρ0 + J z, ΠGDM's step -(1-ᾱ_t)∇E of the joint energy is the
     Kalman update -(1-ᾱ_t) Jᵀ (S + (1-ᾱ_t) J Jᵀ)⁻¹ ρ of both at once; the sum of the two separate energies is not."""
     gen = torch.Generator().manual_seed(0)
-    ctx, lower = _linear_context(gen)
+    ctx, mixing = _linear_context(gen)
     side = torch.tensor([0.6, 0.8], dtype=torch.float64)
     goal, across = _end_and_side(ctx, side)
     u = ctx.uncertainty
-    jac = torch.zeros(3, T, 2, dtype=torch.float64)  # ∂ρ/∂z of the three residuals
-    jac[0, :, 0], jac[1, :, 1] = lower[-1], lower[-1]
-    jac[2] = lower[K][:, None] * side
-    jac = jac.reshape(3, 2 * T)
+    rows = mixing.view(T, 2, -1)  # ∂(frame, coordinate)/∂z
+    jac = torch.stack([rows[-1, 0], rows[-1, 1], side @ rows[K]])  # ∂ρ/∂z of the three residuals
     rho = torch.cat([goal.value, across.value], -1).reshape(3).detach()
     system = torch.diag(torch.tensor([0.1, 0.1, 0.05], dtype=torch.float64) ** 2) + u * jac @ jac.T
     kalman = -u * jac.T @ torch.linalg.solve(system, rho)

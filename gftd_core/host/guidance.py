@@ -127,6 +127,19 @@ class StepContext:
     def world(self) -> Tensor:
         return self.problem.decode(self.x0)
 
+    @cached_property
+    def world_jacobian(self) -> Tensor:
+        """``(B, N, T, 2, k)``: ∂world/∂x̂0 of each agent's positions by its own latent, at x̂0, without gradient.
+
+        The decoder's linearisation (exact for the PCA decoder, agent transforms included), one forward-mode
+        derivative per latent coordinate. What :func:`~gftd_core.host.joint.joint_energy` carries the
+        latent's uncertainty to an agent's residuals with.
+        """
+        x0 = self.x0.detach()
+        basis = torch.eye(x0.shape[-1], dtype=x0.dtype, device=x0.device)
+        columns = [torch.func.jvp(lambda z: self.problem.decode(z), (x0,), (unit.expand_as(x0),))[1] for unit in basis]
+        return torch.stack(columns, -1)
+
     @property
     def uncertainty(self) -> float:
         """1 - ᾱ_t: Cov(x0 | z_t) ≈ (1 - ᾱ_t) I of the standardised latent (ΠGDM); 0 when ``clean``."""
@@ -272,8 +285,8 @@ class Term:
         An energy that gives them is solved in one system with the other such energies active at
         the same step (:func:`gftd_core.host.joint.joint_energy`, docs/guidance.md): their sum is
         replaced by the joint likelihood of all their residuals, plus each one's :meth:`pair_energy`.
-        Alone, the term's :meth:`raw_loss` is used, which must then equal that joint energy of its
-        own residuals plus its pair energy.
+        Alone, the term's :meth:`raw_loss` is used; on a finished sample (no prior uncertainty) it
+        must equal the joint energy of its own residuals plus its pair energy.
         """
         return None
 

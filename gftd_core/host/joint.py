@@ -9,8 +9,12 @@ included, is ΠGDM's estimate of p(c_1, c_2 | z_t); its step is the Kalman updat
 
 A term joins by giving :class:`AgentResiduals` (``Term.agent_residuals``): each residual is a
 frame combination (a row of ``rows``, as in ``gaussian_energy``) of the agent's positions, read
-along a world direction. Two residuals of one agent then covary by
-(R C Rᵀ)_ab (u_a · u_b) per unit latent variance, C the decoder's frame covariance.
+along a world direction u. Residual a then moves by J_a = Σ_t R_at u_aᵀ ∂p_t/∂x̂0 per unit of the
+agent's latent (``StepContext.world_jacobian``, the decoder's own, rotation included), and two
+residuals covary by J_a · J_b per unit latent variance. The exact Jacobian matters here: the
+frame covariance ``gaussian_energy`` reads averages x and y, and a system of many correlated
+residuals built from it no longer matches the gradient it scales, so its stiff directions leak
+into the step.
 """
 
 from __future__ import annotations
@@ -67,13 +71,23 @@ def _stacked(parts: Sequence[tuple[AgentResiduals, float]], what: str) -> Tensor
     return torch.cat(out)
 
 
+def _covariance(ctx: StepContext, rows: Tensor, direction: Tensor, active: Tensor) -> Tensor:
+    """``(A, M, M)`` (1-ᾱ_t) J Jᵀ for the ``active`` agents' residuals; zeros for a problem without a frame
+    covariance (which declares no prior spread, as for ``gaussian_energy``) or on a finished sample."""
+    m = rows.shape[0]
+    if ctx.problem.frame_cov is None or ctx.uncertainty == 0:
+        return direction.new_zeros(direction.shape[0], m, m)
+    latent = torch.einsum("mt,amc,atck->amk", rows, direction, ctx.world_jacobian[active])  # ∂ρ/∂x̂0
+    return ctx.uncertainty * latent @ latent.transpose(-1, -2)
+
+
 def joint_energy(parts: Sequence[tuple[AgentResiduals, float]], ctx: StepContext) -> Tensor:
     """``(B,)`` Σ_i ½ (√w∘ρ_i)ᵀ (S + (1-ᾱ_t) G_i)⁻¹ (√w∘ρ_i) over the real agents i, ρ_i all ``parts``' residuals
     stacked.
 
     ``parts``: ``(residuals, weight)`` pairs; S = diag(s²) the tolerances; √w each residual's √weight (alone,
-    a term of weight w costs w times its energy, as ``Term.loss`` has it); G_i,ab = (R C Rᵀ)_ab (u_a · u_b)
-    the prior covariance of agent i's residuals per unit latent variance (module docstring). Residuals
+    a term of weight w costs w times its energy, as ``Term.loss`` has it); G_i,ab = J_a · J_b the prior
+    covariance of agent i's residuals per unit latent variance (module docstring). Residuals
     outside ``mask`` leave the system; agents with none cost nothing and are not solved for.
     """
     value = torch.cat([p.value for p, _ in parts], -1)
@@ -87,7 +101,7 @@ def joint_energy(parts: Sequence[tuple[AgentResiduals, float]], ctx: StepContext
     if not bool(active.any()):
         return (energy * ctx.problem.agent_mask.to(value.dtype)).sum(-1)
     counted, u, chosen = mask[active], direction[active], residual[active]  # (A, M), (A, M, 2), (A, M)
-    cov = ctx.uncertainty * ctx.covariance(rows) * (u @ u.transpose(-1, -2))
+    cov = _covariance(ctx, rows, u, active)
     pair = counted.unsqueeze(-1) & counted.unsqueeze(-2)
     system = torch.diag_embed(s2.expand_as(chosen)) + torch.where(pair, cov, torch.zeros_like(cov))
     solved = torch.linalg.solve(system, chosen.unsqueeze(-1)).squeeze(-1)

@@ -290,12 +290,13 @@ def energy_semantics(case: Case) -> None:
 
 
 def joins_as_alone(case: Case) -> None:
-    """A term that gives agent residuals (``Term.agent_residuals``) has them well formed, and its loss equals
-    the joint energy of its own residuals plus its pair energy, which is what the sampler uses beside others."""
+    """A term that gives agent residuals (``Term.agent_residuals``) has them well formed, and on a finished sample
+    (``ctx.clean``: no prior uncertainty, so the covariance drops out) their joint energy plus its pair energy equals
+    its loss: the residuals the sampler solves beside other terms are the term's own."""
     term = case.term()
     if not joinable(term):
         return
-    ctx = case.context()
+    ctx = replace(case.context(0), clean=True)
     try:
         joined = group_energy([term], ctx).detach()
     except ParameterError as exc:
@@ -303,8 +304,8 @@ def joins_as_alone(case: Case) -> None:
     loss = term.loss(ctx).detach()
     _require(
         _close(joined, loss),
-        f"loss differs from the joint energy of agent_residuals() plus pair_energy() by {_gap(joined, loss):.2e}: "
-        "the sampler would change the term's meaning when it is solved beside another",
+        f"on a finished sample, loss differs from the joint energy of agent_residuals() plus pair_energy() by "
+        f"{_gap(joined, loss):.2e}: the sampler would change the term's meaning when it is solved beside another",
     )
 
 
