@@ -136,9 +136,20 @@ class StepContext:
         latent's uncertainty to an agent's residuals with.
         """
         x0 = self.x0.detach()
-        basis = torch.eye(x0.shape[-1], dtype=x0.dtype, device=x0.device)
-        columns = [torch.func.jvp(lambda z: self.problem.decode(z), (x0,), (unit.expand_as(x0),))[1] for unit in basis]
-        return torch.stack(columns, -1)
+        basis = torch.eye(x0.shape[-1], dtype=x0.dtype, device=x0.device)[:, None, None].expand(-1, *x0.shape)
+
+        def column(unit: Tensor) -> Tensor:
+            return torch.func.jvp(lambda z: self.problem.decode(z), (x0,), (unit,))[1]
+
+        return torch.func.vmap(column, out_dims=-1)(basis)
+
+    def moved(self, x0: Tensor) -> StepContext:
+        """This step at another x̂0 (a line search's trial point), linearised where this one is: the decoder's
+        :attr:`world_jacobian` at this x̂0 is shared, not recomputed (the same, for a linear decoder)."""
+        trial = replace(self, x0=x0)
+        if "world_jacobian" in self.__dict__:
+            trial.__dict__["world_jacobian"] = self.__dict__["world_jacobian"]
+        return trial
 
     @property
     def uncertainty(self) -> float:

@@ -603,7 +603,7 @@ class GuidedSampler:
             gain = _attenuation_gain(response, delta / float(s.alpha_bars_prev[i].sqrt()), self.options.line_search)
             direction, x0 = response * gain, ctx.x0.detach()
             lengths = [a for a in STEP_LENGTHS if a < self.options.line_search] + [self.options.line_search]
-            values = torch.stack([self._objective(replace(ctx, x0=x0 + a * direction), weighted) for a in lengths])
+            values = torch.stack([self._objective(ctx.moved(x0 + a * direction), weighted) for a in lengths])
             best = torch.tensor(lengths, dtype=delta.dtype, device=delta.device)[
                 torch.nan_to_num(values, nan=math.inf).argmin(0)
             ]
