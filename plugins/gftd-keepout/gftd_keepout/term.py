@@ -5,8 +5,8 @@
 over the real agents i of a row, with one residual per generated future frame
 k ≥ H and obstacle o: d_o the signed distance to obstacle o in metres (negative
 inside, see :mod:`gftd_keepout.geometry`), m the margin, s the tolerance and G_i
-the prior covariance of the intrusions, C_kk' (u_ko · u_k'o'), with u the
-direction in which an intrusion grows (:func:`gftd_core.plugin.joint_energy`):
+the prior covariance of the intrusions, each read along the direction in which
+it grows through the decoder's Jacobian (:func:`gftd_core.plugin.joint_energy`):
 a Gaussian energy of the intrusions, taken with the posterior step like every
 built-in energy. The term gives these residuals to the sampler
 (``agent_residuals``), so beside a goal they are solved in one system with the
