@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 import torch
 
+import gftd_core
 from gftd_core.host.errors import ParameterError
 from gftd_core.predict.policy import PRESETS, SamplingPolicy, WindowStats, plan, resolve_policy
 
@@ -49,6 +51,13 @@ def test_a_checkpoint_carries_its_policy(tmp_path):
     assert resolve_policy(None, tmp_path) == SamplingPolicy.preset("paper")
     assert resolve_policy(None, tmp_path / "elsewhere") == SamplingPolicy.preset("default")
     assert resolve_policy("fast", tmp_path) == SamplingPolicy.preset("fast")
+
+
+@pytest.mark.parametrize("model", ["eth", "hotel", "univ", "zara1", "zara2", "all"])
+def test_each_bundled_checkpoint_carries_the_default_policy(model):
+    """The bundled models were tuned under ``default``: their ``sampling.toml`` must not drift from it."""
+    folder = Path(gftd_core.__file__).parent / "checkpoints" / model
+    assert resolve_policy(None, folder) == SamplingPolicy.preset("default")
 
 
 def test_plan_applies_each_rule_to_its_windows():

@@ -94,7 +94,9 @@ class SamplerOptions:
     standardised latent; "clip_denoised" of Nichol & Dhariwal's respaced sampler): where nothing is
     clamped the step is unchanged to the bit, where x̂0 is amplified noise (few steps: the first step
     of a 10-step cosine schedule divides ε's error by √α ≈ 0.003) it cannot leave the data's range;
-    None: no clamp (Alg. 1).
+    None: no clamp (Alg. 1). ``x0_clip_alpha``: the clamp applies only at the steps whose α_t is below
+    this, the steps whose ε-form mean divides the denoiser's error by more than 1/√``x0_clip_alpha``
+    (None: at every step).
     ``record_x0``: how many samples of each window (the first ones) have their x̂0 recorded, decoded,
     at every step (:class:`DenoisingTrace`, ``SampleOutput.denoising``; 0: none). Recording reads the
     values the step computed anyway and draws no noise, so the samples are the same with it as without.
@@ -114,6 +116,7 @@ class SamplerOptions:
     corrections: int | None = CORRECTIONS
     record_x0: int = 0
     x0_clip: float | None = None
+    x0_clip_alpha: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.record_x0, int) and not isinstance(self.record_x0, bool) and self.record_x0 >= 0):
@@ -126,6 +129,8 @@ class SamplerOptions:
             raise ValueError(f"corrections must be a positive integer or None, got {self.corrections}")
         if self.jacobian_snr is not None and not self.jacobian_snr > 0:
             raise ValueError(f"jacobian_snr must be a positive number or inf, got {self.jacobian_snr}")
+        if self.x0_clip_alpha is not None and not 0 < self.x0_clip_alpha <= 1:
+            raise ValueError(f"x0_clip_alpha must be in (0, 1] or None, got {self.x0_clip_alpha}")
 
     @property
     def snr_floor(self) -> float:
@@ -484,10 +489,11 @@ class GuidedSampler:
         s, i = self.schedule, ctx.i
         z, eps = ctx.z_t.detach(), ctx.eps.detach()
         mean = (z - s.betas[i] / s.sqrt_one_minus_alpha_bars[i] * eps) / s.alphas[i].sqrt()
-        if self.options.x0_clip is not None:  # the x̂0 form of the same mean, μ = c₀ x̂0 + c_t x_t, moved by the clamp
+        bound = self._x0_bound(i)
+        if bound is not None:  # the x̂0 form of the same mean, μ = c₀ x̂0 + c_t x_t, moved by the clamp
             x0 = ctx.x0.detach()
             c0 = s.alpha_bars_prev[i].sqrt() * s.betas[i] / (1 - s.alpha_bars[i])
-            mean = mean + c0 * (x0.clamp(-self.options.x0_clip, self.options.x0_clip) - x0)
+            mean = mean + c0 * (x0.clamp(-bound, bound) - x0)
         if i == 0:
             return mean
         var = s.betas[i] if self.options.variance == "beta" else s.posterior_variance[i]
@@ -499,10 +505,19 @@ class GuidedSampler:
         from it, ε̂ = (z_t - √ᾱ_t x̂0)/√(1-ᾱ_t), so that the step stays on the line through z_t and x̂0."""
         s, i = self.schedule, ctx.i
         z, x0, eps = ctx.z_t.detach(), ctx.x0.detach(), ctx.eps.detach()
-        if self.options.x0_clip is not None:
-            x0 = x0.clamp(-self.options.x0_clip, self.options.x0_clip)
+        bound = self._x0_bound(i)
+        if bound is not None:
+            x0 = x0.clamp(-bound, bound)
             eps = (z - s.sqrt_alpha_bars[i] * x0) / s.sqrt_one_minus_alpha_bars[i]
         return s.alpha_bars_prev[i].sqrt() * x0 + (1 - s.alpha_bars_prev[i]).sqrt() * eps
+
+    def _x0_bound(self, i: int) -> float | None:
+        """The clamp of x̂0 at step ``i``: ``x0_clip`` where it applies there (every step, or those with
+        α_t below ``x0_clip_alpha``), else None."""
+        o = self.options
+        if o.x0_clip is None or (o.x0_clip_alpha is not None and not float(self.schedule.alphas[i]) < o.x0_clip_alpha):
+            return None
+        return o.x0_clip
 
     def _posterior_step(self, i: int) -> float:
         """β_t/√α_t: the factor that makes ∇log p(c|z_t) the exact posterior score."""

@@ -53,7 +53,8 @@ class SamplingPolicy(BaseModel):
     energy term (``goal``, ``keepout``, ...) is active, the line search's largest step multiple
     ``line_search`` and the least number of guidance corrections ``corrections`` (None: no line
     search; one correction a step), and ``x0_clip``, the clamp of x̂0 in the ancestral step that keeps
-    few-step runs in the data's range. A predictor copies these into its sampler's options
+    few-step runs in the data's range, at the steps whose α_t is below ``x0_clip_alpha`` (unset: every
+    step). A predictor copies these into its sampler's options
     (:func:`~gftd_core.predict.predictor.policy_options`), so no inference setting has a value of its own
     outside the policy.
     """
@@ -110,6 +111,12 @@ class SamplingPolicy(BaseModel):
         gt=0,
         allow_inf_nan=False,
         description="clamp of x̂0 (standardised latent) in the ancestral step, for runs of few steps (unset: none)",
+    )
+    x0_clip_alpha: float | None = Field(
+        None,
+        gt=0,
+        le=1,
+        description="x0_clip applies only at steps whose α_t is below this (unset: at every step)",
     )
 
     @classmethod

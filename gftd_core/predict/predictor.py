@@ -39,6 +39,7 @@ POLICY_OPTIONS = (
     "line_search",
     "corrections",
     "x0_clip",
+    "x0_clip_alpha",
 )
 """The :class:`SamplerOptions` fields a policy sets; an options object that sets one overrides the policy."""
 
