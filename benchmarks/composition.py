@@ -45,6 +45,7 @@ from gftd_core.host.sampler import CORRECTIONS, LINE_SEARCH, SamplerOptions
 from gftd_core.host.spec import build_corruptions, build_guidance, parse_spec
 from gftd_core.model.checkpoint import load_model
 from gftd_core.predict.build import build_predictor
+from gftd_core.predict.policy import SamplingPolicy
 
 SIDEWAYS = 1.0
 FAR = 30.0
@@ -197,8 +198,9 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
         terms, ops = build_guidance(with_params(spec, args.term_params), regs)
         if scenario.keepout:
             terms.append(regs.guidance.create("keepout", obstacles=[obstacles], **keepout_params(args.term_params)))
-        options = SamplerOptions(line_search=args.line_search, corrections=args.corrections, x0_clip=args.x0_clip)
-        predictor = build_predictor(model, terms, conditioners=ops, steps=args.steps, options=options)
+        options = SamplerOptions(line_search=args.line_search, corrections=args.corrections)
+        policy = SamplingPolicy.preset("default").with_overrides(args.set)
+        predictor = build_predictor(model, terms, conditioners=ops, steps=args.steps, options=options, policy=policy)
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)
         world, _ = predictor.sample(batch, args.samples, generator, goals, goal_mask)
         if not bool(torch.isfinite(world).all()):
@@ -243,7 +245,7 @@ def main() -> None:
     parser.add_argument("--name", default="composition_val")
     parser.add_argument("--line-search", type=_line_search, default=LINE_SEARCH, help="largest step multiple, or off")
     parser.add_argument("--corrections", type=int, default=CORRECTIONS, help="least guidance corrections a run makes")
-    parser.add_argument("--x0-clip", type=float, default=None, help="clamp of x̂0 in the ancestral step (unset: none)")
+    parser.add_argument("--set", nargs="*", default=[], help="default policy overrides key=value, as gftd sample --set")
     parser.add_argument(
         "--term-params", nargs="*", default=[], help="NAME:k=v appended to every entry NAME, e.g. goal:tolerance=0.05"
     )
@@ -261,7 +263,7 @@ def main() -> None:
             print(f"{split:6s} {name:13s} {shown}  ({row['seconds_per_window']:.2f} s/window)", flush=True)
     out = _record.RESULTS / f"{args.name}.json"
     header = {**_record.header(), "steps": args.steps, "term_params": args.term_params, "line_search": args.line_search,
-              "corrections": args.corrections, "x0_clip": args.x0_clip}  # fmt: skip
+              "corrections": args.corrections, "set": args.set}  # fmt: skip
     out.write_text(json.dumps({**header, "rows": rows}, indent=1))
     print(f"wrote {out}")
 

@@ -169,7 +169,7 @@ def model_row(model: str, args: argparse.Namespace, regs) -> dict:
     source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=model)
     windows = evenly([w for w in source.windows("val") if w.n_agents >= 1], args.windows)
     checkpoint = args.checkpoint.format(model=model)
-    policy = resolve_policy(args.policy, resolve(checkpoint))
+    policy = resolve_policy(args.policy, resolve(checkpoint)).with_overrides(args.set)
     guidance = policy.guidance if args.guidance is None else args.guidance
     predictor = build_predictor(checkpoint, guidance, registries=regs, policy=policy)
     if args.radius is not None:
@@ -231,6 +231,7 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=60)
     parser.add_argument("--guidance", default=None, help="guidance spec (default: the policy's)")
     parser.add_argument("--policy", default=None)
+    parser.add_argument("--set", nargs="*", default=[], help="policy overrides key=value, as gftd sample --set")
     parser.add_argument("--radius", type=float, default=None, help="interaction radius override (0: dense)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--checkpoint", default="{model}", help="checkpoint name or folder ({model}: the split)")
@@ -238,7 +239,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     regs = load_registries()
-    record = {**_record.header(), "guidance": args.guidance, "policy": args.policy, "models": {}}
+    record = {**_record.header(), "guidance": args.guidance, "policy": args.policy, "set": args.set, "models": {}}
     for model in args.models:
         record["models"][model] = model_row(model, args, regs)
         _record.write(args.name, record, markdown(record))
