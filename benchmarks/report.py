@@ -991,8 +991,13 @@ def holdout_choices() -> list[str]:
 
 
 COMPOSITION_STEPS = (50, 25, 100)
-COMPOSITION_RECORD = "composition_val_{steps}_joint.json"
-"""The current defaults' composition records (each agent's energies in one system, docs/guidance.md)."""
+COMPOSITION_RECORDS = {
+    50: "composition_val_50_joint.json",
+    25: "composition_val_25_clip.json",
+    100: "composition_val_100_joint.json",
+}
+"""The current defaults' composition records (each agent's energies in one system, docs/guidance.md; at 25 steps
+the first reverse step's x̂0 clamped, which no step of 50 or 100 is)."""
 CANDIDATE_RUN = (
     " (`goal:clearance=0.4` is the default's value; other runs shared the 2-core machine, so the seconds per window "
     "are not a speed measurement)."
@@ -1000,19 +1005,29 @@ CANDIDATE_RUN = (
 """What the report adds to the command of a record run with ``--term-params goal:clearance=0.4``."""
 PREVIOUS = (
     (
+        "composition_val_{steps}_joint.json",
+        "Composition at 25 steps with the first step unclamped",
+        "the first reverse step's x̂0 unclamped (before `x0_clip_alpha`), at 25 steps",
+        "`x0_clip`",
+        (25,),
+    ),
+    (
         "composition_val_{steps}_clearance0.4.json",
         "Composition with each energy in a system of its own",
         "the same defaults before an agent's energies were solved in one system",
         "`joint energy`",
+        COMPOSITION_STEPS,
     ),
     (
         "composition_val_{steps}_r10.json",
         "Composition with `goal:clearance=0`",
         "the goal agents keeping no clearance, before the joint system",
         "`goal:clearance`",
+        COMPOSITION_STEPS,
     ),
 )
-"""Earlier defaults' composition records for the appendix: file pattern, title, what differed, docs/choices.md row."""
+"""Earlier defaults' composition records for the appendix: file pattern, title, what differed, docs/choices.md row
+and the step counts it covers."""
 
 
 REACHABLE = ("true", "side", "one")
@@ -1091,7 +1106,7 @@ def composition_table(record: dict) -> list[str]:
 
 def composition() -> list[str]:
     """The composition benchmark (``composition.py``) at each step count, and before the energy semantics."""
-    records = {s: RESULTS / COMPOSITION_RECORD.format(steps=s) for s in COMPOSITION_STEPS}
+    records = {s: RESULTS / COMPOSITION_RECORDS[s] for s in COMPOSITION_STEPS}
     records = {s: json.loads(p.read_text()) for s, p in records.items() if p.exists()}
     if not records:
         return []
@@ -1131,8 +1146,8 @@ def composition() -> list[str]:
         ]
     if (RESULTS / "composition_val_50_before.json").exists():
         out += [f'The same benchmark before issue 19\'s terms: {APPENDIX_LINK}, "Composition before issue 19".', ""]
-    for pattern, title, differed, _ in PREVIOUS:
-        if (RESULTS / pattern.format(steps=50)).exists():
+    for pattern, title, differed, _, steps_run in PREVIOUS:
+        if (RESULTS / pattern.format(steps=steps_run[0])).exists():
             out += [f'The same benchmark with {differed}: {APPENDIX_LINK}, "{title}".', ""]
     return out
 
@@ -1140,8 +1155,8 @@ def composition() -> list[str]:
 def composition_previous() -> list[str]:
     """The composition benchmark under the earlier defaults (:data:`PREVIOUS`), for the appendix."""
     out = []
-    for pattern, title, differed, choice in PREVIOUS:
-        for steps in COMPOSITION_STEPS:
+    for pattern, title, differed, choice, steps_run in PREVIOUS:
+        for steps in steps_run:
             path = RESULTS / pattern.format(steps=steps)
             if not path.exists():
                 continue
