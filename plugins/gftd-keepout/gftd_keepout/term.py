@@ -184,14 +184,13 @@ def tangents(path: Tensor, still: float) -> Tensor:
     return torch.where(length > still, step / length.clamp_min(1e-12), torch.zeros_like(step))
 
 
-def sideways(path: Tensor, still: float, tangent: Tensor | None = None) -> Tensor:
+def sideways(path: Tensor, tangent: Tensor) -> Tensor:
     """``path`` ``(B, N, F, 2)`` unchanged in value; its gradient keeps, at each frame, only the part across the
-    path's direction there (``tangent``, by default :func:`tangents`). Frames whose step is under ``still`` metres
-    keep the whole gradient. A path that carries no gradient (the line search's evaluations) is returned as it is."""
+    path's direction there (``tangent``, :func:`tangents`; frames with a zero tangent, those that barely move, keep
+    the whole gradient). A path that carries no gradient (the line search's evaluations) is returned as it is."""
     if not path.requires_grad:
         return path
     fixed = path.detach()
-    tangent = tangents(path, still) if tangent is None else tangent
     change = path - fixed
     return fixed + change - (change * tangent).sum(-1, keepdim=True) * tangent
 
@@ -243,7 +242,7 @@ class Keepout(Term):
         prob, world, h = ctx.problem, ctx.world, ctx.problem.history_steps
         path = world[:, :, h - 1 :]  # the current frame gives the first step's direction
         along = tangents(path, self.tolerance)
-        future = sideways(path, self.tolerance, along)[:, :, 1:]
+        future = sideways(path, along)[:, :, 1:]
         intrusion = torch.relu(self.margin - self.signed_distances(future))  # (B, N, F, O)
         tangent = along[:, :, 1:].unsqueeze(-2)
         normal = self.outward(future)
