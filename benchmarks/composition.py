@@ -188,6 +188,8 @@ def window_scores(world: torch.Tensor, batch: Batch, goals, goal_mask, obstacles
 def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args, regs) -> dict:
     model, _ = load_model(args.checkpoint.format(split=split), regs)
     corruption = build_corruptions(scenario.corruption, regs) or None
+    options = SamplerOptions(line_search=args.line_search, corrections=args.corrections)
+    policy = SamplingPolicy.preset("default").with_overrides(args.set)
     per_window: list[dict[str, float]] = []
     start = time.perf_counter()
     for index, window in enumerate(windows):
@@ -198,8 +200,6 @@ def run_scenario(name: str, scenario: Scenario, split: str, windows: list, args,
         terms, ops = build_guidance(with_params(spec, args.term_params), regs)
         if scenario.keepout:
             terms.append(regs.guidance.create("keepout", obstacles=[obstacles], **keepout_params(args.term_params)))
-        options = SamplerOptions(line_search=args.line_search, corrections=args.corrections)
-        policy = SamplingPolicy.preset("default").with_overrides(args.set)
         predictor = build_predictor(model, terms, conditioners=ops, steps=args.steps, options=options, policy=policy)
         generator = torch.Generator().manual_seed(args.seed * 100003 + index)
         world, _ = predictor.sample(batch, args.samples, generator, goals, goal_mask)
