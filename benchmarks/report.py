@@ -828,7 +828,13 @@ def _legacy_label(row: dict, frame: str | None) -> str:
     label = row["condition"] + (f"@T{tau:g}" if tau != default and "@T" not in row["condition"] else "")
     for labeller in (_jacobian_label, _solo_label):  # each reads the tags added before it
         label += labeller({**row, "condition": label})
-    return label[len(row["condition"]) :] + _frame_rule_label(row, frame) + _guidance_label(row) + _clearance_label(row)
+    return (
+        label[len(row["condition"]) :]
+        + _frame_rule_label(row, frame)
+        + _guidance_label(row)
+        + _clearance_label(row)
+        + _corrections_label(row)
+    )
 
 
 def _clearance_label(row: dict) -> str:
@@ -836,6 +842,18 @@ def _clearance_label(row: dict) -> str:
     stores no ``guidance_params`` ran with the term's clearance off)."""
     uses_goal = any(name == "goal" for name, _ in parse_spec(row["guidance"]))
     return "@clearance0" if uses_goal and "guidance_params" not in row else ""
+
+
+def _corrections_label(row: dict) -> str:
+    """``@corrections<C>`` for a goal-guided row that made fewer guidance corrections than the default's
+    ``corrections`` does at its step count (a record from before ``settings`` made one a step)."""
+    uses_goal = any(name == "goal" for name, _ in parse_spec(row["guidance"]))
+    steps, made = row["_steps"], row["_corrections"]
+    current = SamplingPolicy.preset("default").corrections
+    if not uses_goal or steps is None or steps >= current:
+        return ""
+    made = steps if made is None else made
+    return f"@corrections{made}" if made < current else ""
 
 
 def _without_current_guidance_tag(row: dict) -> str:
@@ -887,7 +905,7 @@ def merged(part: str) -> dict | None:
             r.update(
                 _record=rec["_name"], _commit=rec["commit"], _date=rec["date"], _machine=rec["machine"],
                 _command=r.get("command", rec["command"]), _runs=_runs(r, rec), _samples=rec["samples"],
-                _limit=rec["limit"], _steps=rec.get("steps"),
+                _limit=rec["limit"], _steps=rec.get("steps"), _corrections=rec.get("settings", {}).get("corrections"),
             )  # fmt: skip
             policy = _policy_name(r, rec)
             if policy not in (None, "default"):
@@ -992,18 +1010,35 @@ def holdout_choices() -> list[str]:
 
 COMPOSITION_STEPS = (50, 25, 100)
 COMPOSITION_RECORDS = {
-    50: "composition_val_50_joint.json",
-    25: "composition_val_25_clip.json",
+    50: "composition_val_50_c100.json",
+    25: "composition_val_25_c100.json",
     100: "composition_val_100_joint.json",
 }
 """The current defaults' composition records (each agent's energies in one system, docs/guidance.md; at 25 steps
-the first reverse step's x̂0 clamped, which no step of 50 or 100 is)."""
+the first reverse step's x̂0 clamped, which no step of 50 or 100 is; 100 corrections, which change no run of 100
+steps)."""
 CANDIDATE_RUN = (
     " (`goal:clearance=0.4` is the default's value; other runs shared the 2-core machine, so the seconds per window "
     "are not a speed measurement)."
 )
 """What the report adds to the command of a record run with ``--term-params goal:clearance=0.4``."""
+DEFAULT_CORRECTIONS_RUN = " (`--corrections 100` is the default's value since it was run)."
+"""What the report adds to the command of a record run with ``--corrections 100`` before it was the default."""
 PREVIOUS = (
+    (
+        "composition_val_{steps}_joint.json",
+        "Composition at 50 steps with 50 corrections",
+        "50 guidance corrections a run (one a step) instead of 100",
+        "`corrections`",
+        (50,),
+    ),
+    (
+        "composition_val_{steps}_clip.json",
+        "Composition at 25 steps with 50 corrections",
+        "50 guidance corrections a run (two a step) instead of 100",
+        "`corrections`",
+        (25,),
+    ),
     (
         "composition_val_{steps}_joint.json",
         "Composition at 25 steps with the first step unclamped",
@@ -1139,7 +1174,7 @@ def composition() -> list[str]:
             f"### {steps} steps",
             "",
             f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']}"
-            + (CANDIDATE_RUN if "goal:clearance=0.4" in record["command"] else "."),
+            + _run_remark(record["command"]),
             "",
             *composition_table(record),
             "",
@@ -1150,6 +1185,15 @@ def composition() -> list[str]:
         if (RESULTS / pattern.format(steps=steps_run[0])).exists():
             out += [f'The same benchmark with {differed}: {APPENDIX_LINK}, "{title}".', ""]
     return out
+
+
+def _run_remark(command: str) -> str:
+    """The end of a composition record's command line: what its flags mean under today's defaults."""
+    if "goal:clearance=0.4" in command:
+        return CANDIDATE_RUN
+    if "--corrections 100" in command:
+        return DEFAULT_CORRECTIONS_RUN
+    return "."
 
 
 def composition_previous() -> list[str]:

@@ -292,8 +292,8 @@ class _Energy:
 
 
 def test_corrections_leave_runs_of_enough_steps_alone_and_help_short_ones():
-    """At 50 steps (= corrections) the repeat rule changes nothing; at 10 steps it brings x̂0 closer."""
-    same = _sample(_Energy(), seed=4, steps=50), _sample(_Energy(), seed=4, steps=50, corrections=None)
+    """At 100 steps (= corrections) the repeat rule changes nothing; at 10 steps it brings x̂0 closer."""
+    same = _sample(_Energy(), seed=4, steps=100), _sample(_Energy(), seed=4, steps=100, corrections=None)
     assert torch.equal(same[0].z0, same[1].z0)
     short, repeated = _sample(_Energy(), seed=4, steps=10, corrections=None), _sample(_Energy(), seed=4, steps=10)
     assert (repeated.z0 - 3.0).abs().mean() < (short.z0 - 3.0).abs().mean()

@@ -44,10 +44,10 @@ LINE_SEARCH = 10.0
 (``SamplerOptions.line_search``; None: no line search): the bare sampler's default; a
 ``DiffusionPredictor`` takes its policy's ``line_search`` (the presets hold this value). Chosen on val:
 docs/choices.md."""
-CORRECTIONS = 50
+CORRECTIONS = 100
 """The least number of guidance corrections a run makes where an energy is active
-(``SamplerOptions.corrections``; None: one per step): the default step count, so that fewer steps
-repeat their corrections instead of making fewer: the bare sampler's default; a ``DiffusionPredictor``
+(``SamplerOptions.corrections``; None: one per step): the bundled models' trained step count, so that
+respaced runs repeat their corrections instead of making fewer: the bare sampler's default; a ``DiffusionPredictor``
 takes its policy's ``corrections`` (the presets hold this value). docs/choices.md."""
 
 
