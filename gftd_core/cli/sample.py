@@ -342,7 +342,7 @@ def sample_command(
         device=where,
     )  # fmt: skip
     with Progress(disable=not progress, transient=True) as bar:
-        task = bar.add_task("sampling", total=sampler.predictor.sampler.schedule.steps)
+        task = bar.add_task("sampling", total=sampler.predictor.step_count(the_scene.to_batch()))
         result = sampler.sample(the_scene, samples, seed, goals, lambda n: bar.update(task, advance=n))
     for note in reach_notes(terms, the_scene, goals):  # after sampling: goals beyond any reach were refused there
         typer.echo(f"note: {note}", err=True)

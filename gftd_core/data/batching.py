@@ -87,6 +87,14 @@ class Batch:
         """``(W, N, 20, 2)`` ground truth in each agent's frame (training targets)."""
         return to_local(self.world, self.origin, self.angle)
 
+    def take(self, index: Tensor) -> Batch:
+        """The windows ``index`` (1-D indices), in that order; the edge features are recomputed when read."""
+        picked = index.tolist()
+        return Batch(
+            self.world[index], self.history[index], self.history_mask[index], self.agent_mask[index],
+            self.origin[index], self.angle[index], [self.windows[i] for i in picked] if self.windows else [],
+        )  # fmt: skip
+
     def reframed(self, origin: Tensor, angle: Tensor) -> Batch:
         """The same windows in other agent frames ``origin`` ``(W, N, 2)``, ``angle`` ``(W, N)``.
 

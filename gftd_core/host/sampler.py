@@ -225,6 +225,39 @@ class SampleOutput:
         """Reshape a row-major ``(B, ...)`` tensor to ``(W, K, ...)``."""
         return x.reshape(self.windows, self.samples, *x.shape[1:])
 
+    @classmethod
+    def joined(cls, parts: list[tuple[Tensor, SampleOutput]], windows: int) -> SampleOutput:
+        """One batch's output from those of its groups of windows, ``(window indices, output)`` each (the
+        predictor samples windows of different step counts apart): rows back in window order; a term's
+        trace as long as the longest group's, aligned at the last step, NaN before a shorter group's first
+        guided step; no denoising trace."""
+        samples = parts[0][1].samples
+
+        def rows(pick: Callable[[SampleOutput], Tensor | None]) -> Tensor:
+            shape = next(x for _, o in parts if (x := pick(o)) is not None)
+            out = shape.new_full((windows, samples, *shape.shape[1:]), math.nan)
+            for index, part in parts:
+                if (x := pick(part)) is not None:
+                    out[index] = part.per_window(x)
+            return out.flatten(0, 1)
+
+        names = dict.fromkeys(k for _, o in parts for k in o.final_losses)
+        final = {k: rows(lambda o, k=k: o.final_losses.get(k)) for k in names}
+        traced = dict.fromkeys(k for _, o in parts for k in o.traces)
+        traces = {k: _joined_trace(parts, k, windows, samples) for k in traced}
+        skipped = sum(o.skipped_rows for _, o in parts)
+        return cls(rows(lambda o: o.z0), windows, samples, traces, final, skipped, None)
+
+
+def _joined_trace(parts: list[tuple[Tensor, SampleOutput]], name: str, windows: int, samples: int) -> Tensor:
+    """``(longest group's guided steps, W * K)``: term ``name``'s trace of every group, aligned at the last step."""
+    mine = [(index, o.traces[name]) for index, o in parts if name in o.traces]
+    length = max(trace.shape[0] for _, trace in mine)
+    out = mine[0][1].new_full((length, windows, samples), math.nan)
+    for index, trace in mine:
+        out[length - trace.shape[0] :, index] = trace.reshape(trace.shape[0], -1, samples)
+    return out.flatten(1)
+
 
 def _attenuation_gain(response: Tensor, promised: Tensor, limit: float) -> Tensor:
     """``(B, N, 1)``: 1 / (the share of each agent's ``promised`` x̂0 change that its ``response`` delivered),

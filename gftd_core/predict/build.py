@@ -68,7 +68,8 @@ def build_predictor(
     predictor = DiffusionPredictor(
         model, terms, conditioners, steps, options, policy=chosen, selector=selector, **settings
     )
-    for line in [*idle_terms(predictor.sampler), *few_step_notes(predictor.sampler)]:
+    few = [line for steps in predictor.step_counts for line in few_step_notes(predictor.sampler_for(steps))]
+    for line in [*idle_terms(predictor.sampler), *few]:
         warnings.warn(line, GftdWarning, stacklevel=2)
     return predictor
 

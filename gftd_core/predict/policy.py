@@ -9,7 +9,7 @@ presets is in docs/choices.md.
 
 :func:`plan` is the one place where a window's statistics (:class:`WindowStats`: its estimated
 history noise, agent count and observed fraction) become that window's choices
-(:class:`WindowPlan`: temperature, agent frame, exact Jacobian). An override changes its key and
+(:class:`WindowPlan`: temperature, agent frame, exact Jacobian, step count). An override changes its key and
 nothing else (:meth:`SamplingPolicy.with_overrides`).
 """
 
@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
@@ -54,7 +54,9 @@ class SamplingPolicy(BaseModel):
     ``line_search`` and the least number of guidance corrections ``corrections`` (None: no line
     search; one correction a step), and ``x0_clip``, the clamp of x̂0 in the ancestral step that keeps
     few-step runs in the data's range, at the steps whose α_t is below ``x0_clip_alpha`` (unset: every
-    step). A predictor copies these into its sampler's options
+    step). ``clean_steps``: fewer steps for the windows that need no more (a history whose σ̂ is at most
+    ``noisy_std`` and of which at least ``sparse_observed`` was observed), the others at ``steps``. A
+    predictor copies these into its sampler's options
     (:func:`~gftd_core.predict.predictor.policy_options`), so no inference setting has a value of its own
     outside the policy.
     """
@@ -117,6 +119,18 @@ class SamplingPolicy(BaseModel):
         gt=0,
         le=1,
         description="x0_clip applies only at steps whose α_t is below this (unset: at every step)",
+    )
+    clean_steps: int | None = Field(
+        None,
+        ge=1,
+        description="steps of clean windows: σ̂ at most noisy_std, at least sparse_observed of the history seen "
+        "(unset: every window at steps)",
+    )
+    sparse_observed: float | None = Field(
+        None,
+        ge=0,
+        le=1,
+        description="windows that observed less than this share of their history are sparse: they keep steps",
     )
 
     @classmethod
@@ -228,13 +242,20 @@ class WindowStats:
 @dataclass(frozen=True)
 class WindowPlan:
     """Per-window choices: ``temperature`` ``(W,)`` (None: the policy's for every window), the frame
-    masks ``fitted`` and ``curve`` ``(W,)`` (neither: the observed frame) and ``exact`` ``(W,)`` (None:
-    no window takes the exact Jacobian)."""
+    masks ``fitted`` and ``curve`` ``(W,)`` (neither: the observed frame), ``exact`` ``(W,)`` (None:
+    no window takes the exact Jacobian) and ``steps`` ``(W,)`` each window's step count (None: the
+    policy's ``steps`` for every window)."""
 
     temperature: Tensor | None
     fitted: Tensor
     curve: Tensor
     exact: Tensor | None
+    steps: Tensor | None = None
+
+    def take(self, index: Tensor) -> WindowPlan:
+        """The plan of the windows ``index`` (in that order)."""
+        parts = (getattr(self, f.name) for f in fields(self))
+        return WindowPlan(*(None if x is None else x[index] for x in parts))
 
 
 def plan(policy: SamplingPolicy, stats: WindowStats) -> WindowPlan:
@@ -254,4 +275,16 @@ def plan(policy: SamplingPolicy, stats: WindowStats) -> WindowPlan:
     else:
         fitted, curve = (~none if frame == "fitted" else none), (~none if frame == "curve" else none)
     exact = None if policy.exact_observed is None else stats.observed < policy.exact_observed
-    return WindowPlan(temperature, fitted, curve, exact)
+    return WindowPlan(temperature, fitted, curve, exact, _window_steps(policy, stats, noisy))
+
+
+def _window_steps(policy: SamplingPolicy, stats: WindowStats, noisy: Tensor) -> Tensor | None:
+    """``(W,)`` step counts: ``clean_steps`` for clean windows, ``steps`` for noisy and sparse ones (None:
+    every window at ``steps``)."""
+    if policy.clean_steps is None or policy.clean_steps >= policy.steps:
+        return None
+    clean = ~noisy
+    if policy.sparse_observed is not None:
+        clean &= stats.observed >= policy.sparse_observed
+    full = torch.full(stats.agents.shape, policy.steps, dtype=torch.long, device=stats.agents.device)
+    return torch.where(clean, policy.clean_steps, full)

@@ -7,6 +7,7 @@ each batch's observed history and returns the future part φ_fut(x0) in metres.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import Any, get_args
@@ -120,21 +121,25 @@ class DiffusionPredictor:
         if "agent_frame" in fields:
             check_agent_frame(fields["agent_frame"])
         self.policy = effective_policy(policy or SamplingPolicy.preset("default"), options, **fields)
-        schedule = model.schedule
-        steps = min(self.policy.steps, schedule.steps) if steps is None else steps
-        if not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= schedule.steps:
-            raise ParameterError(f"steps {steps!r}: this model samples 1 to {schedule.steps} steps (its schedule)")
-        if steps != schedule.steps:
-            schedule = schedule.respaced(steps)
-        self.sampler = GuidedSampler(
-            model.denoiser,
-            schedule,
-            guidance,
-            conditioners,
-            policy_options(self.policy, options),
-            trained_steps=model.schedule.steps,
-        )
+        trained = model.schedule.steps
+        if steps is not None:  # an explicit step count is every window's
+            if not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= trained:
+                raise ParameterError(f"steps {steps!r}: this model samples 1 to {trained} steps (its schedule)")
+            self.policy = self.policy.with_overrides({"steps": steps, "clean_steps": None})
+        self._build = (model.denoiser, guidance, conditioners, policy_options(self.policy, options))
+        self._samplers: dict[int, GuidedSampler] = {}
+        self.sampler = self.sampler_for(min(self.policy.steps, trained))
         self.last: SampleOutput | None = None
+
+    def sampler_for(self, steps: int) -> GuidedSampler:
+        """The guided sampler of ``steps`` steps (the model's schedule respaced), built once."""
+        if steps not in self._samplers:
+            denoiser, guidance, conditioners, options = self._build
+            schedule = self.model.schedule
+            respaced = schedule if steps == schedule.steps else schedule.respaced(steps)
+            sampler = GuidedSampler(denoiser, respaced, guidance, conditioners, options, trained_steps=schedule.steps)
+            self._samplers[steps] = sampler
+        return self._samplers[steps]
 
     @property
     def radius(self) -> float | None:
@@ -169,14 +174,67 @@ class DiffusionPredictor:
         goals, goal_mask = (None if x is None else x.to(device) for x in (goals, goal_mask))
         stats, raw = window_stats(batch, self.radius)  # once: the rules and the terms read them
         choices = plan(self.policy, stats)
+        groups = self.step_groups(choices)
+        if len(groups) > 1 and self.sampler.options.record_x0:
+            raise ParameterError(
+                "record_x0: this batch's windows sample with different step counts (clean_steps); "
+                "record one window at a time, or --set clean_steps=null"
+            )
+        parts = []
+        for steps, index in groups:
+            part = (batch, choices, raw, goals, goal_mask)
+            if index is not None:
+                part = (batch.take(index), choices.take(index), *(_rows(x, index) for x in (raw, goals, goal_mask)))
+            parts.append((index, self._sample_group(steps, *part, drawn, generator, progress)))
+        world, out = parts[0][1] if len(parts) == 1 else _stitched(parts, batch.size)
+        if self.selector is not None:
+            with torch.no_grad():
+                world = _selected(self.selector, world, batch.agent_mask, samples)
+        return world, out
+
+    def step_groups(self, choices: WindowPlan) -> list[tuple[int, Tensor | None]]:
+        """The plan's windows grouped by step count, fewest steps first: ``(steps, window indices)``
+        (indices None: one group of every window)."""
+        full = self.sampler.schedule.steps
+        if choices.steps is None:
+            return [(full, None)]
+        counts = choices.steps.clamp_max(full)
+        values = [int(v) for v in counts.unique()]
+        if len(values) == 1:
+            return [(values[0], None)]
+        return [(v, (counts == v).nonzero().flatten()) for v in values]
+
+    @property
+    def step_counts(self) -> list[int]:
+        """The step counts windows may sample with: ``clean_steps`` where that rule cuts steps, and ``steps``."""
+        full, clean = self.sampler.schedule.steps, self.policy.clean_steps
+        return [full] if clean is None or clean >= full else [clean, full]
+
+    def step_count(self, batch: Batch) -> int:
+        """The reverse steps :meth:`sample` takes on ``batch``, every group's together (a progress bar's total)."""
+        return sum(steps for steps, _ in self.step_groups(self.plan(batch)))
+
+    def _sample_group(
+        self,
+        steps: int,
+        batch: Batch,
+        choices: WindowPlan,
+        raw: Tensor,
+        goals: Tensor | None,
+        goal_mask: Tensor | None,
+        drawn: int,
+        generator: torch.Generator | None,
+        progress: Callable[[int], None] | None,
+    ) -> tuple[Tensor, SampleOutput]:
+        """Alg. 1 on windows that share a step count: world trajectories ``(W, drawn, N, 20, 2)`` and the
+        sampler's output."""
         batch = self.framed(batch, choices)
         problem = self.model.problem(batch, goals, goal_mask, noise_std=raw)
         rows = {"temperature": choices.temperature, "exact": choices.exact}
-        out = self.sampler.sample(self.model.context(batch), problem, drawn, generator, progress, **rows)
+        sampler = self.sampler_for(steps)
+        out = sampler.sample(self.model.context(batch), problem, drawn, generator, progress, **rows)
         with torch.no_grad():
             world = out.per_window(self.model.decode(out.z0, problem.expand(drawn)))
-            if self.selector is not None:
-                world = _selected(self.selector, world, batch.agent_mask, samples)
         return world, out
 
     def plan(self, batch: Batch) -> WindowPlan:
@@ -199,6 +257,19 @@ class DiffusionPredictor:
         """Futures ``(W, K, N, 12, 2)`` in metres (the evaluation protocol)."""
         world, self.last = self.sample(batch, samples, generator)
         return world[:, :, :, OBS_LEN:]
+
+
+def _rows(x: Tensor | None, index: Tensor) -> Tensor | None:
+    return None if x is None else x[index]
+
+
+def _stitched(parts: list[tuple[Tensor, tuple[Tensor, SampleOutput]]], windows: int) -> tuple[Tensor, SampleOutput]:
+    """The world trajectories and the output of a batch sampled as groups ``(window indices, (world, output))``."""
+    first = parts[0][1][0]
+    world = first.new_full((windows, *first.shape[1:]), math.nan)
+    for index, (part, _) in parts:
+        world[index] = part
+    return world, SampleOutput.joined([(index, out) for index, (_, out) in parts], windows)
 
 
 def _selected(selector: Selector, world: Tensor, agent_mask: Tensor, samples: int) -> Tensor:
