@@ -553,11 +553,13 @@ def _shown_rows(rows: list[dict], entry: Entry) -> list[Shown]:
     """The method rows of one entry's table; constant velocity and the paper's row are added by
     :func:`entry_table`."""
     present = {r["condition"] for r in rows}
-    if entry.label not in present:
-        return []
-    guidance = next(iter(_by_split(rows, entry.label).values()))["guidance"]
-    out = [Shown(f"gftd, `default` policy (`{guidance}`)", "`default`", entry.label)]
     preset = f"{entry.base}@policy=paper"
+    if entry.label not in present and preset not in present:
+        return []
+    out = []
+    if entry.label in present:  # absent while the default's test rows are being re-run under a new default
+        guidance = next(iter(_by_split(rows, entry.label).values()))["guidance"]
+        out.append(Shown(f"gftd, `default` policy (`{guidance}`)", "`default`", entry.label))
     if preset in present:
         out.append(Shown("gftd, `paper` preset (Algorithm 1 as published)", "`paper` preset", preset))
     selector = KMEANS.split("=", 1)[1]
@@ -592,7 +594,7 @@ def entry_table(rows: list[dict], entry: Entry) -> list[str]:
     shown = _shown_rows(rows, entry)
     if not shown:
         return []
-    current = _by_split(rows, entry.label)
+    current = _by_split(rows, shown[0].condition)
     corruption = next(iter(current.values()))["corruption"]
     out = [
         f"### {ENTRY_TITLES[entry.table]}: {entry.name}",
