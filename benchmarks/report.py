@@ -656,7 +656,11 @@ def _cell(by_split: dict[str, dict], key: str = "metrics") -> str:
 
 def summary(rows: list[dict]) -> list[str]:
     """The first screen: each paper table's headline entry, averaged over the five scenes."""
-    entries = [e for e in ENTRIES if e.target is not None and _by_split(rows, e.label)]
+    entries = [
+        e
+        for e in ENTRIES
+        if e.target is not None and (_by_split(rows, e.label) or _by_split(rows, f"{e.base}@policy=paper"))
+    ]
     averages = {e.base: _average({s: r["metrics"] for s, r in _by_split(rows, e.label).items()}) for e in entries}
     selected = {
         e.base: _average({s: r["metrics"] for s, r in _by_split(rows, e.label + KMEANS).items()}) for e in entries
@@ -700,7 +704,7 @@ def summary(rows: list[dict]) -> list[str]:
     if any(c != "-" for c in cells):
         out.append(line("Algorithm 1 (previous runs, see the note below)", cells))
     out += [
-        line("constant velocity", [_cell(_by_split(rows, e.label), "cv") for e in entries]),
+        line("constant velocity", [_cell(_by_split(rows, e.label) or preset[e.base], "cv") for e in entries]),
         line("paper", [f"{paper(e)[0]:.3f} / {paper(e)[1]:.3f}" for e in entries]),
         line("target (issue 7)", [f"≤ {e.target[0]:.3f} / {e.target[1]:.3f}" for e in entries]),
         "",
