@@ -491,10 +491,11 @@ ENTRIES = [
         "missing0.75",
         (0.420, 0.790),
         current=f"missing0.75{OLD_FRAMES}",
-        note="The `default` row ran under the auto frame's previous thresholds: with 75 % of the history missing no "
-        "window keeps the 4 observed frames the noise estimate needs, so no window reaches either threshold and "
-        "the two rules sample the same (a partial rerun under the current ones reproduced ETH, HOTEL and ZARA1 to "
-        "the digit).",
+        note="Rows of the `default` policy that ran under the auto frame's previous thresholds stand for the current "
+        "ones: with 75 % of the history missing no window keeps the 4 observed frames the noise estimate needs, so no "
+        "window reaches either threshold and the two rules sample the same. The re-run of 2026-12-23 "
+        "(`paper_test_default_b`, commit 49acfd0) moved ETH from 0.584 / 1.019 to 0.601 / 1.070 (the earlier row came "
+        "from `paper_test_eth_model3`), HOTEL 0.171 → 0.174 and ZARA2 0.304 → 0.306, ZARA1 unchanged.",
     ),
 ]
 """What BENCHMARKS.md shows of each paper table entry; those with a target make up the summary."""
