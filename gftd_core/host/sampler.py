@@ -233,16 +233,14 @@ class SampleOutput:
         guided step; no denoising trace."""
         samples = parts[0][1].samples
 
-        def rows(pick: Callable[[SampleOutput], Tensor | None]) -> Tensor:
-            shape = next(x for _, o in parts if (x := pick(o)) is not None)
-            out = shape.new_full((windows, samples, *shape.shape[1:]), math.nan)
+        def rows(pick: Callable[[SampleOutput], Tensor]) -> Tensor:
+            first = pick(parts[0][1])
+            out = first.new_empty((windows, samples, *first.shape[1:]))
             for index, part in parts:
-                if (x := pick(part)) is not None:
-                    out[index] = part.per_window(x)
+                out[index] = part.per_window(pick(part))
             return out.flatten(0, 1)
 
-        names = dict.fromkeys(k for _, o in parts for k in o.final_losses)
-        final = {k: rows(lambda o, k=k: o.final_losses.get(k)) for k in names}
+        final = {k: rows(lambda o, k=k: o.final_losses[k]) for k in parts[0][1].final_losses}  # every group's terms
         traced = dict.fromkeys(k for _, o in parts for k in o.traces)
         traces = {k: _joined_trace(parts, k, windows, samples) for k in traced}
         skipped = sum(o.skipped_rows for _, o in parts)
