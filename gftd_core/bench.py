@@ -27,9 +27,8 @@ import platform
 import resource
 import shlex
 import subprocess
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +38,7 @@ import torch
 from gftd_core.data.batching import Batch
 from gftd_core.data.windows import OBS_LEN, Window
 from gftd_core.eval.evaluation import evaluate
+from gftd_core.eval.journal import Journal
 from gftd_core.host.loading import Registries
 from gftd_core.host.sampler import SamplerOptions
 from gftd_core.host.spec import build_corruptions, resolved_guidance
@@ -166,14 +166,13 @@ def score_condition(
     seed: int = 0,
     select: str | None = None,
     shard: tuple[int, int] = (0, 1),
+    journal: Journal | None = None,
 ) -> dict[str, Any]:
     """One result row: the predictor's metrics on ``windows`` (K = ``samples``) and constant velocity's
-    (one sample), both under the condition's corruption, the wall time and the settings sampled with."""
-    chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
-    corruption = build_corruptions(cond.corruption, regs) or None
-    start = time.perf_counter()
-    ours = evaluate(chosen, windows, samples=samples, seed=seed, corruption=corruption, shard=shard)
-    seconds = time.perf_counter() - start
+    (one sample), both under the condition's corruption, the compute seconds and the settings sampled
+    with. ``journal`` keeps and resumes the predictor's batches (:mod:`~gftd_core.eval.journal`)."""
+    chosen, corruption = _sampled(cond, predictor, regs)
+    ours = evaluate(chosen, windows, samples=samples, seed=seed, corruption=corruption, shard=shard, journal=journal)
     cv = evaluate(ConstantVelocity(), windows, samples=1, seed=seed, corruption=corruption, shard=shard)
     options, policy = predictor.sampler.options, predictor.policy
     return {
@@ -183,7 +182,8 @@ def score_condition(
         "guidance": cond.guidance,
         "guidance_params": resolved_guidance(cond.guidance, regs),
         "corruption": cond.corruption,
-        "seconds": seconds,
+        "seconds": ours.info["seconds"],
+        "resumed_batches": ours.info["resumed_batches"],
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "processes": shard[1],
         "temperature": options.tau,
@@ -199,6 +199,28 @@ def score_condition(
         "metrics": ours.metrics,
         "cv": cv.metrics,
     }
+
+
+def _sampled(cond: Condition, predictor: DiffusionPredictor, regs: Registries) -> tuple[Any, list[Any] | None]:
+    """What a condition evaluates: the predictor (with the true endpoints as goals for Table II) and the
+    corruption of the observed history (None: none)."""
+    chosen = OracleGoals(predictor) if cond.oracle_goals else predictor
+    return chosen, build_corruptions(cond.corruption, regs) or None
+
+
+def row_journal(root: Path, label: str, cond: Condition, split: str, predictor: DiffusionPredictor) -> Journal:
+    """The journal of one row under ``root``: its folder named by row and split, its key the row's
+    condition (guidance included), the predictor's policy and sampler options, and the code's commit
+    (which fixes the bundled checkpoints)."""
+    key = {
+        "row": label,
+        "split": split,
+        "condition": asdict(cond),
+        "policy": predictor.policy.model_dump(mode="json"),
+        "options": repr(predictor.sampler.options),
+        "commit": commit(),
+    }
+    return Journal(root / f"{label}@{split}", key)
 
 
 def machine() -> dict[str, Any]:
@@ -283,6 +305,7 @@ def run_tables(
     seed: int = 0,
     select: str | None = None,
     shard: tuple[int, int] = (0, 1),
+    journal: Path | None = None,
     extra: dict[str, Any] | None = None,
     echo: Callable[[str], None] = print,
 ) -> dict[str, Any]:
@@ -292,7 +315,9 @@ def run_tables(
     ``label`` is the row's name in the record (``name`` with the tags of its settings, and ``@select=...`` added
     here for a ``select`` run, so that its rows never stand in for the plain ones); ``extra`` is
     added to each row (``policy``, say). Only the lead process (``shard[0] == 0``) writes and prints;
-    under ``torchrun`` the others score their share of the batches. Returns the record.
+    under ``torchrun`` the others score their share of the batches. ``journal``: a folder where each
+    row keeps its finished batches (:func:`row_journal`), so that a stopped run resumes within the row;
+    a row's journal is removed once the row is written. Returns the record.
     """
     lead = shard[0] == 0
     for name, label, cond in rows:
@@ -300,12 +325,42 @@ def run_tables(
         for split in splits:
             predictor = predictor_for(cond, split)
             windows = windows_for(split)
+            kept = None if journal is None else row_journal(journal, label, cond, split, predictor)
             row = score_condition(
-                label, cond, split, predictor, windows, regs, samples=samples, seed=seed, select=select, shard=shard
-            )
+                label, cond, split, predictor, windows, regs,
+                samples=samples, seed=seed, select=select, shard=shard, journal=kept,
+            )  # fmt: skip
             if not lead:
                 continue
             row = add_row(record, {**row, **(extra or {}), "command": record["command"]}, part)
             write_record(path, record)
+            if kept is not None:
+                kept.remove()
             echo(row_line(name, row))
     return record
+
+
+def fill_journal(
+    rows: Sequence[tuple[str, str, Condition]],
+    splits: Sequence[str],
+    predictor_for: Callable[[Condition, str], DiffusionPredictor],
+    windows_for: Callable[[str], list[Window]],
+    journal: Path,
+    shard: tuple[int, int],
+    regs: Registries,
+    *,
+    samples: int = 20,
+    seed: int = 0,
+    echo: Callable[[str], None] = print,
+) -> None:
+    """Sample this independent process's share of each row's batches (every ``shard[1]``-th from
+    ``shard[0]``) into the rows' journals and write no record: a later :func:`run_tables` over the same
+    rows with the same journal finds the batches there and writes the rows."""
+    for _, label, cond in rows:
+        for split in splits:
+            predictor = predictor_for(cond, split)
+            kept = row_journal(journal, label, cond, split, predictor)
+            chosen, corruption = _sampled(cond, predictor, regs)
+            evaluate(chosen, windows_for(split), samples=samples, seed=seed, corruption=corruption, shard=shard,
+                     journal=kept)  # fmt: skip
+            echo(f"{label} {split}: shard {shard[0]}/{shard[1]} in {kept.folder}")

@@ -92,6 +92,14 @@ def paper_command(
     ] = None,
     data_root: DataRootOption = None,
     threads: ThreadsOption = None,
+    shard: Annotated[
+        str | None,
+        typer.Option(
+            "--shard",
+            help="I/N: sample every N-th batch from I into the rows' journals and write no record; "
+            "run again without --shard to write the rows",
+        ),
+    ] = None,
 ) -> None:
     """Run the paper's tables over a sampling policy and write the result records the report reads.
 
@@ -99,12 +107,17 @@ def paper_command(
     goals at the true endpoints); every row is scored with K joint samples beside constant velocity
     under the same corruption. Under ``--policy paper`` each condition samples the paper's own guidance
     (``rec``, ``rec,repaint``, ...), under any other policy the val-chosen one.
+
+    Each row keeps its finished batches in ``OUT/journal/NAME/`` until the row is written, so that a
+    stopped run, started again with the same options, resumes within the row; ``--shard I/N`` splits
+    the batches between independent processes (any number of cores, no ``torchrun``).
     """
     from gftd_core import bench
     from gftd_core.train.trainer import setup_distributed
 
     if part not in ("val", "test"):
         raise ParameterError(f"--part '{part}': expected val or test")
+    own_share = _shard(shard)
     chosen_splits = _names(splits, SPLITS, "splits")
     chosen = _names(conditions, tuple(bench.CONDITIONS), "conditions") if conditions else list(bench.TABLES)
     sampling = bench_policy(policy, set_ or [], select)
@@ -114,7 +127,27 @@ def paper_command(
     if not name.startswith(f"paper_{part}"):
         typer.echo(f"note: benchmarks/report.py reads records named paper_{part}*; this one is {name}", err=True)
     distributed = setup_distributed()
-    shard = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
+    if distributed and own_share is not None:
+        raise ParameterError("--shard: under torchrun the processes share the batches already; drop --shard")
+    ranks = (dist.get_rank(), dist.get_world_size()) if distributed else (0, 1)
+    journal = path.parent / "journal" / name
+    tags = "".join(f"@{item}" for item in set_ or [])
+    rows = [(c, c + tags, bench.condition_guidance(bench.CONDITIONS[c], policy)) for c in chosen]  # a row of its own
+    root = str(data_root) if data_root else None
+
+    def predictor_for(cond: bench.Condition, split: str) -> bench.DiffusionPredictor:
+        return bench.make_predictor(cond, split, sampling, regs, checkpoint=checkpoint, select=sampling.select)
+
+    def windows_for(split: str) -> list[bench.Window]:
+        return bench.split_windows(regs, split, part, limit, root=root)
+
+    if own_share is not None:
+        bench.fill_journal(
+            rows, chosen_splits, predictor_for, windows_for, journal, own_share, regs,
+            samples=samples, seed=seed, echo=typer.echo,
+        )  # fmt: skip
+        typer.echo(f"shard {shard} done; run again without --shard to write {path}")
+        return
     record = bench.load_record(path)
     record.update(
         bench.header(
@@ -124,16 +157,11 @@ def paper_command(
         steps=sampling.steps, samples=samples, limit=limit, min_agents=1, agent_frame=sampling.agent_frame,
         policy=policy, settings=sampling.model_dump(),
     )  # fmt: skip
-    tags = "".join(f"@{item}" for item in set_ or [])
-    rows = [(c, c + tags, bench.condition_guidance(bench.CONDITIONS[c], policy)) for c in chosen]  # a row of its own
-    root = str(data_root) if data_root else None
     bench.run_tables(
         rows,
         chosen_splits,
-        lambda cond, split: bench.make_predictor(
-            cond, split, sampling, regs, checkpoint=checkpoint, select=sampling.select
-        ),
-        lambda split: bench.split_windows(regs, split, part, limit, root=root),
+        predictor_for,
+        windows_for,
         path,
         record,
         regs,
@@ -141,14 +169,25 @@ def paper_command(
         samples=samples,
         seed=seed,
         select=sampling.select,
-        shard=shard,
+        shard=ranks,
+        journal=journal,
         extra={"policy": policy},
         echo=typer.echo,
     )
     if distributed:
         dist.destroy_process_group()
-    if shard[0] == 0:
+    if ranks[0] == 0:
         typer.echo(f"wrote {path}")
+
+
+def _shard(text: str | None) -> tuple[int, int] | None:
+    """``--shard I/N`` as ``(I, N)`` with ``0 <= I < N`` (one-line error otherwise)."""
+    if text is None:
+        return None
+    first, _, second = text.partition("/")
+    if not (first.strip().isdigit() and second.strip().isdigit()) or not 0 <= int(first) < int(second):
+        raise ParameterError(f"--shard '{text}': expected I/N with 0 <= I < N, e.g. 0/2")
+    return int(first), int(second)
 
 
 def bench_policy(policy: str, sets: list[str], select: str | None) -> SamplingPolicy:

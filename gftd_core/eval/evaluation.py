@@ -23,9 +23,11 @@ and every step faults in fresh pages, so small batches are faster per window.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from os import PathLike
@@ -38,6 +40,7 @@ from torch import Tensor
 
 from gftd_core.data.batching import Batch, Corruption, bucket_batches, collate
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, Window
+from gftd_core.eval.journal import Journal
 from gftd_core.eval.metrics import COLLISION_RADIUS, JOINT, MetricAccumulator, marginal_errors
 from gftd_core.host.errors import DataError, SamplingError
 from gftd_core.host.runtime import generator_for
@@ -117,17 +120,20 @@ def _metrics(per_window: dict[str, np.ndarray]) -> dict[str, float]:
     return out
 
 
-def _gather(per_window: dict[str, np.ndarray]) -> None:
-    """Sum the per-window arrays of all ranks in place (each rank filled its own windows)."""
+def _gather(per_window: dict[str, np.ndarray]) -> bool:
+    """Sum the per-window arrays of all ranks in place (each rank filled its own windows); False when
+    there is no process group to sum over."""
     import torch.distributed as dist
 
-    if dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1:
-        nccl = dist.get_backend() == "nccl"  # NCCL reduces GPU tensors only
-        for key, value in per_window.items():
-            tensor = torch.from_numpy(value)
-            tensor = tensor.cuda() if nccl else tensor
-            dist.all_reduce(tensor)
-            per_window[key] = tensor.cpu().numpy()
+    if not (dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1):
+        return False
+    nccl = dist.get_backend() == "nccl"  # NCCL reduces GPU tensors only
+    for key, value in per_window.items():
+        tensor = torch.from_numpy(value)
+        tensor = tensor.cuda() if nccl else tensor
+        dist.all_reduce(tensor)
+        per_window[key] = tensor.cpu().numpy()
+    return True
 
 
 def evaluate(
@@ -141,13 +147,18 @@ def evaluate(
     keep_predictions: bool = False,
     radius: float = COLLISION_RADIUS,
     shard: tuple[int, int] = (0, 1),
+    journal: Journal | None = None,
 ) -> EvalResult:
     """Score ``predictor`` on ``windows`` with best-of-``samples`` metrics (see module doc).
 
     ``shard = (rank, world)`` evaluates every ``world``-th batch; under
     ``torch.distributed`` the per-window values are then summed across ranks,
     so every rank returns the metrics of the whole set, identical to one
-    process (each batch has its own generator, seeded from ``(seed, batch)``).
+    process (each batch has its own generator, seeded from ``(seed, batch)``); without a process group
+    a shard's result has no metrics (its batches are in ``per_window`` and, given one, the journal).
+    ``journal`` keeps each finished batch and loads the ones an earlier run finished
+    (:mod:`~gftd_core.eval.journal`); ``info["seconds"]`` is the compute time of this shard's
+    batches, however many runs it took, ``info["resumed_batches"]`` how many were loaded.
     """
     windows = list(windows)
     if not windows:
@@ -155,8 +166,8 @@ def evaluate(
     if any(w.n_agents == 0 for w in windows):
         raise DataError("evaluate: a window has no agents")
     rank, world = shard
-    if keep_predictions and world > 1:
-        raise DataError("evaluate: keeping predictions is not supported with sharding")
+    if keep_predictions and (world > 1 or journal is not None):
+        raise DataError("evaluate: keeping predictions is not supported with sharding or a journal")
     seeds = corruption_seeds(seed, len(windows)) if corruption is not None else None
     per_window = {k: np.zeros(len(windows)) for k in PER_WINDOW}
     kept: dict[str, list[Any]] = {
@@ -166,29 +177,70 @@ def evaluate(
     }
     chunks = bucket_batches(windows, batch_size, max_agents=max_agents)
     batch_seeds = corruption_seeds(seed + 1, len(chunks))
+    if journal is not None:
+        journal.open(_journal_fields(windows, chunks, samples, seed, radius))
+    seconds, resumed = 0.0, 0
     for b, chunk in enumerate(chunks):
         if b % world != rank:
             continue
-        batch = collate(
-            [windows[i] for i in chunk],
-            corruption,
-            seeds=None if seeds is None else [seeds[i] for i in chunk],
-        )
-        generator = generator_for(getattr(predictor, "device", None), batch_seeds[b] % 2**63)
-        pred = _check_prediction(predictor.predict(batch, samples, generator), batch, samples)
-        for key, value in _score(pred, batch, radius).items():
-            per_window[key][chunk] = value.numpy()
-        if keep_predictions:
-            for row, index in enumerate(chunk):
-                n = windows[index].n_agents
-                kept["pred"][index] = pred[row, :, :n].to(torch.float32).numpy()
-                kept["hist"][index] = batch.history[row, :n].double().numpy()
-                kept["mask"][index] = batch.history_mask[row, :n].numpy()
-    _gather(per_window)
-    result = EvalResult(_metrics(per_window), windows, samples, int(seed), per_window)
+        done = None if journal is None else journal.load(b, chunk)
+        if done is None:
+            start = time.perf_counter()
+            batch = collate(
+                [windows[i] for i in chunk],
+                corruption,
+                seeds=None if seeds is None else [seeds[i] for i in chunk],
+            )
+            pred = _predict(predictor, batch, samples, batch_seeds[b])
+            values = {key: value.numpy() for key, value in _score(pred, batch, radius).items()}
+            done = values, time.perf_counter() - start
+            if journal is not None:
+                journal.save(b, chunk, *done)
+            if keep_predictions:
+                _keep(kept, pred, batch, [windows[i].n_agents for i in chunk], chunk)
+        else:
+            resumed += 1
+        for key, value in done[0].items():
+            per_window[key][chunk] = value
+        seconds += done[1]
+    whole = _gather(per_window) or world == 1
+    result = EvalResult(_metrics(per_window) if whole else {}, windows, samples, int(seed), per_window)
+    result.info.update(seconds=seconds, resumed_batches=resumed)
     if keep_predictions:
         result.predictions, result.histories, result.history_masks = kept["pred"], kept["hist"], kept["mask"]
     return result
+
+
+def _predict(predictor: Predictor, batch: Batch, samples: int, seed: int) -> Tensor:
+    """The predictor's checked ``(W, K, N, 12, 2)`` futures of one batch, its generator seeded from ``seed``."""
+    generator = generator_for(getattr(predictor, "device", None), seed % 2**63)
+    return _check_prediction(predictor.predict(batch, samples, generator), batch, samples)
+
+
+def _journal_fields(
+    windows: list[Window], chunks: list[list[int]], samples: int, seed: int, radius: float
+) -> dict[str, Any]:
+    """What of an evaluation a journal's key must match: the windows (scene, frame, agents), their batches,
+    K, the seed and the collision radius."""
+    digest = hashlib.sha256()
+    for w in windows:
+        digest.update(f"{w.scene}|{w.frame}|{','.join(map(str, w.agent_ids.tolist()))};".encode())
+    return {
+        "windows": len(windows),
+        "windows_sha256": digest.hexdigest(),
+        "batches": [len(c) for c in chunks],
+        "samples": samples,
+        "seed": int(seed),
+        "radius": radius,
+    }
+
+
+def _keep(kept: dict[str, list[Any]], pred: Tensor, batch: Batch, agents: list[int], chunk: list[int]) -> None:
+    """Store one batch's predictions and observed histories under their window indices."""
+    for row, (index, n) in enumerate(zip(chunk, agents, strict=True)):
+        kept["pred"][index] = pred[row, :, :n].to(torch.float32).numpy()
+        kept["hist"][index] = batch.history[row, :n].double().numpy()
+        kept["mask"][index] = batch.history_mask[row, :n].numpy()
 
 
 def _require_predictions(result: EvalResult) -> None:
