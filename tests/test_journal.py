@@ -50,8 +50,8 @@ def test_a_stopped_evaluation_resumes_with_the_same_metrics(tmp_path: Path) -> N
     resumed = Noisy()
     result = evaluate(resumed, WINDOWS, samples=4, seed=5, batch_size=2, journal=Journal(tmp_path, KEY))
     assert result.metrics == plain
-    assert resumed.calls == 2 and result.info["resumed_batches"] == 2  # four batches in all
-    assert result.info["seconds"] > 0
+    assert resumed.calls == 2 and result.resumed_batches == 2  # four batches in all
+    assert result.seconds > 0
 
 
 def test_independent_shards_fill_one_journal(tmp_path: Path) -> None:

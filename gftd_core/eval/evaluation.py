@@ -79,6 +79,8 @@ class EvalResult:
     histories: list[np.ndarray] | None = None
     history_masks: list[np.ndarray] | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    seconds: float = 0.0
+    resumed_batches: int = 0
 
 
 def corruption_seeds(seed: int, count: int) -> list[int]:
@@ -157,8 +159,7 @@ def evaluate(
     process (each batch has its own generator, seeded from ``(seed, batch)``); without a process group
     a shard's result has no metrics (its batches are in ``per_window`` and, given one, the journal).
     ``journal`` keeps each finished batch and loads the ones an earlier run finished
-    (:mod:`~gftd_core.eval.journal`); ``info["seconds"]`` is the compute time of this shard's
-    batches, however many runs it took, ``info["resumed_batches"]`` how many were loaded.
+    (:mod:`~gftd_core.eval.journal`).
     """
     windows = list(windows)
     if not windows:
@@ -204,8 +205,8 @@ def evaluate(
             per_window[key][chunk] = value
         seconds += done[1]
     whole = _gather(per_window) or world == 1
-    result = EvalResult(_metrics(per_window) if whole else {}, windows, samples, int(seed), per_window)
-    result.info.update(seconds=seconds, resumed_batches=resumed)
+    metrics = _metrics(per_window) if whole else {}
+    result = EvalResult(metrics, windows, samples, int(seed), per_window, seconds=seconds, resumed_batches=resumed)
     if keep_predictions:
         result.predictions, result.histories, result.history_masks = kept["pred"], kept["hist"], kept["mask"]
     return result
