@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Re-run every `default` headline test row once (BENCHMARKS.md, "Protocol"), from a clean git worktree of
-# HEAD, as two processes of one thread each (a 2-core machine): UNIV's Table II row, the longest, in one,
-# every other row in the other. Records go to benchmarks/results/ as they finish, one row at a time.
+# HEAD, on two processes of one thread each (a 2-core machine): each samples every other batch of every row
+# (`--shard 0/2`, `--shard 1/2`) into the rows' journals (benchmarks/results/journal/), then one plain run
+# writes the record, with the numbers one process would give. Stopped, it resumes where it stopped when run
+# again at the same HEAD (each row keeps its finished batches until the row is written).
 #
 #   GFTD_DATA_ROOT=/path/to/eth_ucy benchmarks/headline.sh
 #
-# Afterwards add `test_runs: 1` and a `test_runs_note` to each record, then `cd benchmarks && python report.py`.
+# Afterwards add `test_runs: 1` and a `test_runs_note` to the record, then `cd benchmarks && python report.py`.
 set -euo pipefail
 repo=$(git rev-parse --show-toplevel)
 cd "$repo"
@@ -22,11 +24,13 @@ bench() {
     (cd "$worktree" && python -c "from gftd_core.cli.app import main; main()" \
         bench paper --policy default --part test --threads 1 --out "$out" "$@")
 }
-bench --conditions goal --splits univ --name paper_test_default_goal_univ >/tmp/gftd-headline-goal-univ.log 2>&1 &
-{
-    bench --conditions "$conditions,goal" --splits eth,hotel,zara1,zara2 --name paper_test_default
-    bench --conditions "$conditions" --splits univ --name paper_test_default_univ
-} >/tmp/gftd-headline.log 2>&1 &
-wait
+rows=(--conditions "$conditions,goal" --name paper_test_default)
+bench "${rows[@]}" --shard 0/2 >/tmp/gftd-headline-0.log 2>&1 &
+first=$!
+bench "${rows[@]}" --shard 1/2 >/tmp/gftd-headline-1.log 2>&1 &
+second=$!
+wait "$first"
+wait "$second"
+bench "${rows[@]}" >/tmp/gftd-headline.log 2>&1
 git worktree remove --force "$worktree"
 echo "headline.sh: done at $(git rev-parse --short HEAD); logs in /tmp/gftd-headline*.log"
