@@ -21,6 +21,7 @@ did not count).
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import json
 import os
 import platform
@@ -210,8 +211,8 @@ def _sampled(cond: Condition, predictor: DiffusionPredictor, regs: Registries) -
 
 def row_journal(root: Path, label: str, cond: Condition, split: str, predictor: DiffusionPredictor) -> Journal:
     """The journal of one row under ``root``: its folder named by row and split, its key the row's
-    condition (guidance included), the predictor's policy and sampler options, and the code's commit
-    (which fixes the bundled checkpoints)."""
+    condition (guidance included), the predictor's policy and sampler options, and the code: its commit
+    (which fixes the bundled checkpoints) and, in a tree with uncommitted changes, a hash of them."""
     key = {
         "row": label,
         "split": split,
@@ -219,6 +220,7 @@ def row_journal(root: Path, label: str, cond: Condition, split: str, predictor: 
         "policy": predictor.policy.model_dump(mode="json"),
         "options": repr(predictor.sampler.options),
         "commit": commit(),
+        "changes": uncommitted_changes(),
     }
     return Journal(root / f"{label}@{split}", key)
 
@@ -245,6 +247,16 @@ def commit() -> str:
         return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+def uncommitted_changes() -> str | None:
+    """A SHA-256 of ``git diff HEAD`` (the tracked files' uncommitted changes); None for a clean tree or
+    outside a repository."""
+    try:
+        out = subprocess.run(["git", "diff", "HEAD"], capture_output=True, check=True)
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return hashlib.sha256(out.stdout).hexdigest() if out.stdout else None
 
 
 def header(command: Sequence[str]) -> dict[str, Any]:

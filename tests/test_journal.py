@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -133,3 +134,20 @@ def test_entries_hold_the_per_window_values(tmp_path: Path) -> None:
     assert journal.load(1, [2]) is None
     with pytest.raises(DataError, match="other windows"):
         journal.load(0, [1, 2])
+
+
+def test_uncommitted_changes_are_part_of_the_key(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from gftd_core.bench import uncommitted_changes
+
+    monkeypatch.chdir(tmp_path)
+    assert uncommitted_changes() is None  # not a repository
+    git = ["git", "-c", "user.email=t@t", "-c", "user.name=t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    (tmp_path / "a.py").write_text("x = 1\n")
+    subprocess.run([*git, "add", "a.py"], check=True)
+    subprocess.run([*git, "commit", "-qm", "a"], check=True)
+    assert uncommitted_changes() is None
+    (tmp_path / "a.py").write_text("x = 2\n")
+    first = uncommitted_changes()
+    (tmp_path / "a.py").write_text("x = 3\n")
+    assert first is not None and uncommitted_changes() not in (None, first)
