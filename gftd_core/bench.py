@@ -329,7 +329,9 @@ def run_tables(
     added to each row (``policy``, say). Only the lead process (``shard[0] == 0``) writes and prints;
     under ``torchrun`` the others score their share of the batches. ``journal``: a folder where each
     row keeps its finished batches (:func:`row_journal`), so that a stopped run resumes within the row;
-    a row's journal is removed once the row is written. Returns the record.
+    a row's journal is removed once the row is written. An independent process given ``shard`` (no
+    process group) only fills the journals: a later run with ``shard = (0, 1)`` writes the rows. Returns
+    the record.
     """
     lead = shard[0] == 0
     for name, label, cond in rows:
@@ -342,7 +344,7 @@ def run_tables(
                 label, cond, split, predictor, windows, regs,
                 samples=samples, seed=seed, select=select, shard=shard, journal=kept,
             )  # fmt: skip
-            if not lead:
+            if not lead or not row["metrics"]:  # a shard of its own (no process group) has no metrics to write
                 continue
             row = add_row(record, {**row, **(extra or {}), "command": record["command"]}, part)
             write_record(path, record)
@@ -350,29 +352,3 @@ def run_tables(
                 kept.remove()
             echo(row_line(name, row))
     return record
-
-
-def fill_journal(
-    rows: Sequence[tuple[str, str, Condition]],
-    splits: Sequence[str],
-    predictor_for: Callable[[Condition, str], DiffusionPredictor],
-    windows_for: Callable[[str], list[Window]],
-    journal: Path,
-    shard: tuple[int, int],
-    regs: Registries,
-    *,
-    samples: int = 20,
-    seed: int = 0,
-    echo: Callable[[str], None] = print,
-) -> None:
-    """Sample this independent process's share of each row's batches (every ``shard[1]``-th from
-    ``shard[0]``) into the rows' journals and write no record: a later :func:`run_tables` over the same
-    rows with the same journal finds the batches there and writes the rows."""
-    for _, label, cond in rows:
-        for split in splits:
-            predictor = predictor_for(cond, split)
-            kept = row_journal(journal, label, cond, split, predictor)
-            chosen, corruption = _sampled(cond, predictor, regs)
-            evaluate(chosen, windows_for(split), samples=samples, seed=seed, corruption=corruption, shard=shard,
-                     journal=kept)  # fmt: skip
-            echo(f"{label} {split}: shard {shard[0]}/{shard[1]} in {kept.folder}")

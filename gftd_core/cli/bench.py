@@ -141,13 +141,6 @@ def paper_command(
     def windows_for(split: str) -> list[bench.Window]:
         return bench.split_windows(regs, split, part, limit, root=root)
 
-    if own_share is not None:
-        bench.fill_journal(
-            rows, chosen_splits, predictor_for, windows_for, journal, own_share, regs,
-            samples=samples, seed=seed, echo=typer.echo,
-        )  # fmt: skip
-        typer.echo(f"shard {shard} done; run again without --shard to write {path}")
-        return
     record = bench.load_record(path)
     record.update(
         bench.header(
@@ -169,14 +162,16 @@ def paper_command(
         samples=samples,
         seed=seed,
         select=sampling.select,
-        shard=ranks,
+        shard=own_share or ranks,
         journal=journal,
         extra={"policy": policy},
         echo=typer.echo,
     )
     if distributed:
         dist.destroy_process_group()
-    if ranks[0] == 0:
+    if own_share is not None:
+        typer.echo(f"shard {shard} done; run again without --shard to write {path}")
+    elif ranks[0] == 0:
         typer.echo(f"wrote {path}")
 
 
