@@ -108,9 +108,7 @@ HEADLINE = [  # (paper table, condition labels, target minJADE / minJFDE from is
 ]
 """The rows that stand for each paper table entry in the summary, those with all five scenes: the current
 defaults, the previous defaults (``@rec``: before ``gauss``; ``@T1``: before the temperature rules), and the
-exact sampler's row (run under the previous frame rule), and rows summarising more samples by K (``KMEANS``).
-At 75 % missing the previous frame rule's row stands
-for the current one: no window there has the 4 observed frames the noise estimate needs, so the rules agree."""
+exact sampler's row (run under the previous frame rule), and rows summarising more samples by K (``KMEANS``)."""
 
 LABELS = (
     "Row labels: the condition alone is the current defaults; `@T1` temperature 1 for every window (the "
@@ -490,12 +488,12 @@ ENTRIES = [
         "75 % missing",
         "missing0.75",
         (0.420, 0.790),
-        current=f"missing0.75{OLD_FRAMES}",
-        note="Rows of the `default` policy that ran under the auto frame's previous thresholds stand for the current "
-        "ones: with 75 % of the history missing no window keeps the 4 observed frames the noise estimate needs, so no "
-        "window reaches either threshold and the two rules sample the same. The re-run of 2026-12-23 "
-        "(`paper_test_default_b`, commit 49acfd0) moved ETH from 0.584 / 1.019 to 0.601 / 1.070 (the earlier row came "
-        "from `paper_test_eth_model3`), HOTEL 0.171 → 0.174 and ZARA2 0.304 → 0.306, ZARA1 unchanged.",
+        note="Every scene was re-run on 2026-12-23 under the current frame thresholds (`paper_test_default_b`, "
+        "commit 49acfd0; UNIV `paper_test_default_univ_b`, b60e921, the same sampling code). The earlier rows ran "
+        "under the previous thresholds, which sample the same here: with 75 % of the history missing no window keeps "
+        "the 4 observed frames the noise estimate needs. Against them ETH moved from 0.584 / 1.019 to 0.601 / 1.070 "
+        "(the earlier row came from `paper_test_eth_model3`), HOTEL 0.171 → 0.174, UNIV 0.647 / 1.319 → "
+        "0.647 / 1.321 and ZARA2 0.304 → 0.306, ZARA1 unchanged.",
     ),
 ]
 """What BENCHMARKS.md shows of each paper table entry; those with a target make up the summary."""
@@ -639,14 +637,16 @@ def provenance_table(rows: list[dict]) -> list[str]:
             f"| {entry.table}, {entry.name} | {shown.short} | {records} | {commits} | {span} | "
             f"{_test_runs(by, entry.base)} |"
         )
-    shown = [_by_split(rows, row.condition) for _, row in _shown_entries(rows)]
-    recorded = sum(all(r["_runs"] is not None for r in by.values()) for by in shown)
-    dirty = sum(any(r["_commit"].endswith("+dirty") for r in by.values()) for by in shown)
+    entries = [(entry, shown, _by_split(rows, shown.condition)) for entry, shown in _shown_entries(rows)]
+    unrecorded = [
+        f"{e.table} {e.name} {s.short}" for e, s, by in entries if any(r["_runs"] is None for r in by.values())
+    ]
+    dirty = sum(any(r["_commit"].endswith("+dirty") for r in by.values()) for _, _, by in entries)
     out += [
         "",
-        f"Of these {len(shown)} rows, {recorded} {'records its' if recorded == 1 else 'record their'} test runs and "
-        f"{dirty} ran, for some scene, from code with uncommitted changes: most rows predate the protocol above "
-        "(issue 21 asks for one recorded test run per headline row).",
+        f"Of these {len(entries)} rows, {len(entries) - len(unrecorded)} record their test runs (the last column)"
+        + (f"; {', '.join(unrecorded)} predate the protocol above and record none" if unrecorded else "")
+        + f". {dirty} ran, for some scene, from code with uncommitted changes.",
     ]
     return out
 
