@@ -16,7 +16,6 @@ Writes ``benchmarks/results/latency.json`` (``--name``).
 from __future__ import annotations
 
 import argparse
-import datetime as dt
 import json
 import os
 import statistics
@@ -28,7 +27,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _record import RESULTS, machine  # noqa: E402
+from _record import RESULTS, header  # noqa: E402
 
 from gftd_core.api import Sampler  # noqa: E402
 from gftd_core.data.scene import Scene  # noqa: E402
@@ -92,9 +91,7 @@ def main() -> None:
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     record = {
-        "command": " ".join(["python", *sys.argv]),
-        "machine": machine(),
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        **header(),
         "checkpoint": args.checkpoint,
         "device": args.device,
         "compile_env": os.environ.get("GFTD_COMPILE", "unset (auto)"),
