@@ -238,22 +238,28 @@ def machine() -> dict[str, Any]:
     }
 
 
+CODE_PATHS = (":/", ":(top,exclude)benchmarks/results")
+"""What ``+dirty`` and a journal's key look at: every tracked file but the result records, which the runs
+themselves write (a record written earlier in a session does not make the code of the next one dirty)."""
+
+
 def commit() -> str:
-    """The git commit of the working directory (``+dirty`` with uncommitted changes to tracked files;
-    ``unknown`` outside a repository)."""
+    """The git commit of the working directory (``+dirty`` with uncommitted changes to tracked files of
+    :data:`CODE_PATHS`; ``unknown`` outside a repository)."""
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True)
+        status = ["git", "status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS]
+        dirty = subprocess.run(status, capture_output=True, text=True)
         return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
 
 def uncommitted_changes() -> str | None:
-    """A SHA-256 of ``git diff HEAD`` (the tracked files' uncommitted changes); None for a clean tree or
-    outside a repository."""
+    """A SHA-256 of ``git diff HEAD`` over :data:`CODE_PATHS` (the tracked code's uncommitted changes); None for
+    a clean tree or outside a repository."""
     try:
-        out = subprocess.run(["git", "diff", "HEAD"], capture_output=True, check=True)
+        out = subprocess.run(["git", "diff", "HEAD", "--", *CODE_PATHS], capture_output=True, check=True)
     except (OSError, subprocess.CalledProcessError):
         return None
     return hashlib.sha256(out.stdout).hexdigest() if out.stdout else None

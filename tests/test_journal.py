@@ -151,3 +151,23 @@ def test_uncommitted_changes_are_part_of_the_key(tmp_path: Path, monkeypatch: py
     first = uncommitted_changes()
     (tmp_path / "a.py").write_text("x = 3\n")
     assert first is not None and uncommitted_changes() not in (None, first)
+
+
+def test_result_records_leave_the_code_clean(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A record a run writes under benchmarks/results changes neither ``+dirty`` nor the journal key."""
+    from gftd_core.bench import commit, uncommitted_changes
+
+    git = ["git", "-c", "user.email=t@t", "-c", "user.name=t"]
+    records = tmp_path / "benchmarks" / "results"
+    records.mkdir(parents=True)
+    monkeypatch.chdir(tmp_path)
+    subprocess.run([*git, "init", "-q"], check=True)
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (records / "r.json").write_text("{}\n")
+    subprocess.run([*git, "add", "a.py", "benchmarks/results/r.json"], check=True)
+    subprocess.run([*git, "commit", "-qm", "a"], check=True)
+    (records / "r.json").write_text('{"rows": []}\n')
+    monkeypatch.chdir(records.parent)  # benchmark scripts run from benchmarks/
+    assert not commit().endswith("+dirty") and uncommitted_changes() is None
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert commit().endswith("+dirty") and uncommitted_changes() is not None

@@ -18,7 +18,7 @@ from gftd_core.data.windows import Window
 from gftd_core.host.loading import load_registries
 from gftd_core.model.checkpoint import CheckpointError, load_model
 from gftd_core.train.config import ConfigError, load_config
-from gftd_core.train.trainer import Trainer, min_snr_weight, speed_ramped, speed_scaled
+from gftd_core.train.trainer import Trainer, adam_kernel, min_snr_weight, speed_ramped, speed_scaled
 
 
 def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
@@ -245,3 +245,24 @@ def test_overwrite_replaces_a_run_and_resume_with_overwrite_is_refused(tmp_path)
     assert not (tmp_path / "best").exists() and not (tmp_path / "train.log").exists()
     with pytest.raises(ParameterError, match="choose one"):
         check_run_folder(tmp_path, resume=True, overwrite=True)
+
+
+def test_adam_kernel_takes_the_steps_of_the_per_tensor_loop():
+    """The trainer's Adam implementation (fused on CPU) follows torch's reference loop to float32 rounding."""
+    gen = torch.Generator().manual_seed(0)
+    start = [torch.randn(shape, generator=gen) for shape in ((7, 5), (5,), (3, 2, 4))]
+    grads = [[torch.randn(p.shape, generator=gen) for p in start] for _ in range(20)]
+    runs = []
+    for kernel in (adam_kernel(torch.device("cpu")), {"foreach": False}):
+        params = [p.clone().requires_grad_() for p in start]
+        opt = torch.optim.Adam(params, lr=1e-2, weight_decay=1e-3, **kernel)
+        for step in grads:
+            for p, g in zip(params, step, strict=True):
+                p.grad = g.clone()
+            opt.step()
+        runs.append(params)
+    assert adam_kernel(torch.device("cpu")) == {"fused": True}
+    assert adam_kernel(torch.device("mps")) == {"foreach": True}
+    for fused, loop, first in zip(*runs, start, strict=True):
+        assert (fused - first).abs().max() > 0.05  # the steps moved the parameters
+        torch.testing.assert_close(fused, loop, rtol=1e-5, atol=1e-6)

@@ -153,6 +153,12 @@ def lr_at(config: TrainConfig, progress: float) -> float:
     return lo + 0.5 * (config.lr - lo) * (1 + math.cos(math.pi * min(progress, 1.0)))
 
 
+def adam_kernel(device: torch.device) -> dict[str, bool]:
+    """Adam's implementation: the fused kernel (one pass over all parameters) on CPU and CUDA, else the
+    multi-tensor one; both compute Adam's update, to float32 rounding (CPU's default is a per-tensor loop)."""
+    return {"fused": True} if device.type in ("cpu", "cuda") else {"foreach": True}
+
+
 class Trainer:
     """One training run writing ``out/last``, ``out/best`` and ``out/train.log``."""
 
@@ -177,8 +183,8 @@ class Trainer:
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.step_loss = nn.parallel.DistributedDataParallel(self.loss, device_ids=ids)
-        self.opt = torch.optim.Adam(  # foreach: one multi-tensor call per update (CPU defaults to a loop; same values)
-            self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True
+        self.opt = torch.optim.Adam(
+            self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay, **adam_kernel(self.device)
         )
         self.ema = {k: v.detach().clone() for k, v in self.model.denoiser.state_dict().items()}
         self.state = TrainState()
