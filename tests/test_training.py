@@ -261,7 +261,7 @@ def test_adam_kernel_takes_the_steps_of_the_per_tensor_loop():
                 p.grad = g.clone()
             opt.step()
         runs.append(params)
-    assert adam_kernel(torch.device("cpu")) == {"fused": True}
+    assert adam_kernel(torch.device("cpu")) == ({"fused": True} if torch.__version__ >= (2, 4) else {"foreach": True})
     assert adam_kernel(torch.device("mps")) == {"foreach": True}
     for fused, loop, first in zip(*runs, start, strict=True):
         assert (fused - first).abs().max() > 0.05  # the steps moved the parameters

@@ -153,10 +153,16 @@ def lr_at(config: TrainConfig, progress: float) -> float:
     return lo + 0.5 * (config.lr - lo) * (1 + math.cos(math.pi * min(progress, 1.0)))
 
 
+FUSED_ADAM_ON_CPU = (2, 4)
+"""The first torch version with a fused Adam kernel for CPU tensors."""
+
+
 def adam_kernel(device: torch.device) -> dict[str, bool]:
-    """Adam's implementation: the fused kernel (one pass over all parameters) on CPU and CUDA, else the
-    multi-tensor one; both compute Adam's update, to float32 rounding (CPU's default is a per-tensor loop)."""
-    return {"fused": True} if device.type in ("cpu", "cuda") else {"foreach": True}
+    """Adam's implementation: the fused kernel (one pass over all parameters) on CUDA, and on CPU from torch
+    2.4, else the multi-tensor one; both compute Adam's update, to float32 rounding (CPU's default is a
+    per-tensor loop)."""
+    fused = device.type == "cuda" or (device.type == "cpu" and torch.__version__ >= FUSED_ADAM_ON_CPU)
+    return {"fused": True} if fused else {"foreach": True}
 
 
 class Trainer:
