@@ -134,8 +134,12 @@ class SampleResult:
         }
 
     def save_json(self, path: Path) -> Path:
-        """The JSON document, written atomically (a temporary file renamed into place)."""
-        text = json.dumps(self.to_json(), indent=1)
+        """The JSON document on one line, written atomically (a temporary file renamed into place).
+
+        Unindented, so that json's C encoder writes it: an indented dump of K × N × 12 points goes through
+        its pure-Python encoder instead, several times slower.
+        """
+        text = json.dumps(self.to_json()) + "\n"
         return atomic_write(Path(path), lambda tmp: tmp.write_text(text))
 
     def plot_input(self, title: str = "") -> PlotInput:
