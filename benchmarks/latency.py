@@ -24,10 +24,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _record import RESULTS, header  # noqa: E402
+from _record import header, write  # noqa: E402
 
 from gftd_core.api import Sampler  # noqa: E402
 from gftd_core.data.scene import Scene  # noqa: E402
@@ -98,11 +97,7 @@ def main() -> None:
         "note": args.note,
         "rows": rows,
     }
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{args.name}.json"
-    path.write_text(json.dumps(record, indent=1) + "\n")
-    print(f"wrote {path}")
-    torch.set_num_threads(threads[0])
+    print(f"wrote {write(args.name, record)}")
 
 
 if __name__ == "__main__":

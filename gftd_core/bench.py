@@ -248,11 +248,9 @@ def commit() -> str:
     :data:`CODE_PATHS`; ``unknown`` outside a repository)."""
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        status = ["git", "status", "--porcelain", "--untracked-files=no", "--", *CODE_PATHS]
-        dirty = subprocess.run(status, capture_output=True, text=True)
-        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return out.stdout.strip() + ("+dirty" if uncommitted_changes() is not None else "")
 
 
 def uncommitted_changes() -> str | None:
