@@ -1356,6 +1356,30 @@ def plugins_listing_rows() -> list[str]:
     ]
 
 
+EVAL_RECORD = "paper_test_default"
+"""The record ``benchmarks/headline.sh`` writes: every `default` headline row, two one-thread processes sampling
+alternate batches of each row."""
+
+
+def evaluation_rows() -> list[str]:
+    """The five-scene test evaluation of the `default` policy (its ``pred`` rows in :data:`EVAL_RECORD`): the
+    compute seconds of every batch, summed, and half that as the wall time of two processes."""
+    path = RESULTS / f"{EVAL_RECORD}.json"
+    if not path.exists():
+        return []
+    record = json.loads(path.read_text())
+    rows = {r["split"]: r for r in record["rows"] if r["condition"] == "pred"}
+    if sorted(rows) != sorted(SPLITS):
+        return []
+    total = sum(r["seconds"] for r in rows.values())
+    share = rows["univ"]["seconds"] / total
+    return [
+        f"| five-scene K = 20 test evaluation, `default` policy (`pred` rows of `{EVAL_RECORD}`) | {total / 2:.0f} s "
+        f"on two one-thread processes: {total:.0f} s of batch compute summed, UNIV {share * 100:.0f} % "
+        f"(`benchmarks/headline.sh`, {record['date'][:10]}, commit {record['commit']}) | ≤ 300 s |"
+    ]
+
+
 def speed() -> list[str]:
     """Whole-process time, per-call latency and training throughput against issue 24's targets."""
     paths = [RESULTS / f"{n}.json" for n in SPEED_RECORDS]
@@ -1383,6 +1407,7 @@ def speed() -> list[str]:
     ratios = ", ".join(
         f"{r['split'].upper()} {r['windows_per_s'] / r['dense_windows_per_s']:.2f} ×" for r in train["rows"]
     )
+    lines += evaluation_rows()
     lines += [
         f"| training windows/s against the dense denoiser | {ratios} | ≥ 1.5 × |",
         "",

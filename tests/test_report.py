@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import sys
 from pathlib import Path
@@ -89,3 +90,17 @@ def test_commands_lose_machine_paths():
     assert report.clean_command("python paper.py --name x") == "python benchmarks/paper.py --name x"
     kept = "python paper.py --checkpoint ../runs/{split}/best"
     assert report.clean_command(kept) == kept
+
+
+def test_the_evaluation_row_halves_the_summed_batch_seconds(tmp_path, monkeypatch):
+    rows = [{"condition": "pred", "split": s, "seconds": 100.0} for s in report.SPLITS]
+    rows[2]["seconds"] = 400.0  # UNIV: 400 of 800
+    rows.append({"condition": "goal", "split": "eth", "seconds": 5000.0})
+    record = {"rows": rows, "date": "2026-12-24T00:00:00+00:00", "commit": "abc1234"}
+    (tmp_path / f"{report.EVAL_RECORD}.json").write_text(json.dumps(record))
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    (line,) = report.evaluation_rows()
+    assert "| 400 s on two one-thread processes: 800 s of batch compute summed, UNIV 50 %" in line
+    del rows[0]
+    (tmp_path / f"{report.EVAL_RECORD}.json").write_text(json.dumps(record))
+    assert report.evaluation_rows() == []  # a scene missing: no row
