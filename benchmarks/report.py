@@ -841,7 +841,17 @@ def _legacy_label(row: dict, frame: str | None) -> str:
         + _guidance_label(row)
         + _clearance_label(row)
         + _corrections_label(row)
+        + _clean_steps_label(row)
     )
+
+
+def _clean_steps_label(row: dict) -> str:
+    """``@clean-off`` (or ``@clean<S>``) for a row sampled with another ``clean_steps`` than the default's: every
+    window at ``steps`` (a record from before the rule, or with it unset)."""
+    made, current = row["_clean_steps"], SamplingPolicy.preset("default").clean_steps
+    if made == current or "@clean" in row["condition"]:
+        return ""
+    return "@clean-off" if made is None else f"@clean{made}"
 
 
 def _clearance_label(row: dict) -> str:
@@ -913,6 +923,7 @@ def merged(part: str) -> dict | None:
                 _record=rec["_name"], _commit=rec["commit"], _date=rec["date"], _machine=rec["machine"],
                 _command=r.get("command", rec["command"]), _runs=_runs(r, rec), _samples=rec["samples"],
                 _limit=rec["limit"], _steps=rec.get("steps"), _corrections=rec.get("settings", {}).get("corrections"),
+                _clean_steps=rec.get("settings", {}).get("clean_steps"),
             )  # fmt: skip
             policy = _policy_name(r, rec)
             if policy not in (None, "default"):
