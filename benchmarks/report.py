@@ -488,9 +488,11 @@ ENTRIES = [
         "75 % missing",
         "missing0.75",
         (0.420, 0.790),
-        note="Every scene was re-run on 2026-12-23 under the current frame thresholds (`paper_test_default_b`, "
-        "commit 49acfd0; UNIV `paper_test_default_univ_b`, b60e921, the same sampling code). The earlier rows ran "
-        "under the previous thresholds, which sample the same here: with 75 % of the history missing no window keeps "
+        note="Every window here is sparse (a quarter of its history observed), so the `clean_steps` rule leaves it "
+        "at `steps`: the rows of `paper_test_default` (e3fe5c1) equal to the digit those of the re-run on 2026-12-23 "
+        "under the current frame thresholds (`paper_test_default_b`, commit 49acfd0; UNIV `paper_test_default_univ_b`, "
+        "b60e921, the same sampling code). The rows before that ran under the previous thresholds, which sample the "
+        "same here: with 75 % of the history missing no window keeps "
         "the 4 observed frames the noise estimate needs. Against them ETH moved from 0.584 / 1.019 to 0.601 / 1.070 "
         "(the earlier row came from `paper_test_eth_model3`), HOTEL 0.171 → 0.174, UNIV 0.647 / 1.319 → "
         "0.647 / 1.321 and ZARA2 0.304 → 0.306, ZARA1 unchanged.",
