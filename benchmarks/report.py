@@ -488,9 +488,11 @@ ENTRIES = [
         "75 % missing",
         "missing0.75",
         (0.420, 0.790),
-        note="Every scene was re-run on 2026-12-23 under the current frame thresholds (`paper_test_default_b`, "
-        "commit 49acfd0; UNIV `paper_test_default_univ_b`, b60e921, the same sampling code). The earlier rows ran "
-        "under the previous thresholds, which sample the same here: with 75 % of the history missing no window keeps "
+        note="Every window here is sparse (a quarter of its history observed), so the `clean_steps` rule leaves it "
+        "at `steps`: the rows of `paper_test_default` (e3fe5c1) equal to the digit those of the re-run on 2026-12-23 "
+        "under the current frame thresholds (`paper_test_default_b`, commit 49acfd0; UNIV `paper_test_default_univ_b`, "
+        "b60e921, the same sampling code). The rows before that ran under the previous thresholds, which sample the "
+        "same here: with 75 % of the history missing no window keeps "
         "the 4 observed frames the noise estimate needs. Against them ETH moved from 0.584 / 1.019 to 0.601 / 1.070 "
         "(the earlier row came from `paper_test_eth_model3`), HOTEL 0.171 → 0.174, UNIV 0.647 / 1.319 → "
         "0.647 / 1.321 and ZARA2 0.304 → 0.306, ZARA1 unchanged.",
@@ -841,7 +843,17 @@ def _legacy_label(row: dict, frame: str | None) -> str:
         + _guidance_label(row)
         + _clearance_label(row)
         + _corrections_label(row)
+        + _clean_steps_label(row)
     )
+
+
+def _clean_steps_label(row: dict) -> str:
+    """``@clean-off`` (or ``@clean<S>``) for a row sampled with another ``clean_steps`` than the default's: every
+    window at ``steps`` (a record from before the rule, or with it unset)."""
+    made, current = row["_clean_steps"], SamplingPolicy.preset("default").clean_steps
+    if made == current or "@clean" in row["condition"]:
+        return ""
+    return "@clean-off" if made is None else f"@clean{made}"
 
 
 def _clearance_label(row: dict) -> str:
@@ -913,6 +925,7 @@ def merged(part: str) -> dict | None:
                 _record=rec["_name"], _commit=rec["commit"], _date=rec["date"], _machine=rec["machine"],
                 _command=r.get("command", rec["command"]), _runs=_runs(r, rec), _samples=rec["samples"],
                 _limit=rec["limit"], _steps=rec.get("steps"), _corrections=rec.get("settings", {}).get("corrections"),
+                _clean_steps=rec.get("settings", {}).get("clean_steps"),
             )  # fmt: skip
             policy = _policy_name(r, rec)
             if policy not in (None, "default"):
