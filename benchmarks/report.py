@@ -10,6 +10,7 @@ held-out sweeps, the studies' own pages) goes to the appendix.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import re
@@ -22,6 +23,7 @@ from paper import CONDITIONS
 from stress import judge
 
 from gftd_core.data.root import SPLITS
+from gftd_core.host.loading import load_registries
 from gftd_core.host.spec import parse_spec
 from gftd_core.predict.policy import SamplingPolicy
 from gftd_guidance.terms import GoalParams
@@ -848,12 +850,27 @@ def _legacy_label(row: dict, frame: str | None) -> str:
 
 
 def _clean_steps_label(row: dict) -> str:
-    """``@clean-off`` (or ``@clean<S>``) for a row sampled with another ``clean_steps`` than the default's: every
-    window at ``steps`` (a record from before the rule, or with it unset)."""
-    made, current = row["_clean_steps"], SamplingPolicy.preset("default").clean_steps
+    """``@clean-off`` (or ``@clean<S>``) for a row whose clean windows took other steps than the default's take now:
+    ``steps`` where the default cuts them (a record from before the rule, or with it unset), or ``S`` where the
+    default keeps ``steps`` (a run with a condition operator from before the predictor kept those at ``steps``).
+    A row's clean-window steps: the fewer of its ``step_counts``, else (a record without them) its ``clean_steps``."""
+    counts = row.get("step_counts")
+    made = row["_clean_steps"] if counts is None else (min(counts) if len(counts) > 1 else None)
+    current = None if _has_operator(row) else SamplingPolicy.preset("default").clean_steps
     if made == current or "@clean" in row["condition"]:
         return ""
     return "@clean-off" if made is None else f"@clean{made}"
+
+
+@functools.cache
+def _conditioner_names() -> frozenset[str]:
+    """The registered condition operators (``repaint``, ``goalpin``, ...)."""
+    return frozenset(load_registries().conditioner.names())
+
+
+def _has_operator(row: dict) -> bool:
+    """Whether the row's guidance spec holds a condition operator."""
+    return any(name in _conditioner_names() for name, _ in parse_spec(row["guidance"]))
 
 
 def _clearance_label(row: dict) -> str:

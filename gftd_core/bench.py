@@ -187,6 +187,7 @@ def score_condition(
         "resumed_batches": ours.resumed_batches,
         "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "processes": shard[1],
+        "step_counts": predictor.step_counts,
         "temperature": options.tau,
         "noisy_temperature": policy.noisy_temperature,
         "solo_temperature": policy.solo_temperature,

@@ -70,6 +70,17 @@ def test_an_explicit_step_count_is_every_windows(tiny_checkpoint) -> None:
     assert predictor.step_groups(predictor.plan(_mixed_batch())) == [(3, None)]
 
 
+def test_a_run_with_a_condition_operator_samples_every_window_at_steps(tiny_checkpoint) -> None:
+    policy = SamplingPolicy.preset("default").with_overrides(RULE)
+    predictor = build_predictor(tiny_checkpoint, "rec,repaint", policy=policy)
+    batch = _mixed_batch()
+    assert predictor.step_counts == [6] and predictor.step_groups(predictor.plan(batch)) == [(6, None)]
+    off = build_predictor(tiny_checkpoint, "rec,repaint", policy=policy.with_overrides(["clean_steps=null"]))
+    world = predictor.sample(batch, 2, torch.Generator().manual_seed(0))[0]
+    assert torch.equal(world, off.sample(batch, 2, torch.Generator().manual_seed(0))[0])
+    assert build_predictor(tiny_checkpoint, "rec", policy=policy).step_counts == [3, 6]
+
+
 def test_recording_x0_of_windows_of_two_step_counts_is_a_one_line_error(tiny_checkpoint) -> None:
     policy = SamplingPolicy.preset("default").with_overrides(RULE)
     predictor = build_predictor(tiny_checkpoint, "rec", policy=policy, options=SamplerOptions(record_x0=1))

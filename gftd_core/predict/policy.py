@@ -55,7 +55,8 @@ class SamplingPolicy(BaseModel):
     search; one correction a step), and ``x0_clip``, the clamp of x̂0 in the ancestral step that keeps
     few-step runs in the data's range, at the steps whose α_t is below ``x0_clip_alpha`` (unset: every
     step). ``clean_steps``: fewer steps for the windows that need no more (a history whose σ̂ is at most
-    ``noisy_std`` and of which at least ``sparse_observed`` was observed), the others at ``steps``. A
+    ``noisy_std`` and of which at least ``sparse_observed`` was observed), the others at ``steps``, as are all
+    windows of a run with a condition operator (RePaint, ``goalpin``: the predictor's rule). A
     predictor copies these into its sampler's options
     (:func:`~gftd_core.predict.predictor.policy_options`), so no inference setting has a value of its own
     outside the policy.
@@ -123,8 +124,8 @@ class SamplingPolicy(BaseModel):
     clean_steps: int | None = Field(
         None,
         ge=1,
-        description="steps of clean windows: σ̂ at most noisy_std, at least sparse_observed of the history seen "
-        "(unset: every window at steps)",
+        description="steps of clean windows: σ̂ at most noisy_std, at least sparse_observed of the history seen; "
+        "with a condition operator (repaint, goalpin) every window takes steps (unset: every window at steps)",
     )
     sparse_observed: float | None = Field(
         None,

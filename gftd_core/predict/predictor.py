@@ -173,7 +173,7 @@ class DiffusionPredictor:
         batch = self.model.batch_on_device(batch)
         goals, goal_mask = (None if x is None else x.to(device) for x in (goals, goal_mask))
         stats, raw = window_stats(batch, self.radius)  # once: the rules and the terms read them
-        choices = plan(self.policy, stats)
+        choices = self._plan(stats)
         groups = self.step_groups(choices)
         if len(groups) > 1 and self.sampler.options.record_x0:
             raise ParameterError(
@@ -208,7 +208,7 @@ class DiffusionPredictor:
     def step_counts(self) -> list[int]:
         """The step counts windows may sample with: ``clean_steps`` where that rule cuts steps, and ``steps``."""
         full, clean = self.sampler.schedule.steps, self.policy.clean_steps
-        return [full] if clean is None or clean >= full else [clean, full]
+        return [full] if clean is None or clean >= full or self.sampler.conditioners else [clean, full]
 
     def step_count(self, batch: Batch) -> int:
         """The reverse steps :meth:`sample` takes on ``batch``, every group's together (a progress bar's total)."""
@@ -239,7 +239,13 @@ class DiffusionPredictor:
 
     def plan(self, batch: Batch) -> WindowPlan:
         """The policy's per-window choices for ``batch``."""
-        return plan(self.policy, window_stats(batch, self.radius)[0])
+        return self._plan(window_stats(batch, self.radius)[0])
+
+    def _plan(self, stats: WindowStats) -> WindowPlan:
+        """:func:`~gftd_core.predict.policy.plan`, every window at ``steps`` where a condition operator (RePaint,
+        ``goalpin``) rewrites the sample after each step: the ``clean_steps`` rule is for guidance alone."""
+        choices = plan(self.policy, stats)
+        return replace(choices, steps=None) if self.sampler.conditioners else choices
 
     def framed(self, batch: Batch, choices: WindowPlan | None = None) -> Batch:
         """``batch`` in the agent frames the plan chose: fitted lines, fitted quadratics or the observed ones."""
