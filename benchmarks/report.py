@@ -1054,6 +1054,9 @@ COMPOSITION_RECORDS = {
 """The current defaults' composition records (each agent's energies in one system, docs/guidance.md; at 25 steps
 the first reverse step's x̂0 clamped, which no step of 50 or 100 is; 100 corrections, which change no run of 100
 steps)."""
+COMPOSITION_DEFAULT = "composition_val_clean20.json"
+"""The `default` policy's own composition record: clean windows at ``clean_steps``, the others at ``steps``
+(the step-count records above set ``--steps``, which holds every window to it)."""
 CANDIDATE_RUN = (
     " (`goal:clearance=0.4` is the default's value; other runs shared the 2-core machine, so the seconds per window "
     "are not a speed measurement)."
@@ -1178,7 +1181,7 @@ def composition_table(record: dict) -> list[str]:
 
 def composition() -> list[str]:
     """The composition benchmark (``composition.py``) at each step count, and before the energy semantics."""
-    records = {s: RESULTS / COMPOSITION_RECORDS[s] for s in COMPOSITION_STEPS}
+    records = {None: RESULTS / COMPOSITION_DEFAULT, **{s: RESULTS / COMPOSITION_RECORDS[s] for s in COMPOSITION_STEPS}}
     records = {s: json.loads(p.read_text()) for s, p in records.items() if p.exists()}
     if not records:
         return []
@@ -1206,9 +1209,12 @@ def composition() -> list[str]:
         "`gftd sample` prints a note that the goal is out of reach.",
         "",
     ]
+    policy = SamplingPolicy.preset("default")
     for steps, record in records.items():
         out += [
-            f"### {steps} steps",
+            f"### {steps} steps"
+            if steps
+            else f"### The default: clean windows at {policy.clean_steps} steps, the others at {policy.steps}",
             "",
             f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']}"
             + _run_remark(record["command"]),
