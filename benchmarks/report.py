@@ -1456,9 +1456,10 @@ def speed() -> list[str]:
     return lines
 
 
-STRESS_RECORDS = ("stress_r10", "stress_all", "stress_zara1")
-"""The stress suite's records of the shipped models (``benchmarks/stress.py``), a later record's model replacing
-an earlier one's (``stress_zara1``: the speed-augmented ``zara1``); ``stress_dense`` is before."""
+STRESS_RECORDS = ("stress_default_a", "stress_default_b")
+"""The stress suite's records of the shipped models at the current default (``benchmarks/stress.py``, two
+processes), a later record's model replacing an earlier one's; ``stress_r10``, ``stress_all`` and ``stress_zara1``
+are the same models under the 2026-12-18 policy, ``stress_dense`` before the interaction radius."""
 
 
 def _stress_cell(case: dict) -> str:
