@@ -1498,8 +1498,38 @@ def stress() -> list[str]:
             for name, row in models.items()
         ]
         lines.append(f"| {case} | " + " | ".join(cells) + " |")
-    lines += ["", *_stress_before(), ""]
+    lines += ["", *_stress_recheck(), *_stress_before(), ""]
     return lines
+
+
+STRESS_RECHECK = {
+    "the default": "stress_zara1_fast100_default",
+    "every window at 50 steps": "stress_zara1_fast100_steps50",
+}
+"""A missed cell's model and cases on more windows, at the default and with ``--set clean_steps=null``."""
+
+
+def _stress_recheck() -> list[str]:
+    """One paragraph: the missed cell's cases on more windows, under each setting of :data:`STRESS_RECHECK`."""
+    paths = {label: RESULTS / f"{name}.json" for label, name in STRESS_RECHECK.items()}
+    if not all(p.exists() for p in paths.values()):
+        return []
+    parts, commands = [], []
+    for label, path in paths.items():
+        record = json.loads(path.read_text())
+        for model, row in record["models"].items():
+            cells = ", ".join(f"{case} {_stress_cell(c)}" for case, c in row["cases"].items())
+            parts.append(f"{label}, `{model}`: {cells}")
+        commands.append(f"`{clean_command(record['command'])}`")
+    windows = re.search(r"--windows (\d+)", commands[0])
+    return [
+        f"A missed cell on more windows ({windows.group(1) if windows else 'more'} a model): "
+        + "; ".join(parts)
+        + ". Commands: "
+        + "; ".join(commands)
+        + ".",
+        "",
+    ]
 
 
 def _stress_before() -> list[str]:
