@@ -1514,16 +1514,16 @@ def _stress_recheck() -> list[str]:
     paths = {label: RESULTS / f"{name}.json" for label, name in STRESS_RECHECK.items()}
     if not all(p.exists() for p in paths.values()):
         return []
-    parts, commands = [], []
+    parts, commands, windows = [], [], set()
     for label, path in paths.items():
         record = json.loads(path.read_text())
         for model, row in record["models"].items():
             cells = ", ".join(f"{case} {_stress_cell(c)}" for case, c in row["cases"].items())
             parts.append(f"{label}, `{model}`: {cells}")
+            windows.add(row["windows"])
         commands.append(f"`{clean_command(record['command'])}`")
-    windows = re.search(r"--windows (\d+)", commands[0])
     return [
-        f"A missed cell on more windows ({windows.group(1) if windows else 'more'} a model): "
+        f"A missed cell on more windows ({', '.join(map(str, sorted(windows)))} a model): "
         + "; ".join(parts)
         + ". Commands: "
         + "; ".join(commands)

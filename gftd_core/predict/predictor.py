@@ -206,7 +206,8 @@ class DiffusionPredictor:
 
     @property
     def step_counts(self) -> list[int]:
-        """The step counts windows may sample with: ``clean_steps`` where that rule cuts steps, and ``steps``."""
+        """The step counts windows may sample with: ``clean_steps`` where that rule cuts steps, and ``steps``; only
+        ``steps`` with a condition operator (RePaint, ``goalpin``), which rewrites the sample after each step."""
         full, clean = self.sampler.schedule.steps, self.policy.clean_steps
         return [full] if clean is None or clean >= full or self.sampler.conditioners else [clean, full]
 
@@ -242,10 +243,10 @@ class DiffusionPredictor:
         return self._plan(window_stats(batch, self.radius)[0])
 
     def _plan(self, stats: WindowStats) -> WindowPlan:
-        """:func:`~gftd_core.predict.policy.plan`, every window at ``steps`` where a condition operator (RePaint,
-        ``goalpin``) rewrites the sample after each step: the ``clean_steps`` rule is for guidance alone."""
+        """:func:`~gftd_core.predict.policy.plan`, every window at ``steps`` where :attr:`step_counts` holds one
+        count (a condition operator among them: the ``clean_steps`` rule is for guidance alone)."""
         choices = plan(self.policy, stats)
-        return replace(choices, steps=None) if self.sampler.conditioners else choices
+        return choices if len(self.step_counts) > 1 else replace(choices, steps=None)
 
     def framed(self, batch: Batch, choices: WindowPlan | None = None) -> Batch:
         """``batch`` in the agent frames the plan chose: fitted lines, fitted quadratics or the observed ones."""
