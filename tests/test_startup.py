@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import gc
 import importlib
 import subprocess
 import sys
@@ -42,6 +43,37 @@ def test_each_lazy_commands_line_is_the_start_of_its_own_help(name: str) -> None
     command = cli_app.load_command(name, getattr(importlib.import_module(module), attribute))
     assert command.name == name
     assert " ".join((command.help or "").split()).startswith(short.rstrip(".")), (name, command.help)
+
+
+def test_a_first_import_runs_with_the_collector_off_and_freezes_what_it_loaded() -> None:
+    """The lazy import pauses the cyclic collector, freezes the imported objects and turns it back on,
+    also when the import fails; a collector the caller had switched off stays off."""
+    frozen = gc.get_freeze_count()
+    try:
+        with cli_app.collector_paused():
+            assert not gc.isenabled()
+            loaded = [[i] for i in range(10)]
+        assert gc.isenabled() and gc.get_freeze_count() >= frozen + len(loaded)
+        with pytest.raises(ModuleNotFoundError), cli_app.collector_paused():
+            importlib.import_module("gftd_core.no_such_module")
+        assert gc.isenabled()
+        gc.disable()
+        with cli_app.collector_paused():
+            pass
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+        gc.unfreeze()
+
+
+def test_a_command_imported_from_the_console_leaves_the_collector_on() -> None:
+    probe = (
+        "import gc, sys\nfrom gftd_core.cli.app import main\n"
+        "try:\n    main(['sample', '--help'])\nexcept SystemExit:\n    pass\n"
+        "print(gc.isenabled(), gc.get_freeze_count() > 0, 'torch' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "True True True"
 
 
 def test_compiling_waits_until_a_run_has_shown_itself_long(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -8,11 +8,12 @@ typer context.
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib
 import json
 import sys
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -80,7 +81,9 @@ class LazyGroup(TyperGroup):
         module, attribute, short = LAZY_COMMANDS[cmd_name]
         if self._listing:  # the group's help: the short line, no import
             return TyperCommand(name=cmd_name, help=short, callback=lambda: None)
-        self.commands[cmd_name] = load_command(cmd_name, getattr(importlib.import_module(module), attribute))
+        with collector_paused() if module not in sys.modules else contextlib.nullcontext():
+            target = getattr(importlib.import_module(module), attribute)
+        self.commands[cmd_name] = load_command(cmd_name, target)
         return self.commands[cmd_name]
 
     def format_help(self, ctx: Any, formatter: Any) -> None:
@@ -89,6 +92,26 @@ class LazyGroup(TyperGroup):
             super().format_help(ctx, formatter)
         finally:
             self._listing = False
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Run an import (a sub-command's module, torch with it) with Python's cyclic garbage collector off.
+
+    Importing torch allocates about a million long-lived objects, and the collector's full passes
+    over them while they arrive free almost nothing; afterwards :func:`gc.freeze` moves everything
+    alive to the permanent generation, so the command's own collections skip the imported modules
+    too. The collector is switched back on (if it was on) whatever the import raised. Used for a
+    module's first import only, so a process (a test session, a notebook) freezes a handful of times.
+    """
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.freeze()
+        if enabled:
+            gc.enable()
 
 
 def load_command(name: str, target: Any) -> Any:

@@ -152,13 +152,18 @@ def _frame_step(frames: np.ndarray, source: str) -> int:
 
 
 def _tracks(data: np.ndarray, agents: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    """``(len(agents), len(frames), 2)`` positions of ``agents`` at ``frames``, NaN where unseen."""
+    """``(len(agents), len(frames), 2)`` positions of ``agents`` at ``frames``, NaN where unseen.
+
+    ``data`` rows ``frame ped x y`` hold each ``(frame, ped)`` once (:func:`read_sgan_file` checks).
+    """
     track = np.full((len(agents), len(frames), 2), np.nan)
-    lookup = {int(a): i for i, a in enumerate(agents)}
-    slot = {int(f): j for j, f in enumerate(frames)}
-    for f, a, x, y in data:
-        if int(a) in lookup and int(f) in slot:
-            track[lookup[int(a)], slot[int(f)]] = (x, y)
+    agents, frames = np.asarray(agents, dtype=np.int64), np.asarray(frames, dtype=np.int64)
+    frame_ids, agent_ids = data[:, 0].astype(np.int64), data[:, 1].astype(np.int64)
+    keep = np.isin(agent_ids, agents) & np.isin(frame_ids, frames)
+    by_agent, by_frame = np.argsort(agents), np.argsort(frames)
+    rows = by_agent[np.searchsorted(agents, agent_ids[keep], sorter=by_agent)]
+    slots = by_frame[np.searchsorted(frames, frame_ids[keep], sorter=by_frame)]
+    track[rows, slots] = data[keep, 2:4]
     return track
 
 
