@@ -45,20 +45,24 @@ def test_each_lazy_commands_line_is_the_start_of_its_own_help(name: str) -> None
     assert " ".join((command.help or "").split()).startswith(short.rstrip(".")), (name, command.help)
 
 
-def test_a_first_import_runs_with_the_collector_off_and_freezes_what_it_loaded() -> None:
-    """The lazy import pauses the cyclic collector, freezes the imported objects and turns it back on,
-    also when the import fails; a collector the caller had switched off stays off."""
-    frozen = gc.get_freeze_count()
+def test_imports_run_with_the_collector_off_and_the_first_freezes_what_it_loaded() -> None:
+    """The lazy import pauses the cyclic collector, freezes the imported objects (the first time in a
+    process) and turns it back on, also when the import fails; a collector switched off stays off."""
+    gc.unfreeze()
     try:
-        with cli_app.collector_paused():
+        with runtime.collector_paused():
             assert not gc.isenabled()
             loaded = [[i] for i in range(10)]
-        assert gc.isenabled() and gc.get_freeze_count() >= frozen + len(loaded)
-        with pytest.raises(ModuleNotFoundError), cli_app.collector_paused():
+        frozen = gc.get_freeze_count()
+        assert gc.isenabled() and frozen >= len(loaded)
+        with runtime.collector_paused():
+            more = [[i] for i in range(10)]
+        assert gc.get_freeze_count() == frozen and more  # frozen once a process
+        with pytest.raises(ModuleNotFoundError), runtime.collector_paused():
             importlib.import_module("gftd_core.no_such_module")
         assert gc.isenabled()
         gc.disable()
-        with cli_app.collector_paused():
+        with runtime.collector_paused():
             pass
         assert not gc.isenabled()
     finally:

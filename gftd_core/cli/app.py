@@ -8,12 +8,11 @@ typer context.
 from __future__ import annotations
 
 import contextlib
-import gc
 import importlib
 import json
 import sys
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -28,7 +27,7 @@ from gftd_core.cli.state import CliState
 from gftd_core.host import listing
 from gftd_core.host.errors import GftdError, GftdWarning
 from gftd_core.host.registry import Component, format_validation_error
-from gftd_core.host.runtime import check_compile_env
+from gftd_core.host.runtime import check_compile_env, collector_paused
 
 LAZY_COMMANDS: dict[str, tuple[str, str, str]] = {
     "data": (
@@ -92,26 +91,6 @@ class LazyGroup(TyperGroup):
             super().format_help(ctx, formatter)
         finally:
             self._listing = False
-
-
-@contextlib.contextmanager
-def collector_paused() -> Iterator[None]:
-    """Run an import (a sub-command's module, torch with it) with Python's cyclic garbage collector off.
-
-    Importing torch allocates about a million long-lived objects, and the collector's full passes
-    over them while they arrive free almost nothing; afterwards :func:`gc.freeze` moves everything
-    alive to the permanent generation, so the command's own collections skip the imported modules
-    too. The collector is switched back on (if it was on) whatever the import raised. Used for a
-    module's first import only, so a process (a test session, a notebook) freezes a handful of times.
-    """
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.freeze()
-        if enabled:
-            gc.enable()
 
 
 def load_command(name: str, target: Any) -> Any:

@@ -9,6 +9,7 @@ from pathlib import Path
 import typer
 
 from gftd_core.host.loading import Registries, load_registries
+from gftd_core.host.runtime import collector_paused
 
 
 @dataclass
@@ -21,7 +22,8 @@ class CliState:
     def registries(self) -> Registries:
         """All installed plugins plus those in the ``--plugins-dir`` folders."""
         if self._registries is None:
-            self._registries = load_registries(plugins_dirs=self.plugins_dirs)
+            with collector_paused():  # the plugins' modules, torch too where nothing imported it yet
+                self._registries = load_registries(plugins_dirs=self.plugins_dirs)
         return self._registries
 
 

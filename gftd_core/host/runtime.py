@@ -24,12 +24,18 @@ own default; :func:`set_threads` applies it or an explicit count (docs/choices.m
 Compiling. ``GFTD_COMPILE`` (``0``, ``1`` or unset) is checked by :func:`check_compile_env`;
 :func:`configure_compile_cache` points inductor's on-disk cache at a persistent per-user folder, so the
 fused edge kernel (:mod:`gftd_core.model.edge_kernels`) is compiled once per machine.
+
+Start-up. :func:`collector_paused` keeps Python's cyclic garbage collector off while a command imports
+torch and the plugins, then freezes what they loaded (the CLI's lazy commands and its first plugin load).
 """
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import os
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -221,3 +227,24 @@ def configure_compile_cache() -> Path:
             return Path(os.environ.get("TMPDIR", "/tmp"))
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(folder)
     return Path(os.environ["TORCHINDUCTOR_CACHE_DIR"])
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Run imports (a command's module, torch and the plugins with it) with the cyclic collector off.
+
+    Importing torch allocates about a million long-lived objects, and the collector's full passes
+    over them while they arrive free almost nothing. Afterwards, in a process that has frozen nothing
+    yet, :func:`gc.freeze` moves everything alive to the permanent generation, so the command's own
+    collections skip the imported modules too; later uses (a test session, a notebook running many
+    commands) only pause. The collector is switched back on (if it was on) whatever the imports raised.
+    """
+    enabled, first = gc.isenabled(), gc.get_freeze_count() == 0
+    gc.disable()
+    try:
+        yield
+    finally:
+        if first:
+            gc.freeze()
+        if enabled:
+            gc.enable()
