@@ -1377,18 +1377,14 @@ def _source(record: dict) -> str:
     return f"`{clean_command(record['command'])}` ({record['date'][:10]}, commit {commit})"
 
 
-def plugins_listing_rows() -> list[str]:
-    """The ``gftd plugins`` row of the speed table, from ``startup_plugins`` (``startup.py --only``), if run."""
-    path = RESULTS / "startup_plugins.json"
-    if not path.exists():
-        return []
-    record = json.loads(path.read_text())
-    best = {r["command"]: r["best_s"] for r in record["rows"]}
+def plugins_listing_rows(startup: dict) -> list[str]:
+    """The ``gftd plugins`` row of the speed table, from the ``startup`` record's rows (``startup.py``)."""
+    best = {r["command"]: r["best_s"] for r in startup["rows"]}
     stored, refresh = best["gftd plugins (the stored listing)"], best["gftd plugins --refresh (every plugin imported)"]
     return [
         f"| `gftd plugins`, whole process | {stored:.2f} s from the stored listing, no torch imported "
-        f"(`gftd --help` {best['gftd --help']:.2f} s); {refresh:.2f} s with `--refresh`, every plugin imported "
-        f"(`{clean_command(record['command'])}`, {record['date'][:10]}, {record.get('note', '')}) | no torch |"
+        f"(`gftd --help` {best['gftd --help']:.2f} s); {refresh:.2f} s with `--refresh`, every plugin imported | "
+        "no torch |"
     ]
 
 
@@ -1436,7 +1432,7 @@ def speed() -> list[str]:
         f"| `gftd sample`, whole process (26-agent UNIV window, `rec`) | {sample:.2f} s: {dense / sample:.1f} × the "
         f"dense reference's {dense:.2f} s; `import torch` alone {torch_import:.2f} s | ≤ 2.5 s |",
     ]
-    lines += plugins_listing_rows()
+    lines += plugins_listing_rows(startup)
     for policy, target in (("default", "≤ 0.1 s at 6, ≤ 0.5 s at 26"), ("fast", "-")):
         shown = ", ".join(f"{calls[(policy, n)]:.3f} s at {n}" for n in (1, 6, 26, 60) if (policy, n) in calls)
         lines.append(f"| per call, kept `Sampler`, `{policy}` policy | {shown} agents | {target} |")
