@@ -103,6 +103,14 @@ class SampleResult:
         return self.world[:, :, self.scene.history.shape[1] :]
 
     @property
+    def history_error(self) -> float:
+        """Mean distance in metres between the samples' observed frames and the observed history (its
+        observed frames only, every agent and sample): how closely the samples keep to what was seen."""
+        seen = self.scene.mask.astype(bool)
+        gaps = np.linalg.norm(self.world[:, :, : seen.shape[1]] - self.scene.history[None], axis=-1)
+        return float(gaps[:, seen].mean())
+
+    @property
     def losses(self) -> dict[str, list[float]]:
         """Each term's final (unweighted) loss per drawn sample (with a selector: per candidate, M of them)."""
         return {k: v.tolist() for k, v in self.output.final_losses.items()}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from importlib import resources
 from pathlib import Path
@@ -62,6 +63,20 @@ def test_sample_result_futures_losses_traces_json_and_plot(tiny_checkpoint, tmp_
     assert np.allclose(doc["agents"][2]["futures"], result.futures[:, 2], atol=1e-4)
     png = result.plot(tmp_path / "scene.png", title="api")
     assert png.stat().st_size > 10_000
+
+
+def test_history_error_is_the_mean_distance_to_the_observed_frames_only(tiny_checkpoint):
+    result = _sample(tiny_checkpoint, Reconstruction())
+    scene = result.scene
+    manual = np.linalg.norm(result.world[:, :, :8] - scene.history, axis=-1).mean()  # the demo: every frame seen
+    assert result.history_error == pytest.approx(float(manual))
+    world = result.world.copy()
+    world[:, :, :8] = scene.history + np.array([0.3, 0.4])  # 0.5 m off at every frame
+    world[:, 0, :3] = 1e3  # far off where agent 1 was not seen
+    mask = scene.mask.copy()
+    mask[0, :3] = False
+    unseen = dataclasses.replace(result, world=world, scene=dataclasses.replace(scene, mask=mask))
+    assert unseen.history_error == pytest.approx(0.5)
 
 
 def test_traces_are_off_by_default(tiny_checkpoint):

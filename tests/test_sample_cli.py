@@ -115,6 +115,8 @@ def test_sample_the_bundled_demo_scene(tiny_checkpoint, tmp_path, capsys):
     args = _sample_args(tiny_checkpoint, out, "--guidance", "rec,rep:radius=0.4:weight=0.2", "--plot", str(png))
     code, stdout, _ = run_cli(args, capsys)
     assert code == 0 and "wrote" in stdout and str(png) in stdout
+    line = r"; history error \d+\.\d{3} m; final losses rec=[-\d.]+, rep=[-\d.]+; endpoint spread 1: "
+    assert re.search(line, stdout), stdout
     doc = _check_output(out, [1, 2, 3, 4], png=png)
     assert sorted(doc["losses"]) == ["rec", "rep"] and all(len(v) == 3 for v in doc["losses"].values())
     assert doc["agents"][0]["goal"] == [3.5, 1.0]

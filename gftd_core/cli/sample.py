@@ -355,6 +355,7 @@ def sample_command(
         result.animate(animate, title=path.name)
     if animate_denoising is not None:
         result.animate_denoising(animate_denoising, title=path.name)
-    summary = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
+    losses = ", ".join(f"{k}={sum(v) / len(v):.3f}" for k, v in result.losses.items())
+    fit = f"history error {result.history_error:.3f} m" + (f"; final losses {losses}" if losses else "")
     spread = spread_text(spread_summary(result.futures, the_scene.agent_ids))
-    typer.echo(f"wrote {written}{drawn} ({samples} samples, {len(the_scene.agent_ids)} agents; {summary}; {spread})")
+    typer.echo(f"wrote {written}{drawn} ({samples} samples, {len(the_scene.agent_ids)} agents; {fit}; {spread})")
