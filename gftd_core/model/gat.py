@@ -118,7 +118,7 @@ class GATCondition:
     ``True`` where ``i`` or ``j`` is padding or the pair lies beyond the radius;
     ``real``: ``(W, 1, N, 1)`` bool agent mask;
     ``logit_vec`` ``(H, L·h)`` and ``logit_bias`` ``(L·h,)``: folded edge-logit terms of all
-    layers (layer-major); ``messages``: per layer ``(M (h, H/h, H), V b_2 (H,))``.
+    layers (layer-major); ``messages``: per layer ``(M (H, h·H), V b_2 (H,))``, ``M`` block-diagonal over heads.
     """
 
     edge_pre: Tensor
@@ -365,10 +365,16 @@ class GATLayer(nn.Module):
         return self.att_edge @ edge_out.weight, self.att_edge @ edge_out.bias
 
     def fold_messages(self, edge_out: nn.Linear) -> tuple[Tensor, Tensor]:
-        """``M = V W_2`` as ``(h, H/h, H)`` and ``V b_2`` ``(H,)``: the edge message term on ``φ``."""
+        """``M = V W_2`` and ``V b_2`` ``(H,)``: the edge message term on ``φ``.
+
+        ``M`` is laid out block-diagonally as ``(H, h·H)``: head ``k``'s ``H/h`` output rows read only its
+        own ``Σ_j α_k^{ij} φ^{ij}``, so one :func:`~torch.nn.functional.linear` applies every head's block
+        (one plain matrix product with one head).
+        """
         v = self.edge_msg.weight
-        mat = (v @ edge_out.weight).view(self.heads, -1, v.shape[1])
-        return mat, v @ edge_out.bias
+        hid = v.shape[1]
+        rows = (v @ edge_out.weight).view(self.heads, -1, hid)
+        return torch.block_diag(*rows.unbind(0)) if self.heads > 1 else rows[0], v @ edge_out.bias
 
     def forward(
         self,
@@ -392,8 +398,8 @@ class GATLayer(nn.Module):
         from_nodes = (alpha @ wx.transpose(1, 2)).transpose(1, 2)
         mat, bias = messages
         weights = (alpha if edge_jacobian else alpha.detach()).transpose(1, 2)
-        from_edges = torch.einsum("bnhk,hdk->bnhd", edges.reduce(weights), mat)
-        x = self.norm(x + (from_nodes + from_edges).reshape(b, n, hid) + bias)
+        from_edges = F.linear(edges.reduce(weights).flatten(-2), mat)
+        x = self.norm(x + (from_nodes.reshape(b, n, hid) + from_edges) + bias)
         return self.ff(x)
 
 
