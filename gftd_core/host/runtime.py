@@ -236,10 +236,15 @@ def collector_paused() -> Iterator[None]:
     Importing torch allocates about a million long-lived objects, and the collector's full passes
     over them while they arrive free almost nothing. Afterwards, in a process that has frozen nothing
     yet, :func:`gc.freeze` moves everything alive to the permanent generation, so the command's own
-    collections skip the imported modules too; later uses (a test session, a notebook running many
-    commands) only pause. The collector is switched back on (if it was on) whatever the imports raised.
+    collections, and the full one at interpreter exit, skip the imported modules too; later uses (a
+    test session, a notebook running many commands) only pause. A process ``torchrun`` started
+    (``WORLD_SIZE`` > 1) only pauses: with the modules frozen, a gloo worker could abort at exit
+    ("terminate called without an active exception", about one run in twenty of
+    ``tests/test_training.py::test_torchrun_two_cpu_processes``). The collector is switched back on (if
+    it was on) whatever the imports raised.
     """
-    enabled, first = gc.isenabled(), gc.get_freeze_count() == 0
+    launched = os.environ.get("WORLD_SIZE", "1").strip() not in ("", "0", "1")
+    enabled, first = gc.isenabled(), gc.get_freeze_count() == 0 and not launched
     gc.disable()
     try:
         yield
