@@ -48,15 +48,15 @@ def test_each_lazy_commands_line_is_the_start_of_its_own_help(name: str) -> None
 def test_imports_run_with_the_collector_off_and_the_first_freezes_what_it_loaded(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """The lazy import pauses the cyclic collector, freezes the imported objects (the first time in a
-    process, not under torchrun) and turns it back on, also when the import fails; a collector switched
-    off stays off."""
+    """The lazy import pauses the cyclic collector (not under torchrun), freezes the imported objects
+    (the first time in a process) and turns it back on, also when the import fails; a collector
+    switched off stays off."""
     gc.unfreeze()
     try:
         monkeypatch.setenv("WORLD_SIZE", "2")
         with runtime.collector_paused():
-            assert not gc.isenabled()
-        assert gc.isenabled() and gc.get_freeze_count() == 0, "a torchrun process only pauses"
+            assert gc.isenabled(), "a torchrun process leaves the collector alone"
+        assert gc.get_freeze_count() == 0
         monkeypatch.delenv("WORLD_SIZE")
         with runtime.collector_paused():
             assert not gc.isenabled()

@@ -238,13 +238,15 @@ def collector_paused() -> Iterator[None]:
     yet, :func:`gc.freeze` moves everything alive to the permanent generation, so the command's own
     collections, and the full one at interpreter exit, skip the imported modules too; later uses (a
     test session, a notebook running many commands) only pause. A process ``torchrun`` started
-    (``WORLD_SIZE`` > 1) only pauses: with the modules frozen, a gloo worker could abort at exit
-    ("terminate called without an active exception", about one run in twenty of
+    (``WORLD_SIZE`` > 1) leaves the collector alone: with it paused or the modules frozen, a gloo
+    rank could abort at exit ("terminate called without an active exception", in
     ``tests/test_training.py::test_torchrun_two_cpu_processes``). The collector is switched back on (if
     it was on) whatever the imports raised.
     """
-    launched = os.environ.get("WORLD_SIZE", "1").strip() not in ("", "0", "1")
-    enabled, first = gc.isenabled(), gc.get_freeze_count() == 0 and not launched
+    if os.environ.get("WORLD_SIZE", "1").strip() not in ("", "0", "1"):
+        yield
+        return
+    enabled, first = gc.isenabled(), gc.get_freeze_count() == 0
     gc.disable()
     try:
         yield
