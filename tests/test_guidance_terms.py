@@ -57,13 +57,6 @@ def _sample(model: TrajectoryModel, scene: Scene, guidance, samples: int = 16, *
     return Sampler(model, guidance, options=SamplerOptions(**options)).sample(scene, samples=samples, seed=0)
 
 
-def _history_error(result: SampleResult) -> float:
-    """Mean distance (m) between sampled and observed history over observed frames."""
-    s = result.scene
-    err = np.linalg.norm(result.world[:, :, :8] - s.history[None], axis=-1)
-    return float(err[:, s.mask].mean())
-
-
 # -- goal ------------------------------------------------------------------------------------------
 
 
@@ -100,7 +93,7 @@ def test_goal_at_its_defaults_reaches_the_goals_at_any_step_count(gaussian_model
     guided = Sampler(gaussian_model_100, Reconstruction() + Goal(), steps=steps).sample(scene, 16, seed=0)
     assert _final_distance(rec_only, walks) > 0.5
     assert _final_distance(guided, walks) < 0.1
-    assert _history_error(guided) < 1.5 * _history_error(rec_only) + 0.02
+    assert guided.history_error < 1.5 * rec_only.history_error + 0.02
     distance = np.linalg.norm(guided.futures[:, :, -1] - walks[None, :, -1], axis=-1)
     energy = (distance**2 / (2 * 0.1**2)).sum(-1)  # on the clean sample: ΠGDM's spread term is 0
     assert guided.losses["goal"] == pytest.approx(energy, rel=1e-4, abs=1e-5)
@@ -142,7 +135,7 @@ def test_a_weak_goal_still_helps_and_never_breaks_the_history(gaussian_model):
     rec_only = _sample(gaussian_model, scene, Reconstruction(weight=0.3))
     guided = _sample(gaussian_model, scene, Reconstruction(weight=0.3) + Goal(weight=0.1))
     assert _final_distance(guided, walks) < 0.7 * _final_distance(rec_only, walks)
-    assert _history_error(guided) < 1.2 * _history_error(rec_only) + 0.02
+    assert guided.history_error < 1.2 * rec_only.history_error + 0.02
 
 
 def test_goal_needs_goals_and_ignores_agents_without_one():
