@@ -52,6 +52,7 @@ def test_imports_run_with_the_collector_off_and_the_first_freezes_what_it_loaded
     (the first time in a process) and turns it back on, also when the import fails; a collector
     switched off stays off."""
     gc.unfreeze()
+    monkeypatch.setattr(runtime, "_FREEZE_IMPORTS", [True])  # as the gftd console entry point sets it
     try:
         monkeypatch.setenv("WORLD_SIZE", "2")
         with runtime.collector_paused():
@@ -80,8 +81,8 @@ def test_imports_run_with_the_collector_off_and_the_first_freezes_what_it_loaded
 
 def test_a_command_imported_from_the_console_leaves_the_collector_on() -> None:
     probe = (
-        "import gc, sys\nfrom gftd_core.cli.app import main\n"
-        "try:\n    main(['sample', '--help'])\nexcept SystemExit:\n    pass\n"
+        "import gc, sys\nfrom gftd_core.cli.app import main\nsys.argv = ['gftd', 'sample', '--help']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
         "print(gc.isenabled(), gc.get_freeze_count() > 0, 'torch' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)

@@ -27,7 +27,7 @@ from gftd_core.cli.state import CliState
 from gftd_core.host import listing
 from gftd_core.host.errors import GftdError, GftdWarning
 from gftd_core.host.registry import Component, format_validation_error
-from gftd_core.host.runtime import check_compile_env, collector_paused
+from gftd_core.host.runtime import check_compile_env, collector_paused, freeze_imports
 
 LAZY_COMMANDS: dict[str, tuple[str, str, str]] = {
     "data": (
@@ -215,7 +215,10 @@ def _one_line_warnings(show: Callable[..., None]) -> Callable[..., None]:
 
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app, turning user errors (usage errors too) into one line and
-    :class:`GftdWarning` into one ``warning:`` line each."""
+    :class:`GftdWarning` into one ``warning:`` line each. Without ``argv`` (the ``gftd`` script,
+    ``python -m``) the process is gftd's own: its imports are frozen once loaded (``freeze_imports``)."""
+    if argv is None:
+        freeze_imports()
     with warnings.catch_warnings():
         warnings.simplefilter("always", GftdWarning)
         warnings.showwarning = _one_line_warnings(warnings.showwarning)

@@ -229,24 +229,34 @@ def configure_compile_cache() -> Path:
     return Path(os.environ["TORCHINDUCTOR_CACHE_DIR"])
 
 
+_FREEZE_IMPORTS: list[bool] = [False]
+"""Whether :func:`collector_paused` freezes: set by the ``gftd`` console entry point (:func:`freeze_imports`)."""
+
+
+def freeze_imports() -> None:
+    """Let :func:`collector_paused` freeze what the imports loaded: for a process that is ``gftd`` itself
+    (the console entry point), not one that runs commands in-process (a test session, a notebook)."""
+    _FREEZE_IMPORTS[0] = True
+
+
 @contextlib.contextmanager
 def collector_paused() -> Iterator[None]:
     """Run imports (a command's module, torch and the plugins with it) with the cyclic collector off.
 
     Importing torch allocates about a million long-lived objects, and the collector's full passes
-    over them while they arrive free almost nothing. Afterwards, in a process that has frozen nothing
-    yet, :func:`gc.freeze` moves everything alive to the permanent generation, so the command's own
-    collections, and the full one at interpreter exit, skip the imported modules too; later uses (a
-    test session, a notebook running many commands) only pause. A process ``torchrun`` started
-    (``WORLD_SIZE`` > 1) leaves the collector alone: with it paused or the modules frozen, a gloo
-    rank could abort at exit ("terminate called without an active exception", in
+    over them while they arrive free almost nothing. Afterwards, in the ``gftd`` process itself
+    (:func:`freeze_imports`) and once, :func:`gc.freeze` moves everything alive to the permanent
+    generation, so the command's own collections, and the full one at interpreter exit, skip the
+    imported modules too; a process that runs commands in-process only pauses. A process ``torchrun``
+    started (``WORLD_SIZE`` > 1) leaves the collector alone: a gloo rank there could abort at exit
+    ("terminate called without an active exception", in
     ``tests/test_training.py::test_torchrun_two_cpu_processes``). The collector is switched back on (if
     it was on) whatever the imports raised.
     """
     if os.environ.get("WORLD_SIZE", "1").strip() not in ("", "0", "1"):
         yield
         return
-    enabled, first = gc.isenabled(), gc.get_freeze_count() == 0
+    enabled, first = gc.isenabled(), _FREEZE_IMPORTS[0] and gc.get_freeze_count() == 0
     gc.disable()
     try:
         yield
