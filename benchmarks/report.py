@@ -1412,6 +1412,23 @@ def evaluation_rows() -> list[str]:
     ]
 
 
+def training_ratios(rows: list[dict]) -> str:
+    """Each split's training rate over the dense denoiser's (``train_speed.py --dense``), and with ``--compile``
+    where the record has it, with the range of its warm-up."""
+
+    def ratios(key: str) -> str:
+        return ", ".join(f"{r['split'].upper()} {r[key] / r['dense_windows_per_s']:.2f} ×" for r in rows)
+
+    text = ratios("windows_per_s")
+    if all("compiled_windows_per_s" in r for r in rows):
+        warm = [r["compile_warmup_s"] for r in rows]
+        text = (
+            f"eager: {text}; `gftd train --compile`: {ratios('compiled_windows_per_s')}, "
+            f"after a warm-up of {min(warm):.0f}-{max(warm):.0f} s"
+        )
+    return text
+
+
 def speed() -> list[str]:
     """Whole-process time, per-call latency and training throughput against issue 24's targets."""
     paths = [RESULTS / f"{n}.json" for n in SPEED_RECORDS]
@@ -1436,12 +1453,9 @@ def speed() -> list[str]:
     for policy, target in (("default", "≤ 0.1 s at 6, ≤ 0.5 s at 26"), ("fast", "-")):
         shown = ", ".join(f"{calls[(policy, n)]:.3f} s at {n}" for n in (1, 6, 26, 60) if (policy, n) in calls)
         lines.append(f"| per call, kept `Sampler`, `{policy}` policy | {shown} agents | {target} |")
-    ratios = ", ".join(
-        f"{r['split'].upper()} {r['windows_per_s'] / r['dense_windows_per_s']:.2f} ×" for r in train["rows"]
-    )
     lines += evaluation_rows()
     lines += [
-        f"| training windows/s against the dense denoiser | {ratios} | ≥ 1.5 × |",
+        f"| training windows/s against the dense denoiser | {training_ratios(train['rows'])} | ≥ 1.5 × |",
         "",
         "`fast` is 10 steps with the x̂0 clamp (`gftd_core/policies/fast.toml`; docs/choices.md has its accuracy "
         "cost). The dense reference is `gftd_core.testing.gat_reference.dense_batched`. Commands: "

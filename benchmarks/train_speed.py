@@ -1,12 +1,14 @@
 """Training throughput: windows/s and seconds per epoch for each split's train part.
 
-    python benchmarks/train_speed.py [--threads 1] [--batches 40] [--dense]
+    python benchmarks/train_speed.py [--threads 1] [--batches 40] [--dense] [--compile]
 
 Times ``--batches`` optimizer steps of the bundled configuration
 (configs/bundled.toml) on each split and extrapolates to one epoch; writes
 ``benchmarks/results/train_speed.{json,md}`` (``--name``). With ``--dense``, the same steps
 again through the plain dense denoiser (:class:`~gftd_core.testing.gat_reference.DenseGAT`:
-every edge embedding materialised, the same weights), and the ratio of the two rates.
+every edge embedding materialised, the same weights), and the ratio of the two rates. With
+``--compile``, the same steps again with ``compile = true``: once untimed (the warm-up: every batch
+shape class traced and compiled, or read from inductor's cache), then timed.
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ from gftd_core.train.trainer import Trainer
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "bundled.toml"
 
 
-def measure(split: str, batches: int, regs, dense: bool = False) -> dict:
+def measure(split: str, batches: int, regs, dense: bool = False, compiled: bool = False) -> dict:
     """Windows per second over the first ``batches`` optimizer steps of epoch 0 (``dense``: the dense denoiser),
-    after one untimed step on another batch (first-call allocations go to neither side)."""
-    cfg = load_config(CONFIG, [], split=split, data_root=_record.data_root())
+    after one untimed step on another batch (first-call allocations go to neither side); ``compiled``: through
+    ``compile = true``, after an untimed pass over the same batches, whose seconds are ``warmup_s``."""
+    cfg = load_config(CONFIG, ["compile=true"] if compiled else [], split=split, data_root=_record.data_root())
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=split)
     train = source.windows("train")
     trainer = Trainer(cfg, train, source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
@@ -40,6 +43,10 @@ def measure(split: str, batches: int, regs, dense: bool = False) -> dict:
     gen = torch.Generator().manual_seed(0)
     used = chunks[:batches]
     trainer.train_step(collate([train[i] for i in chunks[-1]]), torch.Generator().manual_seed(1), 0.5)
+    warmup = time.perf_counter()
+    for chunk in used if compiled else []:
+        trainer.train_step(collate([train[i] for i in chunk]), torch.Generator().manual_seed(2), 0.5)
+    warmup = time.perf_counter() - warmup
     start = time.perf_counter()
     for chunk in used:
         trainer.train_step(collate([train[i] for i in chunk]), gen, 0.5)
@@ -52,6 +59,7 @@ def measure(split: str, batches: int, regs, dense: bool = False) -> dict:
         "batches_per_epoch": len(chunks),
         "windows_per_s": windows / seconds,
         "seconds_per_epoch": per_epoch,
+        **({"warmup_s": warmup} if compiled else {}),
     }
 
 
@@ -60,6 +68,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--batches", type=int, default=40)
     parser.add_argument("--dense", action="store_true", help="also time the plain dense denoiser")
+    parser.add_argument("--compile", action="store_true", help="also time training with compile = true")
     parser.add_argument("--splits", default="eth,hotel,univ,zara1,zara2")
     parser.add_argument("--name", default="train_speed")
     args = parser.parse_args()
@@ -70,6 +79,9 @@ def main() -> None:
         row = measure(split, args.batches, regs)
         if args.dense:
             row["dense_windows_per_s"] = measure(split, args.batches, regs, dense=True)["windows_per_s"]
+        if args.compile:
+            timed = measure(split, args.batches, regs, compiled=True)
+            row["compiled_windows_per_s"], row["compile_warmup_s"] = timed["windows_per_s"], timed["warmup_s"]
         rows.append(row)
     record = {**_record.header(), "threads": args.threads, "rows": rows}
     md = [
@@ -77,16 +89,22 @@ def main() -> None:
         "",
         f"`{record['command']}` at {record['commit']} on {record['date']}, torch threads {args.threads}.",
         "",
-        "| split | train windows | windows/s | s/epoch | dense windows/s | × dense |",
-        "|---|---|---|---|---|---|",
+        "| split | train windows | windows/s | s/epoch | dense windows/s | × dense "
+        "| compiled windows/s | compiled × dense | compile warm-up s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     md += [_md_row(r) for r in rows]
     print(_record.write(args.name, record, "\n".join(md) + "\n"))
 
 
 def _md_row(r: dict) -> str:
-    dense = r.get("dense_windows_per_s")
+    dense, fast = r.get("dense_windows_per_s"), r.get("compiled_windows_per_s")
     tail = f"{dense:.0f} | {r['windows_per_s'] / dense:.2f}" if dense else "- | -"
+    if fast:
+        tail += f" | {fast:.0f} | {fast / dense:.2f}" if dense else f" | {fast:.0f} | -"
+        tail += f" | {r['compile_warmup_s']:.0f}"
+    else:
+        tail += " | - | - | -"
     return f"| {r['split']} | {r['train_windows']} | {r['windows_per_s']:.0f} | {r['seconds_per_epoch']:.1f} | {tail} |"
 
 

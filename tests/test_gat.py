@@ -50,10 +50,12 @@ BLOCKS = [(1, edge_kernels.EDGE_BLOCK), (2, edge_kernels.EDGE_BLOCK), (1, 1), (2
 
 @pytest.mark.parametrize(("heads", "block"), BLOCKS)
 def test_matches_dense_reference_values_and_gradients(heads: int, block: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Folds and slope-based backward are exact: outputs, ∇z and every parameter gradient.
+    """Folds and both backward graphs are exact: outputs, ∇z and every parameter gradient.
 
-    Blocks of the edge hidden layer (N·N·H = 400 elements a row here): 1 and 800 split the
-    samples of a window (3), 2800 takes two windows at a time.
+    A condition prepared with autograd on (training) differentiates φ by autograd; one prepared without
+    (sampling) gives ∇z through the stored slope, which must equal the same reference. Blocks of the
+    edge hidden layer (N·N·H = 400 elements a row here): 1 and 800 split the samples of a window (3),
+    2800 takes two windows at a time.
     """
     monkeypatch.setattr(edge_kernels, "EDGE_BLOCK", block)
     model = tiny(heads)
@@ -82,6 +84,13 @@ def test_matches_dense_reference_values_and_gradients(heads: int, block: int, mo
     torch.testing.assert_close(fast_z, ref_z, rtol=0, atol=1e-10)
     for fast_g, ref_g in zip(fast_p, ref_p, strict=True):
         torch.testing.assert_close(fast_g, ref_g, rtol=1e-8, atol=1e-10)
+    with torch.no_grad():
+        sampling = model.prepare(ctx, samples)
+    z_guided = z.clone().requires_grad_(True)
+    guided = model(z_guided, t, sampling)
+    torch.testing.assert_close(guided, out, rtol=0, atol=1e-12)
+    (guided_z,) = torch.autograd.grad((guided * weight)[real].sum(), z_guided)
+    torch.testing.assert_close(guided_z, ref_z, rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("heads", [1, 2])

@@ -56,11 +56,18 @@ def train_command(
     progress: Annotated[bool, typer.Option(help="Show a progress bar.")] = True,
     device: DeviceOption = "cpu",
     threads: ThreadsOption = None,
+    compile_: Annotated[
+        bool | None,
+        typer.Option(
+            "--compile/--no-compile",
+            help="Train through torch.compile: faster steps after a warm-up of about a minute (else the config's).",
+        ),
+    ] = None,
 ) -> None:
     """Train the full-trajectory diffusion model on one leave-one-out split, or on --data DIR/train."""
     resolve_device(device)  # a device this machine lacks: one line, before the run folder is looked at
     check_run_folder(out, resume, overwrite)
-    fields = {"data_root": data_root, **data_fields(data, fps, scale, split, data_root)}
+    fields = {"data_root": data_root, "compile": compile_, **data_fields(data, fps, scale, split, data_root)}
     cfg = with_data_root(load_config(config, set_ or [], split=split, epochs=epochs, **fields), data_root)
     if resume:
         check_before_resume(out, cfg)

@@ -40,8 +40,10 @@ every gradient against a dense per-edge evaluation):
   in cache, or one fused compiled kernel on large scenes); φ is read by
   the edge logits of all layers (one matmul) and by one ``α``-weighted sum per layer. The
   backward to ``z_t`` reads φ and the stored slope but never forms a ``(B, N, N, H)`` gradient
-  (:class:`EdgeHidden`); gradients that reach only parameters run only when asked for
-  (training), not for guidance. These custom autograd functions are first-order only.
+  (:class:`EdgeHidden`). These custom autograd functions are first-order only;
+* training (a condition prepared with autograd on) instead differentiates φ by ordinary autograd:
+  every parameter's gradient is wanted there, and one Mish backward for all read-outs costs less
+  than a parameter gradient per read-out.
 
 Guidance may ask for less: :meth:`GATDenoiser.forward_fast_jacobian` gives the same ε through a
 graph that holds the edge path constant (the one approximation here, of the Jacobian only), so a
@@ -133,6 +135,12 @@ class GATCondition:
     def windows(self) -> int:
         return int(self.edge_pre.shape[0])
 
+    @property
+    def carries_grad(self) -> bool:
+        """Whether the folded terms hold parameter gradients (prepared with autograd on: training)."""
+        folded = (self.edge_pre, self.logit_vec, self.logit_bias, *(t for pair in self.messages for t in pair))
+        return any(t.requires_grad for t in folded)
+
 
 def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:
     """DDPM/Transformer sinusoidal embedding of timesteps ``(B,)`` -> ``(B, dim)`` (``dim`` even)."""
@@ -217,7 +225,7 @@ class _EdgeProject(torch.autograd.Function):
     """``φ @ u`` per edge, ``(H,) @ (H, m)``, for ``φ = Mish(A + c)``.
 
     Backward: to ``c`` only, ``Σ_m u_m ⊙ (G_m^T @ slope)``, left to :class:`_SlopeHub` as
-    ``(T, U) = (G^T, u^T)``; ``u`` comes detached, its gradient is :class:`_EdgeParamGrads`' job.
+    ``(T, U) = (G^T, u^T)``; ``u`` is a constant here (a condition prepared without gradients).
     """
 
     @staticmethod
@@ -235,84 +243,57 @@ class _EdgeProject(torch.autograd.Function):
         return None, grad.new_zeros(()), None, None
 
 
-class _EdgeParamGrads(torch.autograd.Function):
-    """A zero added to a read-out of φ; its backward sends the read-out's gradient to ``A`` and ``u``.
-
-    These gradients reach only parameters, so they are kept apart from the read-outs: autograd
-    skips this node when only ``∇_{z_t}`` is asked for (guidance) and runs it in training.
-    ``operand`` is the read-out's ``w`` (``project=False``, detached) or ``u`` (``project=True``);
-    the gradient to ``A`` is summed over the samples of each window.
-    """
-
-    @staticmethod
-    def forward(ctx: Any, a: Tensor, operand: Tensor, phi: Tensor, slope: Tensor, project: bool) -> Tensor:
-        ctx.save_for_backward(operand, phi, slope)
-        ctx.project, ctx.windows = project, a.shape[0]
-        shape = (*phi.shape[:-1], operand.shape[-1]) if project else (*operand.shape[:-1], a.shape[-1])
-        return phi.new_zeros(shape)
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx: Any, grad: Tensor) -> tuple[Tensor | None, ...]:
-        operand, phi, slope = ctx.saved_tensors
-        grad_a = grad_u = None
-        if ctx.needs_input_grad[0]:
-            grad_phi = grad @ operand.T if ctx.project else operand.transpose(-1, -2) @ grad
-            n, hid = phi.shape[-2:]
-            grad_a = grad_phi.mul_(slope).view(ctx.windows, -1, n, n, hid).sum(1)
-        if ctx.project and ctx.needs_input_grad[1]:
-            grad_u = phi.flatten(0, -2).T @ grad.flatten(0, -2)
-        return grad_a, grad_u, None, None, None
-
-
 @dataclass(frozen=True)
 class EdgeHidden:
     """``φ^{ij} = Mish(A^{ij} + c^i)`` of one forward pass (``A = W_e E + b_1``, ``c = W_n n``).
 
-    φ is stored as a constant ``(B, N, N, H)``; its linear read-outs :meth:`reduce` and
-    :meth:`project` carry the exact gradients: to the read-out weights ``w`` directly, to ``c``
-    through one read of the stored slope for all read-outs (:class:`_SlopeHub`, never forming a
-    ``(B, N, N, H)`` gradient), and to ``A`` and ``u`` (parameters only) through
-    :class:`_EdgeParamGrads`. ``slope`` and ``token`` are None when no gradient can be asked for.
+    Two graphs, one value. :meth:`build` (sampling and guidance, where only ``∇_{z_t}`` is asked for)
+    stores φ as a constant ``(B, N, N, H)``; its linear read-outs :meth:`reduce` and :meth:`project`
+    carry the exact gradients to the read-out weights ``w`` directly and to ``c`` through one read of
+    the stored slope for all read-outs (:class:`_SlopeHub`), never forming a ``(B, N, N, H)`` gradient.
+    :meth:`with_autograd` (training: the condition carries parameter gradients) builds φ with
+    ordinary autograd, so the gradients of every read-out meet in one Mish backward and reach ``A``
+    and the folded parameters; it uses only traceable operations (``torch.compile``).
+    ``slope`` and ``token`` are None when no stored-slope gradient can be asked for.
     """
 
     phi: Tensor
     slope: Tensor | None
     token: Tensor | None
     pending: list[tuple[Tensor, Tensor]]
-    edge_pre: Tensor
 
     @classmethod
     def build(cls, edge_pre: Tensor, node_part: Tensor) -> EdgeHidden:
-        """From ``A`` ``(W, N, N, H)`` and ``c`` ``(B, N, H)``; ``A`` broadcasts over samples by a view."""
+        """From ``A`` ``(W, N, N, H)`` (no gradient) and ``c`` ``(B, N, H)``; ``A`` broadcasts over samples (a view)."""
         b, n, hid = node_part.shape
-        grad = torch.is_grad_enabled() and (node_part.requires_grad or edge_pre.requires_grad)
+        grad = torch.is_grad_enabled() and node_part.requires_grad
         c = node_part.detach().view(edge_pre.shape[0], -1, n, 1, hid)
         phi, slope = mish_with_slope(edge_pre.detach(), c, slope=grad)
         pending: list[tuple[Tensor, Tensor]] = []
         if slope is None:
-            return cls(phi.view(b, n, n, hid), None, None, pending, edge_pre)
+            return cls(phi.view(b, n, n, hid), None, None, pending)
         slope = slope.view(b, n, n, hid)
         token = _SlopeHub.apply(node_part, slope, pending)
-        return cls(phi.view(b, n, n, hid), slope, token, pending, edge_pre)
+        return cls(phi.view(b, n, n, hid), slope, token, pending)
+
+    @classmethod
+    def with_autograd(cls, edge_pre: Tensor, node_part: Tensor) -> EdgeHidden:
+        """φ from ``A`` and ``c`` as :meth:`build` takes them, differentiable in both by autograd."""
+        b, n, hid = node_part.shape
+        pre = edge_pre[:, None] + node_part.view(edge_pre.shape[0], -1, n, 1, hid)
+        return cls(_Mish.apply(pre).view(b, n, n, hid), None, None, [])
 
     def reduce(self, w: Tensor) -> Tensor:
         """``Σ_j w[b, i, k, j] φ^{ij}`` as ``(B, N, k, H)`` for weights ``w`` ``(B, N, k, N)``."""
         if self.slope is None:
             return w @ self.phi
-        out = _EdgeReduce.apply(w, self.token, self.phi, self.pending)
-        if self.edge_pre.requires_grad:
-            out = out + _EdgeParamGrads.apply(self.edge_pre, w.detach(), self.phi, self.slope, False)
-        return out
+        return _EdgeReduce.apply(w, self.token, self.phi, self.pending)
 
     def project(self, u: Tensor) -> Tensor:
         """``φ^{ij} @ u`` as ``(B, N, N, m)`` for ``u`` ``(H, m)``."""
         if self.slope is None:
             return self.phi @ u
-        out = _EdgeProject.apply(u.detach(), self.token, self.phi, self.pending)
-        if self.edge_pre.requires_grad or u.requires_grad:
-            out = out + _EdgeParamGrads.apply(self.edge_pre, u, self.phi, self.slope, True)
-        return out
+        return _EdgeProject.apply(u, self.token, self.phi, self.pending)
 
 
 def mlp(inp: int, hidden: int, out: int) -> nn.Sequential:
@@ -490,7 +471,11 @@ class GATDenoiser(Denoiser):
         tau = self.time_mlp(sinusoidal_embedding(t, self.params.time_embed_dim).to(z))
         x = self.node_mlp(torch.cat([z, tau[:, None].expand(-1, n, -1)], dim=-1))
         node_part = F.linear(x, self.edge_in.weight[:, self.params.edge_dim :])
-        edges = EdgeHidden.build(cond.edge_pre, node_part if edge_jacobian else node_part.detach())
+        node_part = node_part if edge_jacobian else node_part.detach()
+        if torch.is_grad_enabled() and cond.carries_grad:
+            edges = EdgeHidden.with_autograd(cond.edge_pre, node_part)
+        else:
+            edges = EdgeHidden.build(cond.edge_pre, node_part)
         edge_logits = (edges.project(cond.logit_vec) + cond.logit_bias).permute(0, 3, 1, 2)
         h = self.params.heads
         for i, (layer, messages) in enumerate(zip(self.layers, cond.messages, strict=True)):
@@ -499,12 +484,13 @@ class GATDenoiser(Denoiser):
         return z + self.head(x)
 
     def _check_inputs(self, z_t: Tensor, t: Tensor, cond: GATCondition) -> None:
-        """Shapes against ``cond`` and timesteps against ``max_timesteps``; one-line errors."""
+        """Shapes against ``cond`` and timesteps against ``max_timesteps`` (not while ``torch.compile`` traces:
+        a data-dependent test would split its graph; training draws the timesteps in range); one-line errors."""
         n = cond.edge_pre.shape[1]
         want = (cond.windows * cond.samples, n, self.latent_dim)
         if tuple(z_t.shape) != want:
             raise ValueError(f"z_t must be (W*samples, N, D) = {want}, got {tuple(z_t.shape)}")
         if tuple(t.shape) != (want[0],):
             raise ValueError(f"t must be ({want[0]},), got {tuple(t.shape)}")
-        if bool(((t < 0) | (t >= self.params.max_timesteps)).any()):
+        if not torch.compiler.is_compiling() and bool(((t < 0) | (t >= self.params.max_timesteps)).any()):
             raise ValueError(f"timesteps must lie in [0, {self.params.max_timesteps})")

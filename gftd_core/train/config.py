@@ -65,6 +65,10 @@ class TrainConfig(BaseModel):
     ``[-speed_ramp, speed_ramp]`` (the current position stays put); None: off."""
     seed: int = 0
     threads: int | None = Field(None, ge=1)
+    compile: bool = False
+    """Train through ``torch.compile`` (one traced graph of the loss, forward and backward): faster steps
+    after a warm-up of about a minute per new batch shape class; falls back to eager with a warning when
+    the compiler fails. Same loss to float rounding (docs/choices.md, *Training*)."""
     denoiser: DenoiserConfig = Field(default_factory=DenoiserConfig)
 
     @field_validator("speed_scale")

@@ -3,10 +3,10 @@
 ``last/train.json`` must hold a whole ``epoch`` within the run's epochs, one ``history`` record per
 epoch done, a numeric ``best_val`` and the optimiser's ``param_groups``: a file edited into other types
 or values is refused, naming the field. The configuration asked for must be the run's, but for
-:data:`RESUME_FREE` (where the data lies, how many CPU threads train) and ``epochs``, which may grow:
-the added epochs train at the final learning rate, the cosine decay keeping the length it was planned
-with (``lr_epochs`` in ``train.json``). Fewer epochs, or any other difference, is a one-line error
-naming the fields.
+:data:`RESUME_FREE` (where the data lies, how many CPU threads train, whether through ``torch.compile``)
+and ``epochs``, which may grow: the added epochs train at the final learning rate, the cosine decay
+keeping the length it was planned with (``lr_epochs`` in ``train.json``). Fewer epochs, or any other
+difference, is a one-line error naming the fields.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 from gftd_core.model.checkpoint import CheckpointError, read_json
 from gftd_core.train.config import TrainConfig
 
-RESUME_FREE = ("data_root", "threads")
+RESUME_FREE = ("data_root", "threads", "compile")
 """Settings that may differ between a run and its resume."""
 SHOWN = 3
 """How many differing settings a refusal names before ``and N more``."""

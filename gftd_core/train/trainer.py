@@ -52,6 +52,7 @@ from gftd_core.model.checkpoint import (
     write_checkpoint,
 )
 from gftd_core.model.trajectory import TrajectoryModel
+from gftd_core.train.compiled import CompiledLoss
 from gftd_core.train.config import TrainConfig
 from gftd_core.train.resume import check_resume, read_train_info
 
@@ -185,10 +186,12 @@ class Trainer:
         self.model = build_model(config, self.pca, registries).to(self.device)
         schedule = self.model.schedule.to(self.device)  # the loss indexes it with device timesteps
         self.loss = DiffusionLoss(self.model.denoiser, schedule, config.min_snr_gamma)
-        self.step_loss: nn.Module = self.loss
+        self.step_loss: Callable[..., Tensor] = self.loss
         if self.world > 1:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.step_loss = nn.parallel.DistributedDataParallel(self.loss, device_ids=ids)
+        if config.compile:
+            self.step_loss = CompiledLoss(self.step_loss)
         self.opt = torch.optim.Adam(
             self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay, **adam_kernel(self.device)
         )

@@ -1,0 +1,71 @@
+"""Training through ``torch.compile`` (``compile = true``): one graph, the eager loss, a fallback that warns."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from torch._dynamo.utils import counters
+
+from gftd_core.data.batching import collate
+from gftd_core.host.loading import load_registries
+from gftd_core.train import compiled
+from gftd_core.train.config import load_config
+from gftd_core.train.resume import RESUME_FREE
+from gftd_core.train.trainer import Trainer
+
+
+def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
+    regs = load_registries()
+    cfg = load_config(tiny_config, list(overrides), data_root=str(root))
+    src = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
+    return Trainer(cfg, src.windows("train"), src.windows("val"), regs, out)
+
+
+def _steps(trainer: Trainer, count: int) -> list[float]:
+    """Losses of the first ``count`` batches of epoch 0, on a fixed generator."""
+    gen = torch.Generator().manual_seed(3)
+    chunks = trainer.batches(0)[:count]
+    return [trainer.train_step(collate([trainer.train[i] for i in c]), gen, 0.5) for c in chunks]
+
+
+@pytest.fixture(autouse=True)
+def _fresh_dynamo():
+    torch._dynamo.reset()
+    counters.clear()
+    yield
+    torch._dynamo.reset()
+
+
+def test_compiled_training_is_one_graph_and_takes_the_eager_steps(tiny_config, synthetic_root, tmp_path, monkeypatch):
+    """The GAT's training graph traces without a break, and its steps follow eager training to float rounding."""
+    monkeypatch.setattr(compiled, "BACKEND", "eager")
+    eager = _trainer(tiny_config, synthetic_root, tmp_path / "a")
+    traced = _trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
+    assert isinstance(traced.step_loss, compiled.CompiledLoss)
+    want, got = _steps(eager, 3), _steps(traced, 3)
+    assert not counters["graph_break"], dict(counters["graph_break"])
+    assert counters["stats"]["unique_graphs"] >= 1 and traced.step_loss.failure is None
+    assert len(set(want)) == 3  # three different batches and updates, so the comparison is not one value
+    torch.testing.assert_close(torch.tensor(got), torch.tensor(want), rtol=1e-5, atol=1e-6)
+    for name, p in eager.model.denoiser.named_parameters():
+        torch.testing.assert_close(traced.model.denoiser.get_parameter(name), p, rtol=1e-4, atol=1e-5)
+
+
+def test_a_failing_compiler_warns_once_and_training_continues_eager(tiny_config, synthetic_root, tmp_path, monkeypatch):
+    def broken(graph, example_inputs):
+        raise RuntimeError("no C++ compiler here")
+
+    monkeypatch.setattr(compiled, "BACKEND", broken)
+    eager = _trainer(tiny_config, synthetic_root, tmp_path / "a")
+    traced = _trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
+    with pytest.warns(RuntimeWarning, match="torch.compile of the training loss failed") as caught:
+        got = _steps(traced, 2)
+    assert len([w for w in caught if "torch.compile" in str(w.message)]) == 1
+    assert "no C++ compiler here" in traced.step_loss.failure
+    assert got == _steps(eager, 2)
+
+
+def test_compile_may_change_on_resume():
+    assert "compile" in RESUME_FREE
