@@ -116,11 +116,16 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> Path:
         write_synthetic_scene(folder / f"scene_{part}.txt", agents=5 if part == "train" else 3, seed=seed)
     config = base / "tiny.toml"
     config.write_text(TINY_CONFIG)
-    regs = load_registries()
-    cfg = load_config(config, [f"epochs={TINY_EPOCHS}", "lr=0.01"], data_root=str(root))
-    source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
-    Trainer(cfg, source.windows("train"), source.windows("val"), regs, base / "run").fit()
+    make_trainer(config, root, base / "run", f"epochs={TINY_EPOCHS}", "lr=0.01").fit()
     return best
+
+
+def make_trainer(config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
+    """A :class:`Trainer` of ``config`` and ``key=value`` ``overrides`` on the data root ``root``, writing ``out``."""
+    regs = load_registries()
+    cfg = load_config(config, list(overrides), data_root=str(root))
+    source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
+    return Trainer(cfg, source.windows("train"), source.windows("val"), regs, out)
 
 
 def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:

@@ -12,20 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import make_trainer
 from safetensors.torch import load_file
 
 from gftd_core.data.windows import Window
 from gftd_core.host.loading import load_registries
 from gftd_core.model.checkpoint import CheckpointError, load_model
 from gftd_core.train.config import ConfigError, load_config
-from gftd_core.train.trainer import Trainer, adam_kernel, min_snr_weight, speed_ramped, speed_scaled
-
-
-def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
-    regs = load_registries()
-    cfg = load_config(tiny_config, list(overrides), data_root=str(root))
-    src = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
-    return Trainer(cfg, src.windows("train"), src.windows("val"), regs, out)
+from gftd_core.train.trainer import adam_kernel, min_snr_weight, speed_ramped, speed_scaled
 
 
 def test_config_from_toml_yaml_and_overrides(tmp_path, tiny_config):
@@ -62,7 +56,7 @@ def test_min_snr_weight():
 
 def test_training_lowers_loss_and_writes_loadable_checkpoints(tiny_config, synthetic_root, tmp_path):
     out = tmp_path / "run"
-    trainer = _trainer(tiny_config, synthetic_root, out, "epochs=6", "lr=0.01")
+    trainer = make_trainer(tiny_config, synthetic_root, out, "epochs=6", "lr=0.01")
     state = trainer.fit()
     assert state.history[-1]["train_loss"] < state.history[0]["train_loss"]
     for name in ("best", "last"):
@@ -90,7 +84,7 @@ def test_speed_scaling_keeps_the_centre_and_scales_every_step_by_one_factor_in_r
 
 
 def test_speed_scale_trains_and_bad_ranges_are_refused(tiny_config, synthetic_root, tmp_path):
-    state = _trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1", "speed_scale=[0.7,1.5]").fit()
+    state = make_trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1", "speed_scale=[0.7,1.5]").fit()
     assert np.isfinite(state.history[-1]["train_loss"])
     with pytest.raises(ConfigError, match="speed_scale"):
         load_config(tiny_config, ["speed_scale=[1.5,0.7]"])
@@ -114,7 +108,7 @@ def test_speed_ramp_keeps_the_current_position_and_changes_speed_linearly_within
 
 
 def test_speed_ramp_trains_and_bad_values_are_refused(tiny_config, synthetic_root, tmp_path):
-    state = _trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1", "speed_ramp=0.3").fit()
+    state = make_trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1", "speed_ramp=0.3").fit()
     assert np.isfinite(state.history[-1]["train_loss"])
     with pytest.raises(ConfigError, match="speed_ramp"):
         load_config(tiny_config, ["speed_ramp=1.5"])
@@ -125,16 +119,16 @@ class _Interrupt(Exception):
 
 
 def test_resume_continues_exactly(tiny_config, synthetic_root, tmp_path):
-    straight = _trainer(tiny_config, synthetic_root, tmp_path / "a", "epochs=2")
+    straight = make_trainer(tiny_config, synthetic_root, tmp_path / "a", "epochs=2")
     straight.fit()
-    interrupted = _trainer(tiny_config, synthetic_root, tmp_path / "b", "epochs=2")
+    interrupted = make_trainer(tiny_config, synthetic_root, tmp_path / "b", "epochs=2")
 
     def stop(record):
         raise _Interrupt
 
     with pytest.raises(_Interrupt):
         interrupted.fit(on_epoch=stop)
-    resumed = _trainer(tiny_config, synthetic_root, tmp_path / "b", "epochs=2")
+    resumed = make_trainer(tiny_config, synthetic_root, tmp_path / "b", "epochs=2")
     assert resumed.resume() and resumed.state.epoch == 1
     resumed.fit()
     a = load_file(str(tmp_path / "a" / "last" / "train.safetensors"))
@@ -146,7 +140,7 @@ def test_resume_continues_exactly(tiny_config, synthetic_root, tmp_path):
 
 @pytest.fixture
 def checkpoint(tiny_config, synthetic_root, tmp_path) -> Path:
-    _trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1").fit()
+    make_trainer(tiny_config, synthetic_root, tmp_path / "run", "epochs=1").fit()
     return tmp_path / "run" / "best"
 
 

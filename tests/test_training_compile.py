@@ -2,25 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import torch
+from conftest import make_trainer
 from torch._dynamo.utils import counters
 
 from gftd_core.data.batching import collate
-from gftd_core.host.loading import load_registries
 from gftd_core.train import compiled
-from gftd_core.train.config import load_config
 from gftd_core.train.resume import RESUME_FREE
 from gftd_core.train.trainer import Trainer
-
-
-def _trainer(tiny_config: Path, root: Path, out: Path, *overrides: str) -> Trainer:
-    regs = load_registries()
-    cfg = load_config(tiny_config, list(overrides), data_root=str(root))
-    src = regs.dataset.create("eth_ucy", root=cfg.data_root, split=cfg.split)
-    return Trainer(cfg, src.windows("train"), src.windows("val"), regs, out)
 
 
 def _steps(trainer: Trainer, count: int) -> list[float]:
@@ -41,8 +31,8 @@ def _fresh_dynamo():
 def test_compiled_training_is_one_graph_and_takes_the_eager_steps(tiny_config, synthetic_root, tmp_path, monkeypatch):
     """The GAT's training graph traces without a break, and its steps follow eager training to float rounding."""
     monkeypatch.setattr(compiled, "BACKEND", "eager")
-    eager = _trainer(tiny_config, synthetic_root, tmp_path / "a")
-    traced = _trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
+    eager = make_trainer(tiny_config, synthetic_root, tmp_path / "a")
+    traced = make_trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
     assert isinstance(traced.step_loss, compiled.CompiledLoss)
     want, got = _steps(eager, 3), _steps(traced, 3)
     assert not counters["graph_break"], dict(counters["graph_break"])
@@ -58,8 +48,8 @@ def test_a_failing_compiler_warns_once_and_training_continues_eager(tiny_config,
         raise RuntimeError("no C++ compiler here")
 
     monkeypatch.setattr(compiled, "BACKEND", broken)
-    eager = _trainer(tiny_config, synthetic_root, tmp_path / "a")
-    traced = _trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
+    eager = make_trainer(tiny_config, synthetic_root, tmp_path / "a")
+    traced = make_trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
     with pytest.warns(RuntimeWarning, match="torch.compile of the training loss failed") as caught:
         got = _steps(traced, 2)
     assert len([w for w in caught if "torch.compile" in str(w.message)]) == 1
