@@ -8,7 +8,8 @@ Times ``--batches`` optimizer steps of the bundled configuration
 again through the plain dense denoiser (:class:`~gftd_core.testing.gat_reference.DenseGAT`:
 every edge embedding materialised, the same weights), and the ratio of the two rates. With
 ``--compile``, the same steps again with ``compile = true``: once untimed (the warm-up: every batch
-shape class traced and compiled, or read from inductor's cache), then timed.
+shape class traced anew, ``torch._dynamo.reset()`` first, and compiled or read from inductor's disk
+cache; its seconds include the pass's own steps), then timed.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def measure(split: str, batches: int, regs, dense: bool = False, compiled: bool 
     after one untimed step on another batch (first-call allocations go to neither side); ``compiled``: through
     ``compile = true``, after an untimed pass over the same batches, whose seconds are ``warmup_s``."""
     cfg = load_config(CONFIG, ["compile=true"] if compiled else [], split=split, data_root=_record.data_root())
+    torch._dynamo.reset()  # every split's warm-up traces anew, as a new process would
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=split)
     train = source.windows("train")
     trainer = Trainer(cfg, train, source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
