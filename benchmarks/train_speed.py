@@ -1,6 +1,6 @@
 """Training throughput: windows/s and seconds per epoch for each split's train part.
 
-    python benchmarks/train_speed.py [--threads 1] [--batches 40] [--dense] [--compile]
+    python benchmarks/train_speed.py [--threads 1] [--batches 40] [--dense] [--compile] [--repeats 1]
 
 Times ``--batches`` optimizer steps of the bundled configuration
 (configs/bundled.toml) on each split and extrapolates to one epoch; writes
@@ -9,13 +9,16 @@ again through the plain dense denoiser (:class:`~gftd_core.testing.gat_reference
 every edge embedding materialised, the same weights), and the ratio of the two rates. With
 ``--compile``, the same steps again with ``compile = true``: once untimed (the warm-up: every batch
 shape class traced anew, ``torch._dynamo.reset()`` first, and compiled or read from inductor's disk
-cache; its seconds include the pass's own steps), then timed.
+cache; its seconds include the pass's own steps), then timed. ``--repeats R`` times every mode R
+times, the modes' passes interleaved, and keeps each one's best (this VM drifts within minutes).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import _record
@@ -30,39 +33,66 @@ from gftd_core.train.trainer import Trainer
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "bundled.toml"
 
 
-def measure(split: str, batches: int, regs, dense: bool = False, compiled: bool = False) -> dict:
-    """Windows per second over the first ``batches`` optimizer steps of epoch 0 (``dense``: the dense denoiser),
-    after one untimed step on another batch (first-call allocations go to neither side); ``compiled``: through
-    ``compile = true``, after an untimed pass over the same batches, whose seconds are ``warmup_s``."""
-    cfg = load_config(CONFIG, ["compile=true"] if compiled else [], split=split, data_root=_record.data_root())
+@dataclass
+class Run:
+    """One way of training a split, warmed up: its trainer, the timed batches and the warm-up's seconds."""
+
+    trainer: Trainer
+    used: list[list[int]]
+    warmup_s: float
+
+
+def start(split: str, batches: int, regs, mode: str) -> Run:
+    """``mode``: ``gftd`` (the shipped denoiser), ``dense`` (:class:`DenseGAT`) or ``compiled``
+    (``compile = true``). One untimed step on another batch first (first-call allocations go to no side);
+    ``compiled`` then takes an untimed pass over the timed batches, whose seconds are ``warmup_s``."""
+    cfg = load_config(
+        CONFIG, ["compile=true"] if mode == "compiled" else [], split=split, data_root=_record.data_root()
+    )
     torch._dynamo.reset()  # every split's warm-up traces anew, as a new process would
     source = regs.dataset.create("eth_ucy", root=cfg.data_root, split=split)
-    train = source.windows("train")
-    trainer = Trainer(cfg, train, source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
-    if dense:
+    trainer = Trainer(cfg, source.windows("train"), source.windows("val")[:8], regs, Path("/tmp/gftd_train_speed"))
+    if mode == "dense":
         trainer.loss.denoiser = DenseGAT(trainer.loss.denoiser)
     chunks = trainer.batches(0)
-    gen = torch.Generator().manual_seed(0)
-    used = chunks[:batches]
-    trainer.train_step(collate([train[i] for i in chunks[-1]]), torch.Generator().manual_seed(1), 0.5)
-    warmup = time.perf_counter()
-    for chunk in used if compiled else []:
-        trainer.train_step(collate([train[i] for i in chunk]), torch.Generator().manual_seed(2), 0.5)
-    warmup = time.perf_counter() - warmup
-    start = time.perf_counter()
-    for chunk in used:
-        trainer.train_step(collate([train[i] for i in chunk]), gen, 0.5)
-    seconds = time.perf_counter() - start
-    windows = sum(len(c) for c in used)
-    per_epoch = seconds / windows * len(train)
-    return {
+    timed_pass(trainer, chunks[-1:], seed=1)
+    run = Run(trainer, chunks[:batches], 0.0)
+    if mode == "compiled":
+        run.warmup_s = timed_pass(trainer, run.used, seed=2)
+    return run
+
+
+def timed_pass(trainer: Trainer, chunks: list[list[int]], seed: int = 0) -> float:
+    """Seconds of one optimizer step per chunk of window indices."""
+    gen = torch.Generator().manual_seed(seed)
+    begin = time.perf_counter()
+    for chunk in chunks:
+        trainer.train_step(collate([trainer.train[i] for i in chunk]), gen, 0.5)
+    return time.perf_counter() - begin
+
+
+def measure(split: str, batches: int, regs, modes: list[str], repeats: int) -> dict:
+    """Windows per second of each mode, the best of ``repeats`` passes, the modes' passes interleaved."""
+    runs = {mode: start(split, batches, regs, mode) for mode in modes}
+    best = dict.fromkeys(modes, math.inf)
+    for _ in range(repeats):
+        for mode, run in runs.items():
+            best[mode] = min(best[mode], timed_pass(run.trainer, run.used))
+    ours = runs["gftd"]
+    windows = sum(len(c) for c in ours.used)
+    rate = {mode: windows / seconds for mode, seconds in best.items()}
+    row = {
         "split": split,
-        "train_windows": len(train),
-        "batches_per_epoch": len(chunks),
-        "windows_per_s": windows / seconds,
-        "seconds_per_epoch": per_epoch,
-        **({"warmup_s": warmup} if compiled else {}),
+        "train_windows": len(ours.trainer.train),
+        "batches_per_epoch": len(ours.trainer.batches(0)),
+        "windows_per_s": rate["gftd"],
+        "seconds_per_epoch": len(ours.trainer.train) / rate["gftd"],
     }
+    if "dense" in rate:
+        row["dense_windows_per_s"] = rate["dense"]
+    if "compiled" in rate:
+        row["compiled_windows_per_s"], row["compile_warmup_s"] = rate["compiled"], runs["compiled"].warmup_s
+    return row
 
 
 def main() -> None:
@@ -71,25 +101,20 @@ def main() -> None:
     parser.add_argument("--batches", type=int, default=40)
     parser.add_argument("--dense", action="store_true", help="also time the plain dense denoiser")
     parser.add_argument("--compile", action="store_true", help="also time training with compile = true")
+    parser.add_argument("--repeats", type=int, default=1, help="timed passes per mode, interleaved; the best counts")
     parser.add_argument("--splits", default="eth,hotel,univ,zara1,zara2")
     parser.add_argument("--name", default="train_speed")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
-    rows = []
-    for split in args.splits.split(","):
-        row = measure(split, args.batches, regs)
-        if args.dense:
-            row["dense_windows_per_s"] = measure(split, args.batches, regs, dense=True)["windows_per_s"]
-        if args.compile:
-            timed = measure(split, args.batches, regs, compiled=True)
-            row["compiled_windows_per_s"], row["compile_warmup_s"] = timed["windows_per_s"], timed["warmup_s"]
-        rows.append(row)
-    record = {**_record.header(), "threads": args.threads, "rows": rows}
+    modes = ["gftd"] + ["dense"] * args.dense + ["compiled"] * args.compile
+    rows = [measure(split, args.batches, regs, modes, args.repeats) for split in args.splits.split(",")]
+    record = {**_record.header(), "threads": args.threads, "repeats": args.repeats, "rows": rows}
     md = [
         "# Training throughput",
         "",
-        f"`{record['command']}` at {record['commit']} on {record['date']}, torch threads {args.threads}.",
+        f"`{record['command']}` at {record['commit']} on {record['date']}, torch threads {args.threads}, "
+        f"best of {args.repeats} interleaved passes.",
         "",
         "| split | train windows | windows/s | s/epoch | dense windows/s | × dense "
         "| compiled windows/s | compiled × dense | compile warm-up s |",
