@@ -29,7 +29,11 @@ def _fresh_dynamo():
 
 
 def test_compiled_training_is_one_graph_and_takes_the_eager_steps(tiny_config, synthetic_root, tmp_path, monkeypatch):
-    """The GAT's training graph traces without a break, and its steps follow eager training to float rounding."""
+    """The GAT's training graph traces without a break, and its steps follow eager training to float rounding.
+
+    Dynamo's ``eager`` backend runs the trace without inductor's C++ build (seconds, not a minute);
+    ``benchmarks/train_speed.py --compile`` runs inductor itself.
+    """
     monkeypatch.setattr(compiled, "BACKEND", "eager")
     eager = make_trainer(tiny_config, synthetic_root, tmp_path / "a")
     traced = make_trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
