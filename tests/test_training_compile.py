@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import make_trainer
+from conftest import make_trainer, run_cli
 from torch._dynamo.utils import counters
 
+from gftd_core.cli.train import COMPILE_NOTE
 from gftd_core.data.batching import collate
+from gftd_core.model.checkpoint import read_json
 from gftd_core.train import compiled
 from gftd_core.train.resume import RESUME_FREE
 from gftd_core.train.trainer import Trainer
@@ -63,3 +65,15 @@ def test_a_failing_compiler_warns_once_and_training_continues_eager(tiny_config,
 
 def test_compile_may_change_on_resume():
     assert "compile" in RESUME_FREE
+
+
+def test_gftd_train_compile_says_so_and_saves_the_setting(tiny_config, synthetic_root, tmp_path, monkeypatch, capsys):
+    """``--compile`` reaches the configuration a checkpoint saves, and the run says why its first batches are slow."""
+    monkeypatch.setattr(compiled, "BACKEND", "eager")
+    out = tmp_path / "run"
+    args = ["train", "--config", str(tiny_config), "--data-root", str(synthetic_root), "--epochs", "1"]
+    code, _, err = run_cli([*args, "--out", str(out), "--no-progress", "--compile"], capsys)
+    assert code == 0 and f"note: {COMPILE_NOTE}" in err
+    assert read_json(out / "last" / "model.json")["config"]["compile"] is True
+    code, _, err = run_cli([*args, "--out", str(tmp_path / "plain"), "--no-progress"], capsys)
+    assert code == 0 and COMPILE_NOTE not in err

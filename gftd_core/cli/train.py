@@ -27,6 +27,12 @@ from gftd_core.train.trainer import Trainer, setup_distributed
 RUN_FILES = ("last", "best", "train.log")
 """What a run leaves in its folder."""
 
+COMPILE_NOTE = (
+    "compile=true: the first batch of each new batch shape traces and compiles the loss, "
+    "a minute or two in all at the start of the run (less from inductor's cache)"
+)
+"""What ``gftd train --compile`` says before its first, slow, batches."""
+
 
 def _logger(out: Path) -> logging.Logger:
     out.mkdir(parents=True, exist_ok=True)
@@ -161,6 +167,8 @@ def _train(
         log.info("resumed at epoch %d", trainer.state.epoch)
         _note_extension(trainer, log)
     log.info("config %s", cfg.model_dump_json())
+    if cfg.compile and trainer.rank == 0:
+        typer.echo(f"note: {COMPILE_NOTE}", err=True)
     show = progress and trainer.rank == 0
     with Progress(
         TextColumn("{task.description}"),
