@@ -66,7 +66,7 @@ def train_command(
         bool | None,
         typer.Option(
             "--compile/--no-compile",
-            help="Train through torch.compile: faster steps after a warm-up of about a minute (else the config's).",
+            help="Train through torch.compile: faster steps after a warm-up at the start (else the config's).",
         ),
     ] = None,
 ) -> None:

@@ -66,9 +66,9 @@ class TrainConfig(BaseModel):
     seed: int = 0
     threads: int | None = Field(None, ge=1)
     compile: bool = False
-    """Train through ``torch.compile`` (one traced graph of the loss, forward and backward): faster steps
-    after a warm-up of about a minute per new batch shape class; falls back to eager with a warning when
-    the compiler fails. Same loss to float rounding (docs/choices.md, *Training*)."""
+    """Train through ``torch.compile`` (:mod:`gftd_core.train.compiled`): faster steps once each new batch
+    shape class is traced and compiled at the start of the run; eager, with a warning, when the compiler
+    fails. Same loss to float rounding; evidence in docs/choices.md (*Training's edge-layer gradient*)."""
     denoiser: DenoiserConfig = Field(default_factory=DenoiserConfig)
 
     @field_validator("speed_scale")

@@ -7,7 +7,8 @@ a cosine learning-rate decay, an EMA of the weights, periodic validation on
 (every epoch's shuffling and noise come from generators seeded by
 ``(seed, epoch, rank)``, so no stream state is lost). Runs unchanged under
 ``torchrun`` with DistributedDataParallel, each rank taking every
-``world``-th batch.
+``world``-th batch. With ``compile = true`` the loss is called through
+:class:`~gftd_core.train.compiled.CompiledLoss` (``torch.compile``, forward and backward).
 
 Devices: ``Trainer(..., device=)`` puts the denoiser, its EMA, the optimiser state and every batch on
 one device (``cpu``, ``cuda``, ``mps``, ``auto``; :func:`~gftd_core.host.runtime.resolve_device`). The
