@@ -10,7 +10,8 @@ What it measures on ``--device`` (default ``cuda``):
   N = 6 and 26 agents, best and median of ``--repeats`` calls (``torch.cuda.synchronize`` inside the
   call: the results come back to the host);
 - **evaluation throughput**: :func:`~gftd_core.eval.evaluation.evaluate` over the first ``--windows``
-  test windows of ``--split``, windows per second;
+  val windows of ``--split`` (val, not test: a timing and agreement check has no reason to read the test
+  part), windows per second;
 - **training**: ``--train-batches`` optimiser steps of the bundled configuration (``configs/bundled.toml``),
   windows per second;
 - **agreement**: the same evaluation and training steps on the CPU, compared with the device's:
@@ -145,7 +146,7 @@ def main() -> int:
     steps = args.steps or (5 if small else None)
     root = os.environ.get("GFTD_DATA_ROOT") or data_root()
     regs = load_registries()
-    windows = regs.dataset.create("eth_ucy", root=root, split=args.split).windows("test")[:windows_n]
+    windows = regs.dataset.create("eth_ucy", root=root, split=args.split).windows("val")[:windows_n]
 
     record: dict[str, Any] = {
         "command": " ".join(["python", *sys.argv]),
