@@ -196,7 +196,12 @@ class Trainer:
         self.opt = torch.optim.Adam(
             self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay, **adam_kernel(self.device)
         )
-        self.ema = {k: v.detach().clone() for k, v in self.model.denoiser.state_dict().items()}
+        live = self.model.denoiser.state_dict()
+        self.ema = {k: v.detach().clone() for k, v in live.items()}
+        self._ema_pairs = [(live[k], self.ema[k]) for k in live]
+        """(live, EMA) tensor pairs. The live ones are ``state_dict``'s views of the parameters and buffers,
+        which the optimiser and ``load_state_dict`` change in place; the EMA tensors too are only ever
+        written in place (resume copies into them), so the pairs stay bound for the whole run."""
         self.state = TrainState()
         self.lr_epochs = config.epochs
         """The epochs the cosine decay spans: ``epochs``, or fewer in a run resumed with more epochs (their
@@ -244,14 +249,13 @@ class Trainer:
         """ema ← d·ema + (1 - d)·θ for the denoiser's floating tensors in two multi-tensor calls (the values of
         a loop over them); tensors of other dtypes are copied."""
         decay = self.config.ema_decay
-        live = self.model.denoiser.state_dict()
-        floats = [k for k, v in live.items() if v.dtype.is_floating_point]
-        ema = [self.ema[k] for k in floats]
+        floats = [(live, ema) for live, ema in self._ema_pairs if live.dtype.is_floating_point]
+        ema = [e for _, e in floats]
         torch._foreach_mul_(ema, decay)
-        torch._foreach_add_(ema, [live[k] for k in floats], alpha=1 - decay)
-        for k, v in live.items():
-            if not v.dtype.is_floating_point:
-                self.ema[k].copy_(v)
+        torch._foreach_add_(ema, [v for v, _ in floats], alpha=1 - decay)
+        for live, ema_tensor in self._ema_pairs:
+            if not live.dtype.is_floating_point:
+                ema_tensor.copy_(live)
 
     def train_epoch(self, epoch: int, on_batch: Callable[[float], None] | None = None) -> float:
         self.loss.train()
@@ -365,7 +369,8 @@ class Trainer:
         ema = {k[4:]: v.to(self.device, copy=True) for k, v in tensors.items() if k.startswith("ema.")}
         if ema.keys() != self.ema.keys() or any(ema[k].shape != v.shape for k, v in self.ema.items()):
             raise ValueError("the EMA weights do not fit the model")
-        self.ema = ema
+        for k, v in ema.items():
+            self.ema[k].copy_(v)
         state: dict[int, dict[str, Tensor]] = {}
         for key, value in tensors.items():
             if key.startswith("opt."):
