@@ -80,7 +80,7 @@ class LazyGroup(TyperGroup):
         module, attribute, short = LAZY_COMMANDS[cmd_name]
         if self._listing:  # the group's help: the short line, no import
             return TyperCommand(name=cmd_name, help=short, callback=lambda: None)
-        with collector_paused():  # freezes once a process; a cached import is not slowed
+        with collector_paused():  # a cached import is not slowed; gftd's own process freezes once
             target = getattr(importlib.import_module(module), attribute)
         self.commands[cmd_name] = load_command(cmd_name, target)
         return self.commands[cmd_name]

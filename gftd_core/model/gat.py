@@ -68,7 +68,7 @@ dominates up to about N = 130 agents; in time the memory-bound per-edge passes w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch
@@ -121,6 +121,8 @@ class GATCondition:
     ``real``: ``(W, 1, N, 1)`` bool agent mask;
     ``logit_vec`` ``(H, L·h)`` and ``logit_bias`` ``(L·h,)``: folded edge-logit terms of all
     layers (layer-major); ``messages``: per layer ``(M (H, h·H), V b_2 (H,))``, ``M`` block-diagonal over heads.
+    ``carries_grad`` (set at construction, read every step): whether the folded terms hold parameter
+    gradients, i.e. the condition was prepared with autograd on (training).
     """
 
     edge_pre: Tensor
@@ -130,16 +132,15 @@ class GATCondition:
     logit_bias: Tensor
     messages: tuple[tuple[Tensor, Tensor], ...]
     samples: int
+    carries_grad: bool = field(init=False)
+
+    def __post_init__(self) -> None:
+        folded = (self.edge_pre, self.logit_vec, self.logit_bias, *(t for pair in self.messages for t in pair))
+        object.__setattr__(self, "carries_grad", any(t.requires_grad for t in folded))
 
     @property
     def windows(self) -> int:
         return int(self.edge_pre.shape[0])
-
-    @property
-    def carries_grad(self) -> bool:
-        """Whether the folded terms hold parameter gradients (prepared with autograd on: training)."""
-        folded = (self.edge_pre, self.logit_vec, self.logit_bias, *(t for pair in self.messages for t in pair))
-        return any(t.requires_grad for t in folded)
 
 
 def sinusoidal_embedding(t: Tensor, dim: int) -> Tensor:

@@ -198,10 +198,13 @@ class Trainer:
         )
         live = self.model.denoiser.state_dict()
         self.ema = {k: v.detach().clone() for k, v in live.items()}
-        self._ema_pairs = [(live[k], self.ema[k]) for k in live]
-        """(live, EMA) tensor pairs. The live ones are ``state_dict``'s views of the parameters and buffers,
-        which the optimiser and ``load_state_dict`` change in place; the EMA tensors too are only ever
-        written in place (resume copies into them), so the pairs stay bound for the whole run."""
+        floats = [k for k, v in live.items() if v.dtype.is_floating_point]
+        self._ema_floats = ([live[k] for k in floats], [self.ema[k] for k in floats])
+        self._ema_others = [(live[k], self.ema[k]) for k in live if k not in floats]
+        """(live, EMA) tensors, floating ones as two lists for the multi-tensor update, the others as pairs.
+        The live ones are ``state_dict``'s views of the parameters and buffers, which the optimiser and
+        ``load_state_dict`` change in place; the EMA tensors too are only ever written in place (resume
+        copies into them), so they stay bound for the whole run."""
         self.state = TrainState()
         self.lr_epochs = config.epochs
         """The epochs the cosine decay spans: ``epochs``, or fewer in a run resumed with more epochs (their
@@ -248,14 +251,11 @@ class Trainer:
     def _update_ema(self) -> None:
         """ema ← d·ema + (1 - d)·θ for the denoiser's floating tensors in two multi-tensor calls (the values of
         a loop over them); tensors of other dtypes are copied."""
-        decay = self.config.ema_decay
-        floats = [(live, ema) for live, ema in self._ema_pairs if live.dtype.is_floating_point]
-        ema = [e for _, e in floats]
-        torch._foreach_mul_(ema, decay)
-        torch._foreach_add_(ema, [v for v, _ in floats], alpha=1 - decay)
-        for live, ema_tensor in self._ema_pairs:
-            if not live.dtype.is_floating_point:
-                ema_tensor.copy_(live)
+        live, ema = self._ema_floats
+        torch._foreach_mul_(ema, self.config.ema_decay)
+        torch._foreach_add_(ema, live, alpha=1 - self.config.ema_decay)
+        for value, ema_tensor in self._ema_others:
+            ema_tensor.copy_(value)
 
     def train_epoch(self, epoch: int, on_batch: Callable[[float], None] | None = None) -> float:
         self.loss.train()
