@@ -4,11 +4,14 @@ One ``Sampler`` per policy is built once and kept; each timed call samples K joi
 it has not seen (new random walkers each call, so nothing is cached per scene), as a planner calling
 gftd in a loop would. Reported per agent count N, thread count and policy: the best and the median
 of ``--repeats`` calls after ``--warmup`` untimed ones (the warm-up also absorbs a compilation of the
-fused edge kernel where ``GFTD_COMPILE=1`` asks for one). The machine's load average is recorded:
-on a shared machine read the numbers as indicative.
+fused edge kernel where ``GFTD_COMPILE=1`` asks for one). ``--compile`` times ``Sampler(compile=True)`` too,
+call by call beside the eager sampler on the same scenes; its warm-up calls trace and compile each new
+shape class, and ``seconds_with_warmup`` (both samplers' calls at that N) shows what that cost.
+The machine's load average is recorded: on a shared machine read the numbers as indicative.
 
     python benchmarks/latency.py                       # N = 1, 6, 26, 60; K = 20; 1 and 2 threads
     python benchmarks/latency.py --repeats 3 --agents 1,6,26 --note "machine busy"
+    python benchmarks/latency.py --compile --threads 2 # and Sampler(compile=True), interleaved
 
 Writes ``benchmarks/results/latency.json`` (``--name``).
 """
@@ -43,15 +46,19 @@ def new_scene(n: int, seed: int) -> Scene:
     return Scene(f"walkers{n}_{seed}", 70, np.arange(n), history, np.ones((n, 8), dtype=bool))
 
 
-def time_calls(sampler: Sampler, n: int, samples: int, repeats: int, warmup: int, seed: int) -> list[float]:
-    """Wall seconds of ``repeats`` calls, each on a new ``n``-agent scene, after ``warmup`` calls."""
-    times = []
+def time_calls(
+    samplers: dict[bool, Sampler], n: int, samples: int, repeats: int, warmup: int, seed: int
+) -> dict[bool, list[float]]:
+    """Wall seconds of ``repeats`` calls of each sampler, each on a new ``n``-agent scene, after ``warmup``
+    calls; the samplers take turns call by call, so a slow stretch of the machine falls on all of them."""
+    times: dict[bool, list[float]] = {key: [] for key in samplers}
     for call in range(warmup + repeats):
         scene = new_scene(n, seed * 1000 + call)
-        start = time.perf_counter()
-        sampler.sample(scene, samples=samples, seed=call)
-        if call >= warmup:
-            times.append(time.perf_counter() - start)
+        for key, sampler in samplers.items():
+            start = time.perf_counter()
+            sampler.sample(scene, samples=samples, seed=call)
+            if call >= warmup:
+                times[key].append(time.perf_counter() - start)
     return times
 
 
@@ -65,6 +72,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--warmup", type=int, default=1)
     parser.add_argument("--device", default="cpu")
+    parser.add_argument(
+        "--compile", action="store_true", help="also time Sampler(compile=True), call by call beside the eager one"
+    )
     parser.add_argument("--note", default="", help="a remark stored in the record (machine busy, ...)")
     parser.add_argument("--name", default="latency")
     args = parser.parse_args()
@@ -72,23 +82,30 @@ def main() -> None:
     threads = [int(t) for t in args.threads.split(",")]
     rows = []
     for policy in args.policies.split(","):
-        sampler = Sampler.from_policy(args.checkpoint, policy, device=args.device)  # kept for every call below
+        samplers = {  # kept for every call below
+            compiled: Sampler.from_policy(args.checkpoint, policy, device=args.device, compile=compiled)
+            for compiled in ([False, True] if args.compile else [False])
+        }
         for count in threads:
             set_threads(count)
             for n in agents:
-                times = time_calls(sampler, n, args.samples, args.repeats, args.warmup, seed=n)
-                row = {
-                    "policy": policy,
-                    "threads": count,
-                    "agents": n,
-                    "samples": args.samples,
-                    "best_s": min(times),
-                    "median_s": statistics.median(times),
-                    "calls": len(times),
-                    "load_average_1min": os.getloadavg()[0],
-                }
-                rows.append(row)
-                print(json.dumps(row), flush=True)
+                started = time.perf_counter()
+                timed = time_calls(samplers, n, args.samples, args.repeats, args.warmup, seed=n)
+                for compiled, times in timed.items():
+                    row = {
+                        "policy": policy,
+                        "compile": compiled,
+                        "threads": count,
+                        "agents": n,
+                        "samples": args.samples,
+                        "best_s": min(times),
+                        "median_s": statistics.median(times),
+                        "calls": len(times),
+                        "load_average_1min": os.getloadavg()[0],
+                        "seconds_with_warmup": time.perf_counter() - started,
+                    }
+                    rows.append(row)
+                    print(json.dumps(row), flush=True)
     record = {
         **header(),
         "checkpoint": args.checkpoint,

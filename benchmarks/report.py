@@ -1429,6 +1429,15 @@ def training_ratios(rows: list[dict]) -> str:
     return text
 
 
+LATENCY_ROWS = (
+    ("default", False, "≤ 0.1 s at 6, ≤ 0.5 s at 26"),
+    ("default", True, "≤ 0.1 s at 6, ≤ 0.5 s at 26"),
+    ("fast", False, "-"),
+    ("fast", True, "-"),
+)
+"""The speed table's per-call rows: policy, ``compile`` and issue 24's target; a row the record lacks is left out."""
+
+
 def speed() -> list[str]:
     """Whole-process time, per-call latency and training throughput against issue 24's targets."""
     paths = [RESULTS / f"{n}.json" for n in SPEED_RECORDS]
@@ -1438,7 +1447,9 @@ def speed() -> list[str]:
     best = {r["command"].split(" (")[0]: r["best_s"] for r in startup["rows"]}
     sample, dense = best["gftd sample"], best["dense reference, Alg. 1, all trained steps"]
     torch_import = best["python -c 'import torch'"]
-    calls = {(r["policy"], r["agents"]): r["best_s"] for r in latency["rows"] if r["threads"] == 2}
+    calls = {
+        (r["policy"], r.get("compile", False), r["agents"]): r["best_s"] for r in latency["rows"] if r["threads"] == 2
+    }
     lines = [
         "## Speed (2-core CPU)",
         "",
@@ -1450,9 +1461,12 @@ def speed() -> list[str]:
         f"dense reference's {dense:.2f} s; `import torch` alone {torch_import:.2f} s | ≤ 2.5 s |",
     ]
     lines += plugins_listing_rows(startup)
-    for policy, target in (("default", "≤ 0.1 s at 6, ≤ 0.5 s at 26"), ("fast", "-")):
-        shown = ", ".join(f"{calls[(policy, n)]:.3f} s at {n}" for n in (1, 6, 26, 60) if (policy, n) in calls)
-        lines.append(f"| per call, kept `Sampler`, `{policy}` policy | {shown} agents | {target} |")
+    for policy, compiled, target in LATENCY_ROWS:
+        key = (policy, compiled)
+        shown = ", ".join(f"{calls[(*key, n)]:.3f} s at {n}" for n in (1, 6, 26, 60) if (*key, n) in calls)
+        if shown:
+            kind = "`Sampler(compile=True)`" if compiled else "`Sampler`"
+            lines.append(f"| per call, kept {kind}, `{policy}` policy | {shown} agents | {target} |")
     lines += evaluation_rows()
     lines += [
         f"| training windows/s against the dense denoiser | {training_ratios(train['rows'])} | ≥ 1.5 × |",

@@ -200,6 +200,11 @@ class Sampler:
     ``seed`` and moved to the device, so a seed gives the same samples on every device up to float
     rounding; the results come back as NumPy arrays on the host. A kept ``Sampler`` answers later
     calls on new scenes with no reloading and no recompiling.
+
+    ``compile``: the denoiser runs through ``torch.compile`` (:mod:`gftd_core.host.compiling`), for a
+    sampler kept in a process to answer many calls (a planner's loop): its first calls trace and compile
+    a graph per new shape class (a minute or more on a 2-core CPU, less from the per-user cache), later
+    ones run faster (docs/choices.md has the figures); the same samples to float rounding.
     """
 
     def __init__(
@@ -215,6 +220,7 @@ class Sampler:
         selector: Selector | str | None = None,
         policy: SamplingPolicy | str | Path | None = None,
         device: str | torch.device | None = None,
+        compile: bool = False,
     ) -> None:
         if not is_spec(guidance):
             _check_weights(guidance)
@@ -222,11 +228,13 @@ class Sampler:
         memory_ok = isinstance(max_memory_gib, numbers.Real) and not isinstance(max_memory_gib, bool)
         if max_memory_gib is not None and not (memory_ok and math.isfinite(max_memory_gib) and max_memory_gib > 0):
             raise ParameterError(f"max_memory_gib must be a positive number or None, got {max_memory_gib!r}")
+        if not isinstance(compile, bool):
+            raise ParameterError(f"compile must be True or False, got {compile!r}")
         self.max_memory_gib = max_memory_gib
         settings = {} if agent_frame is None else {"agent_frame": agent_frame}
         self.predictor = build_predictor(
             checkpoint, guidance, conditioners=conditioners, steps=steps, options=options, select=selector,
-            registries=registries, policy=policy, device=device, **settings,
+            registries=registries, policy=policy, device=device, compile=compile, **settings,
         )  # fmt: skip
         self.model = self.predictor.model
         self.device = self.predictor.device

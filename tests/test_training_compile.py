@@ -9,8 +9,8 @@ from torch._dynamo.utils import counters
 
 from gftd_core.cli.train import COMPILE_NOTE
 from gftd_core.data.batching import collate
+from gftd_core.host import compiling as compiled
 from gftd_core.model.checkpoint import read_json
-from gftd_core.train import compiled
 from gftd_core.train.resume import RESUME_FREE
 from gftd_core.train.trainer import Trainer
 
@@ -39,7 +39,7 @@ def test_compiled_training_is_one_graph_and_takes_the_eager_steps(tiny_config, s
     monkeypatch.setattr(compiled, "BACKEND", "eager")
     eager = make_trainer(tiny_config, synthetic_root, tmp_path / "a")
     traced = make_trainer(tiny_config, synthetic_root, tmp_path / "b", "compile=true")
-    assert isinstance(traced.step_loss, compiled.CompiledLoss)
+    assert isinstance(traced.step_loss, compiled.CompiledCall)
     want, got = _steps(eager, 3), _steps(traced, 3)
     assert not counters["graph_break"], dict(counters["graph_break"])
     assert counters["stats"]["unique_graphs"] >= 1 and traced.step_loss.failure is None

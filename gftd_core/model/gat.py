@@ -43,7 +43,9 @@ every gradient against a dense per-edge evaluation):
   (:class:`EdgeHidden`). These custom autograd functions are first-order only;
 * training (a condition prepared with autograd on) instead differentiates φ by ordinary autograd:
   every parameter's gradient is wanted there, and one Mish backward for all read-outs costs less
-  than a parameter gradient per read-out.
+  than a parameter gradient per read-out. A call traced by ``torch.compile`` (training's or the
+  sampler's ``compile``) takes the same graph: it is made of traceable operations only, and inductor
+  fuses its elementwise passes itself.
 
 Guidance may ask for less: :meth:`GATDenoiser.forward_fast_jacobian` gives the same ε through a
 graph that holds the edge path constant (the one approximation here, of the Jacobian only), so a
@@ -252,9 +254,9 @@ class EdgeHidden:
     stores φ as a constant ``(B, N, N, H)``; its linear read-outs :meth:`reduce` and :meth:`project`
     carry the exact gradients to the read-out weights ``w`` directly and to ``c`` through one read of
     the stored slope for all read-outs (:class:`_SlopeHub`), never forming a ``(B, N, N, H)`` gradient.
-    :meth:`with_autograd` (training: the condition carries parameter gradients) builds φ with
-    ordinary autograd, so the gradients of every read-out meet in one Mish backward and reach ``A``
-    and the folded parameters; it uses only traceable operations (``torch.compile``).
+    :meth:`with_autograd` (training: the condition carries parameter gradients; any call ``torch.compile``
+    traces) builds φ with ordinary autograd, so the gradients of every read-out meet in one Mish backward
+    and reach ``A`` and the folded parameters; it uses only traceable operations.
     ``slope`` and ``token`` are None when no stored-slope gradient can be asked for.
     """
 
@@ -473,7 +475,7 @@ class GATDenoiser(Denoiser):
         x = self.node_mlp(torch.cat([z, tau[:, None].expand(-1, n, -1)], dim=-1))
         node_part = F.linear(x, self.edge_in.weight[:, self.params.edge_dim :])
         node_part = node_part if edge_jacobian else node_part.detach()
-        if torch.is_grad_enabled() and cond.carries_grad:
+        if torch.compiler.is_compiling() or (torch.is_grad_enabled() and cond.carries_grad):
             edges = EdgeHidden.with_autograd(cond.edge_pre, node_part)
         else:
             edges = EdgeHidden.build(cond.edge_pre, node_part)

@@ -42,6 +42,7 @@ def build_predictor(
     registries: Registries | None = None,
     policy: str | Path | SamplingPolicy | None = None,
     device: str | torch.device | None = None,
+    compile: bool = False,
     **settings: Any,
 ) -> DiffusionPredictor:
     """A predictor for ``checkpoint`` under ``guidance`` and a sampling policy.
@@ -50,8 +51,9 @@ def build_predictor(
     spec (``kmeans:candidates=60``); ``policy`` a preset name, a TOML file or a policy (None: the
     checkpoint's ``sampling.toml``, else ``default``); ``settings`` override single policy settings
     (``agent_frame="observed"``, ...); ``device`` where the model samples (``cpu``, ``cuda``, ``mps``,
-    ``auto``; None: a checkpoint on the CPU, a loaded model where it is). Registries are loaded only
-    where a name needs them.
+    ``auto``; None: a checkpoint on the CPU, a loaded model where it is); ``compile`` calls the denoiser
+    through ``torch.compile`` (:class:`~gftd_core.host.compiling.CompiledDenoiser`). Registries are loaded
+    only where a name needs them.
     """
     needs_names = is_spec(guidance) or isinstance(select, str)
     regs = registries or (load_registries() if needs_names or not isinstance(checkpoint, TrajectoryModel) else None)
@@ -66,7 +68,7 @@ def build_predictor(
         conditioners = [*ops, *conditioners]
     selector = build_selector(select, regs) if isinstance(select, str) else select
     predictor = DiffusionPredictor(
-        model, terms, conditioners, steps, options, policy=chosen, selector=selector, **settings
+        model, terms, conditioners, steps, options, policy=chosen, selector=selector, compile=compile, **settings
     )
     few = [line for steps in predictor.step_counts for line in few_step_notes(predictor.sampler_for(steps))]
     for line in [*idle_terms(predictor.sampler), *few]:

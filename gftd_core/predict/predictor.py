@@ -18,6 +18,7 @@ from torch import Tensor
 from gftd_core.data.batching import Batch
 from gftd_core.data.frames import NOISE_FLOOR, estimate_noise_std, fitted_frame
 from gftd_core.data.windows import OBS_LEN
+from gftd_core.host.compiling import CompiledDenoiser
 from gftd_core.host.errors import ParameterError, PluginError
 from gftd_core.host.guidance import ConditionOperator, StepContext, Term
 from gftd_core.host.sampler import GuidedSampler, SampleOutput, SamplerOptions
@@ -101,6 +102,9 @@ class DiffusionPredictor:
     or ``"auto"``, chosen per window by :func:`~gftd_core.predict.policy.plan`.
     A ``selector`` (:mod:`gftd_core.predict.selection`) has ``selector.candidates`` samples drawn per window and
     returns the K asked for as its summary of them (None: the K samples themselves, as in Alg. 1).
+    ``compile``: the samplers call the denoiser through ``torch.compile``
+    (:class:`~gftd_core.host.compiling.CompiledDenoiser`): the same samples to float rounding, faster calls
+    after a warm-up that traces each new shape class.
     """
 
     def __init__(
@@ -113,6 +117,7 @@ class DiffusionPredictor:
         *,
         policy: SamplingPolicy | None = None,
         selector: Selector | None = None,
+        compile: bool = False,
         **fields: Any,
     ) -> None:
         self.model = model
@@ -126,7 +131,8 @@ class DiffusionPredictor:
             if not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= trained:
                 raise ParameterError(f"steps {steps!r}: this model samples 1 to {trained} steps (its schedule)")
             self.policy = self.policy.with_overrides({"steps": steps, "clean_steps": None})
-        self._build = (model.denoiser, guidance, conditioners, policy_options(self.policy, options))
+        denoiser = CompiledDenoiser(model.denoiser) if compile else model.denoiser
+        self._build = (denoiser, guidance, conditioners, policy_options(self.policy, options))
         self._samplers: dict[int, GuidedSampler] = {}
         self.sampler = self.sampler_for(min(self.policy.steps, trained))
         self.last: SampleOutput | None = None

@@ -66,7 +66,7 @@ class TrainConfig(BaseModel):
     seed: int = 0
     threads: int | None = Field(None, ge=1)
     compile: bool = False
-    """Train through ``torch.compile`` (:mod:`gftd_core.train.compiled`): faster steps once each new batch
+    """Train through ``torch.compile`` (:mod:`gftd_core.host.compiling`): faster steps once each new batch
     shape class is traced and compiled at the start of the run; eager, with a warning, when the compiler
     fails. Same loss to float rounding; evidence in docs/choices.md (*Training's edge-layer gradient*)."""
     denoiser: DenoiserConfig = Field(default_factory=DenoiserConfig)

@@ -8,7 +8,7 @@ a cosine learning-rate decay, an EMA of the weights, periodic validation on
 ``(seed, epoch, rank)``, so no stream state is lost). Runs unchanged under
 ``torchrun`` with DistributedDataParallel, each rank taking every
 ``world``-th batch. With ``compile = true`` the loss is called through
-:class:`~gftd_core.train.compiled.CompiledLoss` (``torch.compile``, forward and backward).
+:class:`~gftd_core.host.compiling.CompiledCall` (``torch.compile``, forward and backward).
 
 Devices: ``Trainer(..., device=)`` puts the denoiser, its EMA, the optimiser state and every batch on
 one device (``cpu``, ``cuda``, ``mps``, ``auto``; :func:`~gftd_core.host.runtime.resolve_device`). The
@@ -37,6 +37,7 @@ from torch import Tensor, nn
 from gftd_core.data.batching import Batch, bucket_batches, collate
 from gftd_core.data.pca import TrajectoryPCA, local_trajectories
 from gftd_core.data.windows import OBS_LEN, PRED_LEN, SEQ_LEN, Window
+from gftd_core.host.compiling import CompiledCall
 from gftd_core.host.denoiser import Denoiser, SceneContext
 from gftd_core.host.loading import Registries
 from gftd_core.host.runtime import distributed_backend, resolve_device
@@ -53,7 +54,6 @@ from gftd_core.model.checkpoint import (
     write_checkpoint,
 )
 from gftd_core.model.trajectory import TrajectoryModel
-from gftd_core.train.compiled import CompiledLoss
 from gftd_core.train.config import TrainConfig
 from gftd_core.train.resume import check_resume, read_train_info
 
@@ -192,7 +192,8 @@ class Trainer:
             ids = [self.device.index] if self.device.type == "cuda" else None
             self.step_loss = nn.parallel.DistributedDataParallel(self.loss, device_ids=ids)
         if config.compile:
-            self.step_loss = CompiledLoss(self.step_loss)
+            fallback = "training continues without it (compile=false)"
+            self.step_loss = CompiledCall(self.step_loss, "the training loss", fallback)
         self.opt = torch.optim.Adam(
             self.loss.parameters(), lr=config.lr, weight_decay=config.weight_decay, **adam_kernel(self.device)
         )
