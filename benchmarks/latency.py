@@ -6,7 +6,8 @@ gftd in a loop would. Reported per agent count N, thread count and policy: the b
 of ``--repeats`` calls after ``--warmup`` untimed ones (the warm-up also absorbs a compilation of the
 fused edge kernel where ``GFTD_COMPILE=1`` asks for one). ``--compile`` times ``Sampler(compile=True)`` too,
 call by call beside the eager sampler on the same scenes; its warm-up calls trace and compile each new
-shape class, and ``seconds_with_warmup`` (both samplers' calls at that N) shows what that cost.
+shape class, and ``seconds_with_warmup`` (both samplers' calls at that N) shows what that cost;
+``max_distance_to_eager_m`` is how far its samples lie from the eager sampler's (same scenes and seeds).
 The machine's load average is recorded: on a shared machine read the numbers as indicative.
 
     python benchmarks/latency.py                       # N = 1, 6, 26, 60; K = 20; 1 and 2 threads
@@ -48,18 +49,22 @@ def new_scene(n: int, seed: int) -> Scene:
 
 def time_calls(
     samplers: dict[bool, Sampler], n: int, samples: int, repeats: int, warmup: int, seed: int
-) -> dict[bool, list[float]]:
+) -> tuple[dict[bool, list[float]], float]:
     """Wall seconds of ``repeats`` calls of each sampler, each on a new ``n``-agent scene, after ``warmup``
-    calls; the samplers take turns call by call, so a slow stretch of the machine falls on all of them."""
+    calls; the samplers take turns call by call, so a slow stretch of the machine falls on all of them.
+    Also the largest distance in metres between two samplers' samples of one scene and seed (0 for one)."""
     times: dict[bool, list[float]] = {key: [] for key in samplers}
+    apart = 0.0
     for call in range(warmup + repeats):
         scene = new_scene(n, seed * 1000 + call)
+        drawn = []
         for key, sampler in samplers.items():
             start = time.perf_counter()
-            sampler.sample(scene, samples=samples, seed=call)
+            drawn.append(sampler.sample(scene, samples=samples, seed=call).world)
             if call >= warmup:
                 times[key].append(time.perf_counter() - start)
-    return times
+        apart = max(apart, float(np.abs(drawn[-1] - drawn[0]).max()))
+    return times, apart
 
 
 def main() -> None:
@@ -90,7 +95,7 @@ def main() -> None:
             set_threads(count)
             for n in agents:
                 started = time.perf_counter()
-                timed = time_calls(samplers, n, args.samples, args.repeats, args.warmup, seed=n)
+                timed, apart = time_calls(samplers, n, args.samples, args.repeats, args.warmup, seed=n)
                 for compiled, times in timed.items():
                     row = {
                         "policy": policy,
@@ -103,6 +108,7 @@ def main() -> None:
                         "calls": len(times),
                         "load_average_1min": os.getloadavg()[0],
                         "seconds_with_warmup": time.perf_counter() - started,
+                        **({"max_distance_to_eager_m": apart} if compiled else {}),
                     }
                     rows.append(row)
                     print(json.dumps(row), flush=True)
