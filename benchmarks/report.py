@@ -1453,7 +1453,8 @@ def speed() -> list[str]:
     lines = [
         "## Speed (2-core CPU)",
         "",
-        "Best of several runs on a quiet 2-core x86_64 machine, 2 threads, K = 20; targets from issue 24.",
+        "Best of several runs on a 2-core x86_64 VM, 2 threads, K = 20; targets from issue 24. The VM's speed drifts "
+        "by 20-45 % within the hour, so compare figures within one record (each record's note says how quiet it was).",
         "",
         "| what | measured | target |",
         "|---|---|---|",
@@ -1472,7 +1473,9 @@ def speed() -> list[str]:
         f"| training windows/s against the dense denoiser | {training_ratios(train['rows'])} | ≥ 1.5 × |",
         "",
         "`fast` is 10 steps with the x̂0 clamp (`gftd_core/policies/fast.toml`; docs/choices.md has its accuracy "
-        "cost). The dense reference is `gftd_core.testing.gat_reference.dense_batched`. Commands: "
+        "cost). `Sampler(compile=True)` calls the denoiser through `torch.compile`, timed call by call beside the "
+        "eager sampler on the same scenes; its first calls trace and compile (docs/choices.md has the warm-up). "
+        "The dense reference is `gftd_core.testing.gat_reference.dense_batched`. Commands: "
         + "; ".join(_source(r) for r in (startup, latency, train))
         + ".",
         "",

@@ -50,7 +50,8 @@ def test_the_compiled_denoiser_gives_the_eager_values_and_gradient(tiny_checkpoi
     z, t, cond = _inputs(denoiser)
     weights = torch.randn(z.shape, generator=torch.Generator().manual_seed(1))
     results = []
-    for call in (denoiser.forward_fast_jacobian if fast else denoiser, compiled.forward_fast_jacobian if fast else compiled):
+    calls = (denoiser.forward_fast_jacobian, compiled.forward_fast_jacobian) if fast else (denoiser, compiled)
+    for call in calls:
         leaf = z.clone().requires_grad_(True)
         eps = call(leaf, t, cond)
         (grad,) = torch.autograd.grad((eps * weights).sum(), leaf)
