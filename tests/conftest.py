@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+import torch
+from torch._dynamo.utils import counters
 
 from gftd_core.cli.app import main
 from gftd_core.host.loading import load_registries
@@ -60,6 +62,15 @@ def write_synthetic_scene(path: Path, agents: int = 4, frames: int = 40, seed: i
             lines.append((f * 10, a + 1, x, y))
     lines.sort()
     path.write_text("".join(f"{f:.1f}\t{p:.1f}\t{x:.3f}\t{y:.3f}\n" for f, p, x, y in lines))
+
+
+@pytest.fixture
+def fresh_dynamo() -> Iterator[None]:
+    """Dynamo's compiled graphs and counters emptied before and after a test (the ``torch.compile`` tests)."""
+    torch._dynamo.reset()
+    counters.clear()
+    yield
+    torch._dynamo.reset()
 
 
 @pytest.fixture

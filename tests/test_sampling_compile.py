@@ -17,15 +17,9 @@ from gftd_core.host.compiling import CompiledDenoiser, frozen
 from gftd_core.host.denoiser import SceneContext
 from gftd_core.host.errors import ParameterError
 
+pytestmark = pytest.mark.usefixtures("fresh_dynamo")
+
 DEMO = Path(str(resources.files("gftd_core") / "assets" / "demo_scene.json"))
-
-
-@pytest.fixture(autouse=True)
-def _fresh_dynamo():
-    torch._dynamo.reset()
-    counters.clear()
-    yield
-    torch._dynamo.reset()
 
 
 def _inputs(denoiser, samples: int = 3) -> tuple[torch.Tensor, torch.Tensor, object]:

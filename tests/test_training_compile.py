@@ -14,20 +14,14 @@ from gftd_core.model.checkpoint import read_json
 from gftd_core.train.resume import RESUME_FREE
 from gftd_core.train.trainer import Trainer
 
+pytestmark = pytest.mark.usefixtures("fresh_dynamo")
+
 
 def _steps(trainer: Trainer, count: int) -> list[float]:
     """Losses of the first ``count`` batches of epoch 0, on a fixed generator."""
     gen = torch.Generator().manual_seed(3)
     chunks = trainer.batches(0)[:count]
     return [trainer.train_step(collate([trainer.train[i] for i in c]), gen, 0.5) for c in chunks]
-
-
-@pytest.fixture(autouse=True)
-def _fresh_dynamo():
-    torch._dynamo.reset()
-    counters.clear()
-    yield
-    torch._dynamo.reset()
 
 
 def test_compiled_training_is_one_graph_and_takes_the_eager_steps(tiny_config, synthetic_root, tmp_path, monkeypatch):
