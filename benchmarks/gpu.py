@@ -8,7 +8,8 @@ What it measures on ``--device`` (default ``cuda``):
 
 - **sampling latency**: a kept :class:`~gftd_core.api.Sampler` (default policy, K = 20) on new scenes of
   N = 6 and 26 agents, best and median of ``--repeats`` calls (``torch.cuda.synchronize`` inside the
-  call: the results come back to the host);
+  call: the results come back to the host); with ``--compile`` (the default on a GPU, off in a dry run)
+  also a kept ``Sampler(compile=True)``, whose first call at each N traces and compiles;
 - **evaluation throughput**: :func:`~gftd_core.eval.evaluation.evaluate` over the first ``--windows``
   val windows of ``--split`` (val, not test: a timing and agreement check has no reason to read the test
   part), windows per second;
@@ -63,8 +64,11 @@ def sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def sampling_latency(checkpoint: str, device: torch.device, agents: list[int], repeats: int, steps: int | None) -> list:
-    sampler = Sampler.from_policy(checkpoint, None, device=device, **({"steps": steps} if steps else {}))
+def sampling_latency(
+    checkpoint: str, device: torch.device, agents: list[int], repeats: int, steps: int | None, compile: bool = False
+) -> list:
+    fixed = {"steps": steps} if steps else {}
+    sampler = Sampler.from_policy(checkpoint, None, device=device, compile=compile, **fixed)
     rows = []
     for n in agents:
         times = []
@@ -76,7 +80,7 @@ def sampling_latency(checkpoint: str, device: torch.device, agents: list[int], r
             if call:
                 times.append(time.perf_counter() - start)
         rows.append({"agents": n, "samples": 20, "best_s": min(times), "median_s": statistics.median(times)})
-        print(json.dumps({"sampling": rows[-1]}), flush=True)
+        print(json.dumps({"sampling_compiled" if compile else "sampling": rows[-1]}), flush=True)
     return rows
 
 
@@ -130,6 +134,12 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=None, help="sampling steps (default: the policy's; dry run 5)")
     parser.add_argument("--rtol", type=float, default=0.02, help="relative tolerance of the CPU/device agreement")
     parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also time Sampler(compile=True) (default: on, off in a dry run)",
+    )
     parser.add_argument("--name", default=None)
     args = parser.parse_args()
     set_threads(args.threads)
@@ -161,6 +171,8 @@ def main() -> int:
         "rtol": args.rtol,
     }
     record["sampling"] = sampling_latency(args.split, device, [6, 26], repeats, steps)
+    if args.compile if args.compile is not None else not small:
+        record["sampling_compiled"] = sampling_latency(args.split, device, [6, 26], repeats, steps, compile=True)
     record["evaluation"] = {"device": evaluation(args.split, windows, device, steps)}
     record["evaluation"]["cpu"] = evaluation(args.split, windows, torch.device("cpu"), steps)
     record["training"] = {"device": training(args.split, device, batches, root)}
