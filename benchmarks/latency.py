@@ -96,6 +96,7 @@ def main() -> None:
             for n in agents:
                 started = time.perf_counter()
                 timed, apart = time_calls(samplers, n, args.samples, args.repeats, args.warmup, seed=n)
+                spent = time.perf_counter() - started
                 for compiled, times in timed.items():
                     row = {
                         "policy": policy,
@@ -107,7 +108,7 @@ def main() -> None:
                         "median_s": statistics.median(times),
                         "calls": len(times),
                         "load_average_1min": os.getloadavg()[0],
-                        "seconds_with_warmup": time.perf_counter() - started,
+                        "seconds_with_warmup": spent,
                         **({"max_distance_to_eager_m": apart} if compiled else {}),
                     }
                     rows.append(row)

@@ -367,7 +367,7 @@ class Trainer:
         check_dtypes({k[6:]: v for k, v in tensors.items() if k.startswith("model.")}, self.ema, where)
         check_dtypes({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")}, self.ema, where)
         self.model.denoiser.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        ema = {k[4:]: v.to(self.device, copy=True) for k, v in tensors.items() if k.startswith("ema.")}
+        ema = {k[4:]: v.to(self.device) for k, v in tensors.items() if k.startswith("ema.")}
         if ema.keys() != self.ema.keys() or any(ema[k].shape != v.shape for k, v in self.ema.items()):
             raise ValueError("the EMA weights do not fit the model")
         for k, v in ema.items():
