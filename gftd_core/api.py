@@ -301,7 +301,8 @@ class Sampler:
         if self.max_memory_gib is None:
             return
         n = len(scene.agent_ids)
-        hidden = int(getattr(getattr(self.model.denoiser, "params", None), "hidden", 128))
+        params = getattr(self.model.denoiser, "params", None)
+        hidden = int(getattr(params, "edge_hidden", None) or getattr(params, "hidden", 128))
         need = sampling_memory_bytes(n, samples, hidden) / 2**30
         if need <= self.max_memory_gib:
             return

@@ -177,6 +177,16 @@ def test_300_agents_pass_the_check_on_the_bundled_model_and_run_on_a_tiny_one(ti
     assert result.futures.shape == (2, 300, 12, 2) and np.isfinite(result.futures).all()
 
 
+def test_the_memory_estimate_reads_the_edge_width():
+    """A denoiser whose edge hidden layer is narrower (``edge_hidden``) is estimated at that width."""
+    sampler = Sampler("eth", Reconstruction())
+    denoiser = sampler.model.denoiser
+    denoiser.params = denoiser.params.model_copy(update={"edge_hidden": 32})
+    sampler._check_memory(_scene(300), 40)  # 3.45 GiB at width 32, 7.95 GiB at 128
+    with pytest.raises(ResourceError, match="lower --samples to 46 or less"):
+        sampler._check_memory(_scene(300), 47)
+
+
 def test_max_memory_gib_moves_the_bound(tiny_checkpoint, tmp_path, capsys):
     """40 agents x 2 samples on the tiny model need ~2.5 MB: refused under 0.001 GiB, run under 0.01 GiB."""
     scene = _scene_file(tmp_path, 40)

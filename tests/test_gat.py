@@ -17,9 +17,11 @@ from gftd_core.testing.gat_reference import dense_batched, dense_reference
 D, F_EDGE = 3, 6
 
 
-def tiny(heads: int = 1, seed: int = 0) -> GATDenoiser:
+def tiny(heads: int = 1, seed: int = 0, edge_hidden: int | None = None) -> GATDenoiser:
     torch.manual_seed(seed)
-    model = GATDenoiser(latent_dim=D, hidden=16, layers=2, heads=heads, time_embed_dim=8, max_timesteps=50)
+    model = GATDenoiser(
+        latent_dim=D, hidden=16, layers=2, heads=heads, time_embed_dim=8, max_timesteps=50, edge_hidden=edge_hidden
+    )
     return model.double()
 
 
@@ -45,20 +47,31 @@ def test_default_config_builds_from_params_and_keeps_shape() -> None:
     assert out.shape == z.shape and out.dtype == z.dtype and torch.isfinite(out).all()
 
 
-BLOCKS = [(1, edge_kernels.EDGE_BLOCK), (2, edge_kernels.EDGE_BLOCK), (1, 1), (2, 800), (1, 2800)]
+BLOCKS = [
+    (1, edge_kernels.EDGE_BLOCK, None),
+    (2, edge_kernels.EDGE_BLOCK, None),
+    (1, 1, None),
+    (2, 800, None),
+    (1, 2800, None),
+    (1, edge_kernels.EDGE_BLOCK, 6),
+    (2, 300, 6),
+]
 
 
-@pytest.mark.parametrize(("heads", "block"), BLOCKS)
-def test_matches_dense_reference_values_and_gradients(heads: int, block: int, monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize(("heads", "block", "edge_hidden"), BLOCKS)
+def test_matches_dense_reference_values_and_gradients(
+    heads: int, block: int, edge_hidden: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Folds and both backward graphs are exact: outputs, ∇z and every parameter gradient.
 
     A condition prepared with autograd on (training) differentiates φ by autograd; one prepared without
     (sampling) gives ∇z through the stored slope, which must equal the same reference. Blocks of the
     edge hidden layer (N·N·H = 400 elements a row here): 1 and 800 split the samples of a window (3),
-    2800 takes two windows at a time.
+    2800 takes two windows at a time. ``edge_hidden`` 6: a φ narrower than the nodes (150 elements a row;
+    300 takes two samples at a time), with one head and with two.
     """
     monkeypatch.setattr(edge_kernels, "EDGE_BLOCK", block)
-    model = tiny(heads)
+    model = tiny(heads, edge_hidden=edge_hidden)
     samples = 3
     ctx, (z, t) = scene(2, 5), inputs(2 * samples, 5)
     ctx.mask[0, [1, 3]] = False
@@ -208,6 +221,8 @@ def test_params_reject_unknown_fields_and_bad_sizes() -> None:
         GATParams(time_embed_dim=7)
     with pytest.raises(ValidationError):
         GATParams(latent_dim=0)
+    with pytest.raises(ValidationError):
+        GATParams(edge_hidden=0)
 
 
 def test_inputs_are_checked() -> None:

@@ -2,7 +2,9 @@
 
 Sizes follow §V-A *Implementation Details*: three GAT layers, hidden size 128,
 feed-forward blocks that are two-layer Mish MLPs with post-layer-norm. With
-``H = hidden``, ``L = layers``, ``h = heads``, ``D = latent_dim``, ``T = time_embed_dim``:
+``H = hidden``, ``L = layers``, ``h = heads``, ``D = latent_dim``, ``T = time_embed_dim``
+(the edge hidden layer φ below has ``edge_hidden`` values where set, else ``H``: the one size
+whose work grows with the agents squared):
 
 1. time: sinusoidal embedding of ``t`` (``T``) through an MLP ``T → T → T``;
 2. nodes: ``n^i = MLP_node([z_t^i ‖ τ(t)])``, ``D + T → H → H``;
@@ -51,7 +53,8 @@ Guidance may ask for less: :meth:`GATDenoiser.forward_fast_jacobian` gives the s
 graph that holds the edge path constant (the one approximation here, of the Jacobian only), so a
 guided step's backward runs through the node work alone.
 
-FLOPs per forward step (a multiply-add counts 2; defaults in brackets):
+FLOPs per forward step (a multiply-add counts 2; defaults in brackets; with ``edge_hidden`` set,
+the per-edge ``H`` and one ``H`` of ``W_n`` and ``M`` are that width):
 
 * per edge ``(b, i, j)``: ``2·H·L·(2h + 1)`` in matmuls [2 304] plus about a dozen elementwise
   operations on ``H`` values for ``A + W_n n^i``, Mish and its slope, plus ``O(L·h)`` for the
@@ -96,6 +99,9 @@ class GATParams(BaseModel):
 
     latent_dim: int = Field(8, ge=1, description="size D of an agent's latent (PCA) vector")
     hidden: int = Field(128, ge=1, description="hidden size H of nodes, edges and blocks")
+    edge_hidden: int | None = Field(
+        None, ge=1, description="size of the edge hidden layer φ^{ij} (None: hidden); its work grows as N²"
+    )
     layers: int = Field(3, ge=1, description="number of stacked GAT layers")
     heads: int = Field(1, ge=1, description="attention heads per GAT layer; must divide hidden")
     edge_dim: int = Field(6, ge=1, description="size of the edge features E^{ij}")
@@ -355,9 +361,8 @@ class GATLayer(nn.Module):
         own ``Σ_j α_k^{ij} φ^{ij}``, so one :func:`~torch.nn.functional.linear` applies every head's block
         (one plain matrix product with one head).
         """
-        v = self.edge_msg.weight
-        hid = v.shape[1]
-        rows = (v @ edge_out.weight).view(self.heads, -1, hid)
+        v, w_2 = self.edge_msg.weight, edge_out.weight
+        rows = (v @ w_2).view(self.heads, -1, w_2.shape[1])
         return torch.block_diag(*rows.unbind(0)) if self.heads > 1 else rows[0], v @ edge_out.bias
 
     def forward(
@@ -400,11 +405,13 @@ class GATDenoiser(Denoiser):
         time_embed_dim: int = 64,
         max_timesteps: int = 1000,
         radius: float | None = None,
+        edge_hidden: int | None = None,
     ) -> None:
         super().__init__()
         self.params = GATParams(
             latent_dim=latent_dim,
             hidden=hidden,
+            edge_hidden=edge_hidden,
             layers=layers,
             heads=heads,
             edge_dim=edge_dim,
@@ -415,8 +422,9 @@ class GATDenoiser(Denoiser):
         self.latent_dim = latent_dim
         self.time_mlp = mlp(time_embed_dim, time_embed_dim, time_embed_dim)
         self.node_mlp = mlp(latent_dim + time_embed_dim, hidden, hidden)
-        self.edge_in = nn.Linear(edge_dim + hidden, hidden)
-        self.edge_out = nn.Linear(hidden, hidden)
+        edge_width = edge_hidden or hidden
+        self.edge_in = nn.Linear(edge_dim + hidden, edge_width)
+        self.edge_out = nn.Linear(edge_width, hidden)
         self.layers = nn.ModuleList(GATLayer(hidden, heads) for _ in range(layers))
         self.head = mlp(hidden, hidden, latent_dim)
 
