@@ -73,7 +73,7 @@ def markdown(rec: dict) -> str:
     lines = [
         f"# Evaluation time against the edge hidden width\n\n`{rec['command']}` at {rec['commit']} on "
         f"{rec['date']}; {rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}; "
-        f"{rec['windows']} val windows of {rec['splits']} with at least {rec['min_agents']} agents "
+        f"{rec['windows']} val windows of {', '.join(rec['splits'])} with at least {rec['min_agents']} agents "
         f"(mean {rec['mean_agents']:.1f}), `pred`, `default` policy, K = 20; best of {rec['rounds']} interleaved "
         "rounds.\n",
         "| checkpoint | edge width | s/window | time against the first | minJADE |",
