@@ -114,6 +114,16 @@ def test_speed_ramp_trains_and_bad_values_are_refused(tiny_config, synthetic_roo
         load_config(tiny_config, ["speed_ramp=1.5"])
 
 
+def test_a_narrower_edge_layer_trains_and_loads_at_its_width(tiny_config, synthetic_root, tmp_path):
+    """``denoiser.params.edge_hidden`` reaches the model, its checkpoint and the model loaded back."""
+    out = tmp_path / "run"
+    make_trainer(tiny_config, synthetic_root, out, "epochs=1", "denoiser.params.edge_hidden=6").fit()
+    model, meta = load_model(out / "best", load_registries())
+    assert meta["denoiser"]["params"]["edge_hidden"] == 6
+    denoiser = model.denoiser
+    assert (denoiser.edge_in.out_features, denoiser.edge_out.in_features, denoiser.edge_out.out_features) == (6, 6, 16)
+
+
 class _Interrupt(Exception):
     pass
 
