@@ -98,7 +98,7 @@ class GATParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     latent_dim: int = Field(8, ge=1, description="size D of an agent's latent (PCA) vector")
-    hidden: int = Field(128, ge=1, description="hidden size H of nodes, edges and blocks")
+    hidden: int = Field(128, ge=1, description="hidden size H of nodes and blocks, and of edges unless edge_hidden")
     edge_hidden: int | None = Field(
         None, ge=1, description="size of the edge hidden layer φ^{ij} (None: hidden); its work grows as N²"
     )
@@ -355,9 +355,9 @@ class GATLayer(nn.Module):
         return self.att_edge @ edge_out.weight, self.att_edge @ edge_out.bias
 
     def fold_messages(self, edge_out: nn.Linear) -> tuple[Tensor, Tensor]:
-        """``M = V W_2`` and ``V b_2`` ``(H,)``: the edge message term on ``φ``.
+        """``M = V W_2`` and ``V b_2`` ``(H,)``: the edge message term on ``φ`` (``H_e`` values, ``edge_hidden``).
 
-        ``M`` is laid out block-diagonally as ``(H, h·H)``: head ``k``'s ``H/h`` output rows read only its
+        ``M`` is laid out block-diagonally as ``(H, h·H_e)``: head ``k``'s ``H/h`` output rows read only its
         own ``Σ_j α_k^{ij} φ^{ij}``, so one :func:`~torch.nn.functional.linear` applies every head's block
         (one plain matrix product with one head).
         """
