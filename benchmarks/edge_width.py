@@ -54,18 +54,13 @@ def time_rounds(checkpoints: dict[str, str], windows: list, rounds: int, regs) -
         {
             "checkpoint": label,
             "path": checkpoints[label],
-            "edge_hidden": _edge_width(predictors[label]),
+            "edge_hidden": predictors[label].model.denoiser.params.edge_width,
             "s_per_window": min(seconds[label]),
             "s_per_window_rounds": seconds[label],
             **metrics[label],
         }
         for label in checkpoints
     ]
-
-
-def _edge_width(predictor) -> int:
-    params = predictor.model.denoiser.params
-    return params.edge_hidden or params.hidden
 
 
 def markdown(rec: dict) -> str:

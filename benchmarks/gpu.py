@@ -171,7 +171,8 @@ def main() -> int:
         "rtol": args.rtol,
     }
     record["sampling"] = sampling_latency(args.split, device, [6, 26], repeats, steps)
-    if not small if args.compile is None else args.compile:
+    compile_too = args.compile if args.compile is not None else not small  # default: on, off in a dry run
+    if compile_too:
         record["sampling_compiled"] = sampling_latency(args.split, device, [6, 26], repeats, steps, compile=True)
     record["evaluation"] = {"device": evaluation(args.split, windows, device, steps)}
     record["evaluation"]["cpu"] = evaluation(args.split, windows, torch.device("cpu"), steps)

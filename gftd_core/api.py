@@ -302,7 +302,7 @@ class Sampler:
             return
         n = len(scene.agent_ids)
         params = getattr(self.model.denoiser, "params", None)
-        hidden = int(getattr(params, "edge_hidden", None) or getattr(params, "hidden", 128))
+        hidden = int(getattr(params, "edge_width", None) or getattr(params, "hidden", 128))
         need = sampling_memory_bytes(n, samples, hidden) / 2**30
         if need <= self.max_memory_gib:
             return

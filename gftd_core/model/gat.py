@@ -119,6 +119,11 @@ class GATParams(BaseModel):
             raise ValueError(f"time_embed_dim ({self.time_embed_dim}) must be even")
         return self
 
+    @property
+    def edge_width(self) -> int:
+        """Values per edge of the hidden layer φ^{ij}: ``edge_hidden``, else ``hidden``."""
+        return self.edge_hidden or self.hidden
+
 
 @dataclass(frozen=True)
 class GATCondition:
@@ -422,9 +427,8 @@ class GATDenoiser(Denoiser):
         self.latent_dim = latent_dim
         self.time_mlp = mlp(time_embed_dim, time_embed_dim, time_embed_dim)
         self.node_mlp = mlp(latent_dim + time_embed_dim, hidden, hidden)
-        edge_width = edge_hidden or hidden
-        self.edge_in = nn.Linear(edge_dim + hidden, edge_width)
-        self.edge_out = nn.Linear(edge_width, hidden)
+        self.edge_in = nn.Linear(edge_dim + hidden, self.params.edge_width)
+        self.edge_out = nn.Linear(self.params.edge_width, hidden)
         self.layers = nn.ModuleList(GATLayer(hidden, heads) for _ in range(layers))
         self.head = mlp(hidden, hidden, latent_dim)
 
