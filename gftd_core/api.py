@@ -309,6 +309,8 @@ class Sampler:
         fit = int(self.max_memory_gib * 2**30 // sampling_memory_bytes(n, 1, hidden))
         advice = f"lower --samples to {fit} or less, " if fit >= 1 else ""
         shown = f"{need:.1f}" if need >= 0.1 else f"{need:.2g}"
+        if float(shown) <= self.max_memory_gib:  # 4.04 is not "4.0 GiB, above the 4 GiB bound"
+            shown = f"{need:.3g}"
         raise ResourceError(
             f"{scene.name}: {n} agents x {samples} samples need an estimated {shown} GiB per guided step, "
             f"above the {self.max_memory_gib:g} GiB bound; {advice}split the scene into groups of agents, "

@@ -80,6 +80,11 @@ def _radius(meta: dict) -> list[str]:
     ]
 
 
+def _portable(meta: dict) -> dict:
+    """``meta`` without the trainer's local data folder (a bundled model reads ``GFTD_DATA_ROOT``)."""
+    return {**meta, "config": {**meta["config"], "data_root": None}}
+
+
 def card(split: str, meta: dict, train: dict, speed: dict | None, results: list[Path]) -> str:
     cfg, history = meta["config"], train["history"]
     wall = sum(h["seconds"] for h in history)
@@ -151,8 +156,8 @@ def main() -> None:
         train = json.loads((run / "last" / "train.json").read_text())
         out = DEST / split
         out.mkdir(parents=True, exist_ok=True)
-        for name in ("model.json", "model.safetensors"):
-            shutil.copy2(run / "best" / name, out / name)
+        shutil.copy2(run / "best" / "model.safetensors", out / "model.safetensors")
+        (out / "model.json").write_text(json.dumps(_portable(meta), indent=1) + "\n")
         row = next((r for r in speed["rows"] if r["split"] == split), None) if speed else None
         if row:
             row = {**row, "command": speed["command"]}

@@ -1656,10 +1656,10 @@ CASES = [
     Case(
         "api-memory-300-agents-bundled",
         "api",
-        "300 agents x 21 samples on the bundled eth model (4.2 GiB)",
-        lambda e: lambda: Sampler("eth", Reconstruction()).sample(e.scene("crowd.json", _crowd(300)), samples=21),
-        r"crowd\.json: 300 agents x 21 samples need an estimated 4\.2 GiB per guided step, above the 4 GiB bound; "
-        r"lower --samples to 20 or less, split the scene",
+        "300 agents x 47 samples on the bundled eth model (4.05 GiB)",
+        lambda e: lambda: Sampler("eth", Reconstruction()).sample(e.scene("crowd.json", _crowd(300)), samples=47),
+        r"crowd\.json: 300 agents x 47 samples need an estimated 4\.05 GiB per guided step, above the 4 GiB bound; "
+        r"lower --samples to 46 or less, split the scene",
         ResourceError,
     ),
     # issue 23, round two: resume checks, eval outputs, checkpoint paths, scene JSON, API arguments

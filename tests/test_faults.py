@@ -161,8 +161,9 @@ def test_non_finite_samples_are_refused(tiny_checkpoint):
 
 
 def test_the_memory_bound_at_300_agents():
-    """With the bundled models (hidden 128) 300 agents run with up to 20 samples under the 4 GiB bound."""
+    """300 agents run with up to 46 samples at edge width 32 (the bundled models), 20 at 128, under 4 GiB."""
     bound = DEFAULT_MAX_MEMORY_GIB * 2**30
+    assert sampling_memory_bytes(300, 46, 32) <= bound < sampling_memory_bytes(300, 47, 32)
     assert sampling_memory_bytes(300, 20, 128) <= bound < sampling_memory_bytes(300, 21, 128)
     assert sampling_memory_bytes(300, 20, 128) == 20 * 300**2 * (14 * 128 + 100 + 24 * 20)
     default = inspect.signature(sample_command).parameters["max_memory_gib"].default
@@ -170,21 +171,22 @@ def test_the_memory_bound_at_300_agents():
 
 
 def test_300_agents_pass_the_check_on_the_bundled_model_and_run_on_a_tiny_one(tiny_checkpoint):
-    Sampler("eth", Reconstruction())._check_memory(_scene(300), 20)  # 3.98 GiB estimated: allowed
-    with pytest.raises(ResourceError, match="lower --samples to 20 or less"):
-        Sampler("eth", Reconstruction())._check_memory(_scene(300), 21)
+    Sampler("eth", Reconstruction())._check_memory(_scene(300), 46)  # 3.96 GiB estimated: allowed
+    with pytest.raises(ResourceError, match="lower --samples to 46 or less"):
+        Sampler("eth", Reconstruction())._check_memory(_scene(300), 47)
     result = Sampler(tiny_checkpoint, Reconstruction(), steps=3).sample(_scene(300), samples=2)
     assert result.futures.shape == (2, 300, 12, 2) and np.isfinite(result.futures).all()
 
 
 def test_the_memory_estimate_reads_the_edge_width():
-    """A denoiser whose edge hidden layer is narrower (``edge_hidden``) is estimated at that width."""
+    """The bundled model (``edge_hidden = 32``) estimated with edges as wide as its nodes (128) fits fewer samples."""
     sampler = Sampler("eth", Reconstruction())
     denoiser = sampler.model.denoiser
-    denoiser.params = denoiser.params.model_copy(update={"edge_hidden": 32})
-    sampler._check_memory(_scene(300), 40)  # 3.45 GiB at width 32, 7.95 GiB at 128
-    with pytest.raises(ResourceError, match="lower --samples to 46 or less"):
-        sampler._check_memory(_scene(300), 47)
+    assert denoiser.params.edge_width == 32
+    denoiser.params = denoiser.params.model_copy(update={"edge_hidden": None})
+    sampler._check_memory(_scene(300), 20)  # 3.98 GiB at width 128, 1.72 GiB at 32
+    with pytest.raises(ResourceError, match="lower --samples to 20 or less"):
+        sampler._check_memory(_scene(300), 21)
 
 
 def test_max_memory_gib_moves_the_bound(tiny_checkpoint, tmp_path, capsys):

@@ -2,9 +2,8 @@
 
 ``φ = Mish(A + c)`` and ``Mish'(A + c)`` over ``(W, S, N, N, H)`` is the largest elementwise job
 of a sampling step: about a dozen passes over ``B·N²·H`` values, one per torch operation.
-:func:`torch.compile` fuses them into one vectorised loop: on the 2-core development machine a
-guided window of 26 agents, K = 20, 50 steps takes 0.92 s instead of 1.04 s
-(``benchmarks/results/speed.md``, columns "guided" and "guided, eager edge layer"). Compiling
+:func:`torch.compile` fuses them into one vectorised loop, 1.5-4 × faster than the eager path from
+about 10⁵ values up (``benchmarks/results/edge_kernel.md``). Compiling
 costs seconds (tracing, then inductor's C++ build), so only tensors of at least
 :data:`FUSE_MIN_ELEMENTS` take the fused kernel, and only once the process has pushed
 :data:`COMPILE_AFTER_ELEMENTS` values through the eager path: a single ``gftd sample`` (a few hundred
@@ -30,8 +29,9 @@ from gftd_core.host.runtime import COMPILE_ENV, check_compile_env, configure_com
 
 __all__ = ["COMPILE_ENV", "check_compile_env", "fused_enabled", "mish_with_slope", "mish_slope", "tanh_softplus"]
 
-FUSE_MIN_ELEMENTS = 1 << 20
-"""Edge hidden layers with at least this many values use the fused kernel (UNIV-sized scenes)."""
+FUSE_MIN_ELEMENTS = 1 << 16
+"""Edge hidden layers with at least this many values use the fused kernel (from about 10 agents at K = 20
+and width 32; ``benchmarks/results/edge_kernel.md`` times both paths by size)."""
 
 COMPILE_AFTER_ELEMENTS = 3 << 30
 """With ``GFTD_COMPILE`` unset, the eager edge-layer values a process computes before it compiles.
