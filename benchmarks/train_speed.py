@@ -109,7 +109,8 @@ def main() -> None:
     regs = load_registries()
     modes = ["gftd"] + ["dense"] * args.dense + ["compiled"] * args.compile
     rows = [measure(split, args.batches, regs, modes, args.repeats) for split in args.splits.split(",")]
-    record = {**_record.header(), "threads": args.threads, "repeats": args.repeats, "rows": rows}
+    denoiser = load_config(CONFIG).denoiser.model_dump(mode="json")  # what the model cards compare with
+    record = {**_record.header(), "threads": args.threads, "repeats": args.repeats, "denoiser": denoiser, "rows": rows}
     md = [
         "# Training throughput",
         "",

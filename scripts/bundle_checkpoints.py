@@ -80,6 +80,11 @@ def _radius(meta: dict) -> list[str]:
     ]
 
 
+def _same_model(speed: dict | None, meta: dict) -> bool:
+    """Whether the throughput record timed this model's denoiser (a record without one timed another)."""
+    return speed is not None and speed.get("denoiser") == meta["config"]["denoiser"]
+
+
 def _portable(meta: dict) -> dict:
     """``meta`` without the trainer's local data folder (a bundled model reads ``GFTD_DATA_ROOT``)."""
     return {**meta, "config": {**meta["config"], "data_root": None}}
@@ -158,7 +163,7 @@ def main() -> None:
         out.mkdir(parents=True, exist_ok=True)
         shutil.copy2(run / "best" / "model.safetensors", out / "model.safetensors")
         (out / "model.json").write_text(json.dumps(_portable(meta), indent=1) + "\n")
-        row = next((r for r in speed["rows"] if r["split"] == split), None) if speed else None
+        row = next((r for r in speed["rows"] if r["split"] == split), None) if _same_model(speed, meta) else None
         if row:
             row = {**row, "command": speed["command"]}
         (out / "MODEL_CARD.md").write_text(card(split, meta, train, row, [Path(p) for p in args.val]))
