@@ -1,10 +1,12 @@
-"""Evaluation speed against batch size in padded agent slots, written to results/eval_batch.{json,md}.
+"""Evaluation speed against batch size in padded agent slots, written to results/<name>.{json,md}.
 
-Times :func:`gftd_core.eval.evaluation.evaluate` (K=20, ``rec``, default steps, one process) on a
-fixed subset of a split's test windows for several ``max_agents`` values; the default
-``EVAL_MAX_AGENTS`` is chosen from this table.
+Times :func:`gftd_core.eval.evaluation.evaluate` of the ``pred`` condition under the ``default`` policy
+(K = 20, one process) on one fixed set of val windows with at least ``--min-agents`` agents, for several
+``max_agents`` values (padded agent slots per batch), the values taking turns round by round so that the
+machine's drift falls on all of them alike; ``EVAL_MAX_AGENTS`` is chosen from this table.
 
-    python benchmarks/eval_batch.py [--splits univ,zara2] [--limit 40] [--slots 512,128,64,32] [--threads 1]
+    python benchmarks/eval_batch.py [--checkpoint univ] [--splits eth,hotel,zara1,zara2] [--min-agents 20]
+        [--limit 40] [--slots 64,128,256] [--rounds 2] [--threads 1] [--name eval_batch_val]
 """
 
 from __future__ import annotations
@@ -13,59 +15,78 @@ import argparse
 import time
 
 import _record
-import torch
-from paper import subset
+from edge_width import crowded_windows
 
+from gftd_core import bench
 from gftd_core.eval.evaluation import evaluate
 from gftd_core.host.loading import load_registries
-from gftd_core.model.checkpoint import load_model
-from gftd_core.predict.predictor import DiffusionPredictor
+from gftd_core.host.runtime import set_threads
+from gftd_core.predict.policy import SamplingPolicy
 
 
-def time_split(split: str, limit: int, slots: list[int], regs) -> list[dict]:
-    """Seconds per window and minJADE of ``evaluate`` on ``limit`` test windows for each slot count."""
-    model, _ = load_model(split, regs)
-    predictor = DiffusionPredictor(model, [regs.guidance.create("rec")])
-    source = regs.dataset.create("eth_ucy", root=_record.data_root(), split=split)
-    windows = subset(source.windows("test"), limit)
-    rows = []
-    for max_agents in slots:
-        start = time.perf_counter()
-        result = evaluate(predictor, windows, samples=20, seed=0, max_agents=max_agents)
-        seconds = (time.perf_counter() - start) / len(windows)
-        rows.append({"split": split, "max_agents": max_agents, "s_per_window": seconds, **result.metrics})
-        print(f"{split:>6} {max_agents:>4} slots: {seconds:.3f} s/window", flush=True)
-    return rows
+def time_slots(predictor, windows: list, slots: list[int], rounds: int) -> list[dict]:
+    """Per slot count: best seconds per window over ``rounds`` interleaved passes, and the metrics."""
+    seconds: dict[int, list[float]] = {n: [] for n in slots}
+    metrics: dict[int, dict] = {}
+    for r in range(rounds):
+        for n in slots:
+            start = time.perf_counter()
+            metrics[n] = evaluate(predictor, windows, samples=20, seed=0, max_agents=n).metrics
+            seconds[n].append((time.perf_counter() - start) / len(windows))
+            print(f"round {r}: {n:>4} slots {seconds[n][-1]:.3f} s/window", flush=True)
+    return [
+        {"max_agents": n, "s_per_window": min(seconds[n]), "s_per_window_rounds": seconds[n], **metrics[n]}
+        for n in slots
+    ]
 
 
 def markdown(rec: dict) -> str:
+    base = rec["rows"][0]["s_per_window"]
     lines = [
         f"# Evaluation speed against batch size\n\n`{rec['command']}` at {rec['commit']} on {rec['date']}; "
-        f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}, "
-        f"{rec['limit']} test windows a split, K=20, `rec`.\n",
-        "| split | padded agents per batch | s/window | minJADE |",
+        f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}; model "
+        f"`{rec['checkpoint']}` (edge width {rec['edge_width']}); {rec['windows']} val windows of "
+        f"{', '.join(rec['splits'])} with at least {rec['min_agents']} agents (mean {rec['mean_agents']:.1f}), "
+        f"`pred`, `default` policy, K = 20; best of {rec['rounds']} interleaved rounds.\n",
+        "| padded agents per batch | s/window | time against the first | minJADE |",
         "|---|---|---|---|",
     ]
     lines += [
-        f"| {r['split']} | {r['max_agents']} | {r['s_per_window']:.3f} | {r['min_jade']:.3f} |" for r in rec["rows"]
+        f"| {r['max_agents']} | {r['s_per_window']:.3f} | {r['s_per_window'] / base:.2f} × | {r['min_jade']:.4f} |"
+        for r in rec["rows"]
     ]
     return "\n".join(lines) + "\n"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--splits", default="univ,zara2")
+    parser.add_argument("--checkpoint", default="univ")
+    parser.add_argument("--splits", default="eth,hotel,zara1,zara2")
+    parser.add_argument("--min-agents", type=int, default=20)
     parser.add_argument("--limit", type=int, default=40)
-    parser.add_argument("--slots", default="512,128,64,32")
+    parser.add_argument("--slots", default="64,128,256")
+    parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--name", default="eval_batch_val")
     args = parser.parse_args()
-    torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     regs = load_registries()
-    slots = [int(s) for s in args.slots.split(",")]
-    record = {**_record.header(), "limit": args.limit, "rows": []}
-    for split in args.splits.split(","):
-        record["rows"] += time_split(split, args.limit, slots, regs)
-    _record.write("eval_batch", record, markdown(record))
+    splits = args.splits.split(",")
+    windows = crowded_windows(regs, splits, args.min_agents, args.limit)
+    policy = SamplingPolicy.preset("default")
+    predictor = bench.make_predictor(bench.CONDITIONS["pred"], args.checkpoint, policy, regs)
+    record = {
+        **_record.header(),
+        "checkpoint": args.checkpoint,
+        "edge_width": predictor.model.denoiser.params.edge_width,
+        "splits": splits,
+        "min_agents": args.min_agents,
+        "windows": len(windows),
+        "mean_agents": sum(w.n_agents for w in windows) / len(windows),
+        "rounds": args.rounds,
+        "rows": time_slots(predictor, windows, [int(s) for s in args.slots.split(",")], args.rounds),
+    }
+    _record.write(args.name, record, markdown(record))
 
 
 if __name__ == "__main__":

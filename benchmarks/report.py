@@ -15,7 +15,7 @@ import json
 import math
 import re
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from composition import FAR
@@ -543,6 +543,17 @@ def _algorithm1_details(rows: list[dict], label: str) -> str:
     return f"T 1, exact Jacobian, {frame}, {steps}, `{first['guidance']}`{scenes}"
 
 
+MODELS_SINCE = "2026-12-24T11:10:30+00:00"
+"""When the bundled models became the edge-width-32 ones (commit 438ce76): a row or record written before
+was sampled by the width-128 models they replaced."""
+EARLIER_MODELS = " (earlier models: edge width 128)"
+
+
+def _earlier(rows: list[dict], key: str = "_date") -> bool:
+    """Whether any of ``rows`` (or records, with ``key="date"``) was written with the earlier bundled models."""
+    return any(r[key] < MODELS_SINCE for r in rows)
+
+
 @dataclass(frozen=True)
 class Shown:
     """One method row of a BENCHMARKS.md table: what it is called there and in short, and its condition."""
@@ -579,7 +590,12 @@ def _shown_rows(rows: list[dict], entry: Entry) -> list[Shown]:
         )
     if extra and len(out) + 3 <= MAX_METHOD_ROWS:
         out.append(extra)
-    return out
+    return [
+        replace(row, label=row.label + EARLIER_MODELS)
+        if _earlier(list(_by_split(rows, row.condition).values()))
+        else row
+        for row in out
+    ]
 
 
 def _shown_entries(rows: list[dict]) -> list[tuple[Entry, Shown]]:
@@ -690,21 +706,28 @@ def summary(rows: list[dict]) -> list[str]:
         "",
         line("", [f"{e.table}: {e.name}" for e in entries]),
         "|---" * (len(entries) + 1) + "|",
-        line("**gftd, `default` policy**", [_cell(_by_split(rows, e.label)) for e in entries]),
+        line(
+            "**gftd, `default` policy**" + _suffix(rows, [e.label for e in entries]),
+            [_cell(_by_split(rows, e.label)) for e in entries],
+        ),
         line("within 5 % of the paper?", verdict(averages, _within, paper)),
         line("target met?", verdict(averages, _meets, lambda e: e.target)),
     ]
     if any(v is not None for v in selected.values()):
         out += [
             line(
-                f"gftd, `default` + selector `{KMEANS.split('=', 1)[1]}`",
+                f"gftd, `default` + selector `{KMEANS.split('=', 1)[1]}`"
+                + _suffix(rows, [e.label + KMEANS for e in entries]),
                 [_cell(_by_split(rows, e.label + KMEANS)) for e in entries],
             ),
             line("within 5 % of the paper?", verdict(selected, _within, paper)),
             line("target met?", verdict(selected, _meets, lambda e: e.target)),
         ]
     if any(preset.values()):
-        out.append(line("gftd, `paper` preset (Algorithm 1 as published)", [_cell(preset[e.base]) for e in entries]))
+        label = "gftd, `paper` preset (Algorithm 1 as published)" + _suffix(
+            rows, [f"{e.base}@policy=paper" for e in entries]
+        )
+        out.append(line(label, [_cell(preset[e.base]) for e in entries]))
     cells = ["-" if previous[e.base] is None else _cell(_by_split(rows, previous[e.base])) for e in entries]
     if any(c != "-" for c in cells):
         out.append(line("Algorithm 1 (previous runs, see the note below)", cells))
@@ -720,8 +743,27 @@ def summary(rows: list[dict]) -> list[str]:
         "",
         _preset_line(rows, entries, previous),
         "",
+        *_earlier_note(rows),
     ]
     return out
+
+
+def _suffix(rows: list[dict], conditions: list[str]) -> str:
+    """:data:`EARLIER_MODELS` where any row of ``conditions`` was sampled by the earlier bundled models."""
+    shown = [r for c in conditions for r in _by_split(rows, c).values()]
+    return EARLIER_MODELS if _earlier(shown) else ""
+
+
+def _earlier_note(rows: list[dict]) -> list[str]:
+    """What the earlier-models tag means, where a shown row carries it."""
+    if not any(_earlier(list(_by_split(rows, c).values())) for c in _shown_conditions(rows)):
+        return []
+    return [
+        f"Rows marked{EARLIER_MODELS} were sampled by the bundled models before {MODELS_SINCE[:10]} (commit 438ce76), "
+        "whose edge hidden layer was 128 wide; the current models' is 32 (docs/choices.md, issue 24). They stand "
+        "until their test rows are run once with the current models.",
+        "",
+    ]
 
 
 def _preset_line(rows: list[dict], entries: list[Entry], previous: dict) -> str:
@@ -1477,16 +1519,27 @@ def speed() -> list[str]:
         "eager sampler on the same scenes; its first calls trace and compile (docs/choices.md has the warm-up). "
         "The dense reference is `gftd_core.testing.gat_reference.dense_batched`. Commands: "
         + "; ".join(_source(r) for r in (startup, latency, train))
-        + ".",
+        + "."
+        + _earlier_records([startup, latency, train]),
         "",
     ]
     return lines
 
 
-STRESS_RECORDS = ("stress_default_a", "stress_default_b")
-"""The stress suite's records of the shipped models at the current default (``benchmarks/stress.py``, two
-processes), a later record's model replacing an earlier one's; ``stress_r10``, ``stress_all`` and ``stress_zara1``
-are the same models under the 2026-12-18 policy, ``stress_dense`` before the interaction radius."""
+def _earlier_records(records: list[dict]) -> str:
+    """A sentence naming which of ``records`` timed the earlier bundled models (empty if none did)."""
+    old = [clean_command(r["command"]).split(" --")[0] for r in records if _earlier([r], "date")]
+    if not old:
+        return ""
+    return f" Timed with the earlier bundled models (edge width 128, before commit 438ce76): {', '.join(old)}."
+
+
+STRESS_RECORDS = ("stress_edge32_a", "stress_edge32_b", "stress_edge32_zara1_seed1", "stress_edge32_all")
+"""The stress suite's records of the shipped models at the current default (``benchmarks/stress.py``), a later
+record's model replacing an earlier one's: run on the runs' checkpoint files before they were bundled (the same
+files; ``stress_edge32_b``'s ``zara1`` is the seed-0 run, replaced by ``stress_edge32_zara1_seed1``).
+``stress_default_a``/``_b`` are the width-128 models under the same policy, ``stress_dense`` before the
+interaction radius."""
 
 
 def _stress_cell(case: dict) -> str:
@@ -1511,7 +1564,7 @@ def stress() -> list[str]:
         "the gain over constant velocity on the same scenes (target ≥ 15 %; and within 5 % of `plain` on the far, "
         "far-standing and rotated cases). Commands: "
         + "; ".join(f"`{clean_command(r['command'])}` ({r['date'][:10]}, commit {r['commit']})" for r in records)
-        + ".",
+        + ". A `--checkpoint` under `runs/` names the training run whose files were bundled unchanged.",
         "",
         "| case | " + " | ".join(f"`{m}`" for m in models) + " |",
         "|---|" + "---|" * len(models),
@@ -1541,16 +1594,18 @@ def _stress_recheck() -> list[str]:
     paths = {label: RESULTS / f"{name}.json" for label, name in STRESS_RECHECK.items()}
     if not all(p.exists() for p in paths.values()):
         return []
-    parts, commands, windows = [], [], set()
+    parts, commands, windows, records = [], [], set(), []
     for label, path in paths.items():
         record = json.loads(path.read_text())
+        records.append(record)
         for model, row in record["models"].items():
             cells = ", ".join(f"{case} {_stress_cell(c)}" for case, c in row["cases"].items())
             parts.append(f"{label}, `{model}`: {cells}")
             windows.add(row["windows"])
         commands.append(f"`{clean_command(record['command'])}`")
+    earlier = EARLIER_MODELS if _earlier(records, "date") else ""
     return [
-        f"A missed cell on more windows ({', '.join(map(str, sorted(windows)))} a model): "
+        f"A missed cell on more windows ({', '.join(map(str, sorted(windows)))} a model{earlier}): "
         + "; ".join(parts)
         + ". Commands: "
         + "; ".join(commands)
