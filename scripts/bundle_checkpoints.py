@@ -157,12 +157,12 @@ def main() -> None:
     speed = json.loads(speed_path.read_text()) if speed_path.exists() else None
     for split in args.splits.split(","):
         run = runs[split]
-        meta = json.loads((run / "best" / "model.json").read_text())
+        meta = _portable(json.loads((run / "best" / "model.json").read_text()))
         train = json.loads((run / "last" / "train.json").read_text())
         out = DEST / split
         out.mkdir(parents=True, exist_ok=True)
         shutil.copy2(run / "best" / "model.safetensors", out / "model.safetensors")
-        (out / "model.json").write_text(json.dumps(_portable(meta), indent=1) + "\n")
+        (out / "model.json").write_text(json.dumps(meta, indent=1) + "\n")
         row = next((r for r in speed["rows"] if r["split"] == split), None) if _same_model(speed, meta) else None
         if row:
             row = {**row, "command": speed["command"]}
