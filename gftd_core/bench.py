@@ -28,6 +28,7 @@ import platform
 import resource
 import shlex
 import subprocess
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -227,7 +228,8 @@ def row_journal(root: Path, label: str, cond: Condition, split: str, predictor: 
 
 
 def machine() -> dict[str, Any]:
-    """The machine a record was made on (platform, CPU, Python and torch versions, threads, load)."""
+    """The machine a record was made on (platform, CPU, Python and torch versions, threads, load) and how
+    fast it ran then (:func:`speed_probe`)."""
     return {
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
@@ -236,7 +238,39 @@ def machine() -> dict[str, Any]:
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
         "load_average_1min": os.getloadavg()[0],
+        "speed_probe": speed_probe(),
     }
+
+
+def speed_probe(seconds: float = 0.1) -> dict[str, float]:
+    """This machine's speed now at the sampler's two kinds of work, on one thread, ``seconds`` each.
+
+    ``matmul_gflops``: a ``(720, 128) @ (128, 128)`` product, a node layer of a 36-agent window at K = 20;
+    ``sigmoid_gvalues``: ``sigmoid`` over 2²⁰ float32 values (billions a second), the edge layer's
+    elementwise kind. A shared VM's speed drifts by tens of percent within hours, so timings of two records
+    compare only as far as their probes agree.
+    """
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        a, b, x = torch.randn(720, 128), torch.randn(128, 128), torch.randn(1 << 20)
+        rates = {
+            "matmul_gflops": _rate(lambda: a @ b, 2 * 720 * 128 * 128, seconds) / 1e9,
+            "sigmoid_gvalues": _rate(lambda: torch.sigmoid(x), x.numel(), seconds) / 1e9,
+        }
+    finally:
+        torch.set_num_threads(threads)
+    return {key: round(value, 2) for key, value in rates.items()}
+
+
+def _rate(work: Callable[[], Any], units: float, seconds: float) -> float:
+    """Units a second of ``work``: calls repeated for about ``seconds`` after one untimed call."""
+    work()
+    calls, start = 0, time.perf_counter()
+    while (elapsed := time.perf_counter() - start) < seconds:
+        work()
+        calls += 1
+    return units * calls / elapsed
 
 
 CODE_PATHS = (":/", ":(top,exclude)benchmarks/results")

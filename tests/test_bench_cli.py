@@ -6,9 +6,10 @@ import json
 from pathlib import Path
 
 import pytest
+import torch
 from conftest import run_cli
 
-from gftd_core.bench import CONDITIONS, add_row, condition_guidance
+from gftd_core.bench import CONDITIONS, add_row, condition_guidance, machine
 
 SCHEMA = {"condition", "table", "split", "guidance", "corruption", "seconds", "temperature", "agent_frame", "metrics"}
 """Row keys ``benchmarks/paper.py`` writes and ``benchmarks/report.py`` reads (among others)."""
@@ -73,6 +74,18 @@ def test_set_and_select_change_the_policy_of_every_row(tiny_checkpoint, tmp_path
     }
     code, _, err = run_cli(["bench", "paper", "--name", "paper_val_x", "--set", "guidance=rec"], capsys)
     assert code == 2 and "--set guidance: each table condition samples its own guidance" in err
+
+
+def test_records_carry_a_speed_probe_and_keep_the_thread_count():
+    """Every record's machine says how fast it ran then; probing on one thread leaves the caller's count."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        probe = machine()["speed_probe"]
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)
+    assert set(probe) == {"matmul_gflops", "sigmoid_gvalues"} and all(v > 0 for v in probe.values())
 
 
 def test_test_rows_count_their_runs():
