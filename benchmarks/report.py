@@ -1416,7 +1416,9 @@ SPEED_RECORDS = ("startup", "latency", "train_speed_dense")
 
 def _source(record: dict) -> str:
     commit = record.get("commit", "not recorded")
-    return f"`{clean_command(record['command'])}` ({record['date'][:10]}, commit {commit})"
+    probe = record.get("machine", {}).get("speed_probe")
+    speed = f", speed probe {probe['matmul_gflops']:.0f} GFLOP/s" if probe else ""
+    return f"`{clean_command(record['command'])}` ({record['date'][:10]}, commit {commit}{speed})"
 
 
 def plugins_listing_rows(startup: dict) -> list[str]:
@@ -1496,7 +1498,8 @@ def speed() -> list[str]:
         "## Speed (2-core CPU)",
         "",
         "Best of several runs on a 2-core x86_64 VM, 2 threads, K = 20; targets from issue 24. The VM's speed drifts "
-        "by 20-45 % within the hour, so compare figures within one record (each record's note says how quiet it was).",
+        "by 20-60 % within hours, so compare figures within one record (each record's note says how quiet it was; "
+        "records since 2026-12-24 carry a speed probe, the one-thread rate of a node-layer matmul when they started).",
         "",
         "| what | measured | target |",
         "|---|---|---|",
