@@ -1253,10 +1253,11 @@ def composition() -> list[str]:
     ]
     policy = SamplingPolicy.preset("default")
     for steps, record in records.items():
+        earlier = EARLIER_MODELS if _earlier([record], "date") else ""
         out += [
-            f"### {steps} steps"
+            f"### {steps} steps{earlier}"
             if steps
-            else f"### The default: clean windows at {policy.clean_steps} steps, the others at {policy.steps}",
+            else f"### The default: clean windows at {policy.clean_steps} steps, the others at {policy.steps}{earlier}",
             "",
             f"Command `{clean_command(record['command'])}` at commit {record['commit']} on {record['date']}"
             + _run_remark(record["command"]),
