@@ -134,6 +134,41 @@ def test_the_time_limit_stops_a_call_and_leaves_sigalrm_as_it_was(monkeypatch):
     assert signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
 
 
+STOPPED_CALL = """
+import time
+from gftd_core.host.guard import plugin_call, plugin_session
+with plugin_session(), plugin_call("guidance 'paused'"):
+    print("started", flush=True)
+    time.sleep(1.5)
+print("finished", flush=True)
+"""
+
+
+@pytest.mark.parametrize("stopped", [True, False])
+def test_time_spent_stopped_does_not_count_against_the_limit(stopped: bool):
+    """A call under a 0.5 s limit, sleeping 1.5 s: stopped (SIGSTOP) for most of it and continued, it
+    finishes; left alone, it is stopped by the limit (so the test can fail)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = {**os.environ, "GFTD_PLUGIN_TIMEOUT": "0.5"}
+    child = subprocess.Popen([sys.executable, "-c", STOPPED_CALL], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             text=True, env=env)  # fmt: skip
+    assert child.stdout.readline().strip() == "started"
+    if stopped:
+        child.send_signal(signal.SIGSTOP)
+        time.sleep(1.0)
+        child.send_signal(signal.SIGCONT)
+    out, err = child.communicate(timeout=30)
+    if stopped:
+        assert child.returncode == 0 and out.strip() == "finished", err
+    else:
+        assert child.returncode != 0 and "guidance 'paused' took longer than 0.5 s" in err
+
+
 def test_a_programs_own_sigalrm_handler_is_left_alone(monkeypatch):
     import signal
 

@@ -10,6 +10,10 @@ Environment: ``GFTD_PLUGIN_TIMEOUT``, seconds a single call may take (default
 :data:`DEFAULT_TIMEOUT`; ``0`` turns the limit off). The limit is a POSIX interval timer
 (``SIGALRM``), so it applies in the main thread on systems that have one and only while no other
 ``SIGALRM`` handler is installed; code stuck inside one C call is stopped when that call returns.
+Time the process spends stopped (``SIGSTOP``, Ctrl-Z) does not count: a ``SIGCONT`` starts the call's
+limit over. Because Python runs a ``SIGCONT`` handler after a ``SIGALRM`` delivered with it, a timer that
+fires on a call that used under half its limit in CPU time waits one grace period (at most
+:data:`GRACE` s) for such a ``SIGCONT`` before it stops the call.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import math
 import os
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -28,6 +33,8 @@ from gftd_core.host.errors import GftdError, ParameterError, PluginError
 TIMEOUT_ENV = "GFTD_PLUGIN_TIMEOUT"
 DEFAULT_TIMEOUT = 60.0
 """Seconds one plugin call may take: far beyond any term's loss or any import, short of a hang."""
+GRACE = 1.0
+"""Seconds a fired timer waits for a ``SIGCONT`` on a call that was not computing (see the module doc)."""
 
 
 class PluginTimeout(PluginError):
@@ -57,19 +64,41 @@ def _alarm_free() -> bool:
 
 @dataclass
 class _Alarm:
-    """The installed handler's state: the limit, and the call it is armed for (empty: none)."""
+    """The installed handler's state: the limit, the call it is armed for (empty: none), the process CPU
+    time when it was armed, whether a ``SIGCONT`` arrived since, and whether its grace period runs."""
 
     seconds: float
     what: str = ""
     hint: str = ""
+    cpu_start: float = 0.0
+    resumed: bool = False
+    waiting: bool = False
+
+    def arm(self, seconds: float) -> None:
+        self.cpu_start, self.resumed, self.waiting = time.process_time(), False, False
+        signal.setitimer(signal.ITIMER_REAL, seconds)
 
 
 _alarm: _Alarm | None = None
 
 
 def _on_alarm(signum: int, frame: Any) -> None:
-    seconds, what, hint = (_alarm.seconds, _alarm.what, _alarm.hint) if _alarm else (0.0, "a plugin call", "")
+    alarm = _alarm
+    if alarm is not None and alarm.what:
+        if alarm.resumed:  # the process was stopped and continued during the call: the limit starts over
+            alarm.arm(alarm.seconds)
+            return
+        if not alarm.waiting and time.process_time() - alarm.cpu_start < alarm.seconds / 2:
+            alarm.waiting = True  # not computing: stopped (a SIGCONT is on its way) or blocked
+            signal.setitimer(signal.ITIMER_REAL, min(GRACE, alarm.seconds))
+            return
+    seconds, what, hint = (alarm.seconds, alarm.what, alarm.hint) if alarm else (0.0, "a plugin call", "")
     raise PluginTimeout(f"{what} took longer than {seconds:g} s ({TIMEOUT_ENV} sets the limit, 0: none){hint}")
+
+
+def _on_continue(signum: int, frame: Any) -> None:
+    if _alarm is not None and _alarm.what:
+        _alarm.resumed = True
 
 
 @contextmanager
@@ -86,11 +115,16 @@ def plugin_session() -> Iterator[_Alarm | None]:
         return
     _alarm = _Alarm(seconds)
     signal.signal(signal.SIGALRM, _on_alarm)
+    own_continue = signal.getsignal(signal.SIGCONT) in (signal.SIG_DFL, None)
+    if own_continue:
+        signal.signal(signal.SIGCONT, _on_continue)
     try:
         yield _alarm
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        if own_continue:
+            signal.signal(signal.SIGCONT, signal.SIG_DFL)
         _alarm = None
 
 
@@ -102,7 +136,7 @@ def time_limit(what: str, hint: str = "") -> Iterator[None]:
             yield
             return
         alarm.what, alarm.hint = what, hint
-        signal.setitimer(signal.ITIMER_REAL, alarm.seconds)
+        alarm.arm(alarm.seconds)
         try:
             yield
         finally:
