@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import os
 import sys
@@ -23,8 +24,13 @@ def commit() -> str:
 
 
 def header() -> dict[str, Any]:
-    """Command, commit, machine and date of this run (:func:`gftd_core.bench.header`)."""
-    return bench.header(["python", *sys.argv])
+    """Command, commit, machine and date of this run (:func:`gftd_core.bench.header`); the commit and date
+    are the script's start's, so that a record written at the end of a long run names the code it ran."""
+    return {**bench.header(["python", *sys.argv]), **_STARTED}
+
+
+_STARTED = {"commit": bench.commit(), "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
+"""The commit and date when the script started (this module is imported first thing)."""
 
 
 def data_root() -> str | None:
