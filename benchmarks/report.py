@@ -1453,7 +1453,8 @@ def evaluation_rows() -> list[str]:
     return [
         f"| five-scene K = 20 test evaluation, `default` policy (`pred` rows of `{EVAL_RECORD}`) | {total / 2:.0f} s "
         f"on two one-thread processes: {total:.0f} s of batch compute summed, UNIV {share * 100:.0f} % "
-        f"(`benchmarks/headline.sh`, {record['date'][:10]}, commit {record['commit']}) | ≤ 300 s |"
+        f"(`benchmarks/headline.sh`, {record['date'][:10]}, commit {record['commit']})"
+        f"{EARLIER_MODELS if _earlier([record], 'date') else ''} | ≤ 300 s |"
     ]
 
 
