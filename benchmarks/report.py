@@ -1506,7 +1506,8 @@ def speed() -> list[str]:
         "| what | measured | target |",
         "|---|---|---|",
         f"| `gftd sample`, whole process (26-agent UNIV window, `rec`) | {sample:.2f} s: {dense / sample:.1f} × the "
-        f"dense reference's {dense:.2f} s; `import torch` alone {torch_import:.2f} s | ≤ 2.5 s |",
+        f"dense reference's {dense:.2f} s; `import torch` alone {torch_import:.2f} s "
+        "| ≤ 2.5 s, i.e. ≥ 3.4 × the dense reference in the same run |",
     ]
     lines += plugins_listing_rows(startup)
     for policy, compiled, target in LATENCY_ROWS:
