@@ -1501,7 +1501,7 @@ def speed() -> list[str]:
         "",
         "Best of several runs on a 2-core x86_64 VM, 2 threads, K = 20; targets from issue 24. The VM's speed drifts "
         "by 20-60 % within hours, so compare figures within one record (each record's note says how quiet it was; "
-        "records since 2026-12-24 carry a speed probe, the one-thread rate of a node-layer matmul when they started).",
+        "records since 2026-12-24 carry a speed probe, the one-thread rate of a node-layer matmul as they were made).",
         "",
         "| what | measured | target |",
         "|---|---|---|",
