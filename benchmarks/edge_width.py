@@ -35,6 +35,37 @@ def crowded_windows(regs, splits: list[str], min_agents: int, limit: int) -> lis
     return subset(windows, limit)
 
 
+def interleaved(runs: dict, windows: list, rounds: int) -> dict:
+    """Per key of ``runs`` (each a call that evaluates ``windows`` and returns the metrics): the best
+    seconds per window over ``rounds`` passes, the runs taking turns, each round's seconds and the metrics."""
+    seconds: dict = {key: [] for key in runs}
+    metrics: dict = {}
+    for r in range(rounds):
+        for key, run in runs.items():
+            start = time.perf_counter()
+            metrics[key] = run()
+            seconds[key].append((time.perf_counter() - start) / len(windows))
+            print(f"round {r}: {key!s:>10} {seconds[key][-1]:.3f} s/window", flush=True)
+    return {
+        key: {"s_per_window": min(seconds[key]), "s_per_window_rounds": seconds[key], **metrics[key]} for key in runs
+    }
+
+
+def crowd_fields(splits: list[str], min_agents: int, windows: list, rounds: int) -> dict:
+    """The record fields that say which windows were timed, and how often."""
+    mean = sum(w.n_agents for w in windows) / len(windows)
+    return {"splits": splits, "min_agents": min_agents, "windows": len(windows), "mean_agents": mean, "rounds": rounds}
+
+
+def crowd_text(rec: dict) -> str:
+    """The record's windows and protocol in words (:func:`crowd_fields`)."""
+    return (
+        f"{rec['windows']} val windows of {', '.join(rec['splits'])} with at least {rec['min_agents']} agents "
+        f"(mean {rec['mean_agents']:.1f}), `pred`, `default` policy, K = 20; best of {rec['rounds']} interleaved "
+        "rounds.\n"
+    )
+
+
 def time_rounds(checkpoints: dict[str, str], windows: list, rounds: int, regs) -> list[dict]:
     """Per checkpoint: best seconds per window over ``rounds`` interleaved passes, and the metrics."""
     policy = SamplingPolicy.preset("default")
@@ -42,22 +73,14 @@ def time_rounds(checkpoints: dict[str, str], windows: list, rounds: int, regs) -
         label: bench.make_predictor(bench.CONDITIONS["pred"], label, policy, regs, checkpoint=path)
         for label, path in checkpoints.items()
     }
-    seconds: dict[str, list[float]] = {label: [] for label in checkpoints}
-    metrics: dict[str, dict] = {}
-    for r in range(rounds):
-        for label, predictor in predictors.items():
-            start = time.perf_counter()
-            metrics[label] = evaluate(predictor, windows, samples=20, seed=0).metrics
-            seconds[label].append((time.perf_counter() - start) / len(windows))
-            print(f"round {r}: {label:>10} {seconds[label][-1]:.3f} s/window", flush=True)
+    runs = {label: (lambda p=p: evaluate(p, windows, samples=20, seed=0).metrics) for label, p in predictors.items()}
+    timed = interleaved(runs, windows, rounds)
     return [
         {
             "checkpoint": label,
             "path": checkpoints[label],
             "edge_hidden": predictors[label].model.denoiser.params.edge_width,
-            "s_per_window": min(seconds[label]),
-            "s_per_window_rounds": seconds[label],
-            **metrics[label],
+            **timed[label],
         }
         for label in checkpoints
     ]
@@ -68,9 +91,7 @@ def markdown(rec: dict) -> str:
     lines = [
         f"# Evaluation time against the edge hidden width\n\n`{rec['command']}` at {rec['commit']} on "
         f"{rec['date']}; {rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}; "
-        f"{rec['windows']} val windows of {', '.join(rec['splits'])} with at least {rec['min_agents']} agents "
-        f"(mean {rec['mean_agents']:.1f}), `pred`, `default` policy, K = 20; best of {rec['rounds']} interleaved "
-        "rounds.\n",
+        + crowd_text(rec),
         "| checkpoint | edge width | s/window | time against the first | minJADE |",
         "|---|---|---|---|---|",
     ]
@@ -99,11 +120,7 @@ def main() -> None:
     windows = crowded_windows(regs, splits, args.min_agents, args.limit)
     record = {
         **_record.header(),
-        "splits": splits,
-        "min_agents": args.min_agents,
-        "windows": len(windows),
-        "mean_agents": sum(w.n_agents for w in windows) / len(windows),
-        "rounds": args.rounds,
+        **crowd_fields(splits, args.min_agents, windows, args.rounds),
         "rows": time_rounds(checkpoints, windows, args.rounds, regs),
     }
     _record.write(args.name, record, markdown(record))

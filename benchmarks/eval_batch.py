@@ -12,10 +12,9 @@ machine's drift falls on all of them alike; ``EVAL_MAX_AGENTS`` is chosen from t
 from __future__ import annotations
 
 import argparse
-import time
 
 import _record
-from edge_width import crowded_windows
+from edge_width import crowd_fields, crowd_text, crowded_windows, interleaved
 
 from gftd_core import bench
 from gftd_core.eval.evaluation import evaluate
@@ -26,18 +25,9 @@ from gftd_core.predict.policy import SamplingPolicy
 
 def time_slots(predictor, windows: list, slots: list[int], rounds: int) -> list[dict]:
     """Per slot count: best seconds per window over ``rounds`` interleaved passes, and the metrics."""
-    seconds: dict[int, list[float]] = {n: [] for n in slots}
-    metrics: dict[int, dict] = {}
-    for r in range(rounds):
-        for n in slots:
-            start = time.perf_counter()
-            metrics[n] = evaluate(predictor, windows, samples=20, seed=0, max_agents=n).metrics
-            seconds[n].append((time.perf_counter() - start) / len(windows))
-            print(f"round {r}: {n:>4} slots {seconds[n][-1]:.3f} s/window", flush=True)
-    return [
-        {"max_agents": n, "s_per_window": min(seconds[n]), "s_per_window_rounds": seconds[n], **metrics[n]}
-        for n in slots
-    ]
+    runs = {n: (lambda n=n: evaluate(predictor, windows, samples=20, seed=0, max_agents=n).metrics) for n in slots}
+    timed = interleaved(runs, windows, rounds)
+    return [{"max_agents": n, **timed[n]} for n in slots]
 
 
 def markdown(rec: dict) -> str:
@@ -45,9 +35,7 @@ def markdown(rec: dict) -> str:
     lines = [
         f"# Evaluation speed against batch size\n\n`{rec['command']}` at {rec['commit']} on {rec['date']}; "
         f"{rec['machine']['cpu_count']} cores, torch threads {rec['machine']['torch_threads']}; model "
-        f"`{rec['checkpoint']}` (edge width {rec['edge_width']}); {rec['windows']} val windows of "
-        f"{', '.join(rec['splits'])} with at least {rec['min_agents']} agents (mean {rec['mean_agents']:.1f}), "
-        f"`pred`, `default` policy, K = 20; best of {rec['rounds']} interleaved rounds.\n",
+        f"`{rec['checkpoint']}` (edge width {rec['edge_width']}); " + crowd_text(rec),
         "| padded agents per batch | s/window | time against the first | minJADE |",
         "|---|---|---|---|",
     ]
@@ -79,11 +67,7 @@ def main() -> None:
         **_record.header(),
         "checkpoint": args.checkpoint,
         "edge_width": predictor.model.denoiser.params.edge_width,
-        "splits": splits,
-        "min_agents": args.min_agents,
-        "windows": len(windows),
-        "mean_agents": sum(w.n_agents for w in windows) / len(windows),
-        "rounds": args.rounds,
+        **crowd_fields(splits, args.min_agents, windows, args.rounds),
         "rows": time_slots(predictor, windows, [int(s) for s in args.slots.split(",")], args.rounds),
     }
     _record.write(args.name, record, markdown(record))

@@ -543,15 +543,16 @@ def _algorithm1_details(rows: list[dict], label: str) -> str:
     return f"T 1, exact Jacobian, {frame}, {steps}, `{first['guidance']}`{scenes}"
 
 
-MODELS_SINCE = "2026-12-24T11:10:30+00:00"
-"""When the bundled models became the edge-width-32 ones (commit 438ce76): a row or record written before
-was sampled by the width-128 models they replaced."""
+MODELS_COMMIT, MODELS_SINCE = "438ce76", "2026-12-24T11:10:30+00:00"
+"""The commit (and its date) that made the bundled models the edge-width-32 ones: a row or record written
+before was sampled by the width-128 models they replaced."""
 EARLIER_MODELS = " (earlier models: edge width 128)"
 
 
-def _earlier(rows: list[dict], key: str = "_date") -> bool:
-    """Whether any of ``rows`` (or records, with ``key="date"``) was written with the earlier bundled models."""
-    return any(r[key] < MODELS_SINCE for r in rows)
+def _earlier(rows: list[dict], key: str = "_date") -> str:
+    """:data:`EARLIER_MODELS` if any of ``rows`` (or records, with ``key="date"``) was written with the earlier
+    bundled models, else nothing: the tag a label takes."""
+    return EARLIER_MODELS if any(r[key] < MODELS_SINCE for r in rows) else ""
 
 
 @dataclass(frozen=True)
@@ -590,12 +591,7 @@ def _shown_rows(rows: list[dict], entry: Entry) -> list[Shown]:
         )
     if extra and len(out) + 3 <= MAX_METHOD_ROWS:
         out.append(extra)
-    return [
-        replace(row, label=row.label + EARLIER_MODELS)
-        if _earlier(list(_by_split(rows, row.condition).values()))
-        else row
-        for row in out
-    ]
+    return [replace(row, label=row.label + _suffix(rows, [row.condition])) for row in out]
 
 
 def _shown_entries(rows: list[dict]) -> list[tuple[Entry, Shown]]:
@@ -750,16 +746,16 @@ def summary(rows: list[dict]) -> list[str]:
 
 def _suffix(rows: list[dict], conditions: list[str]) -> str:
     """:data:`EARLIER_MODELS` where any row of ``conditions`` was sampled by the earlier bundled models."""
-    shown = [r for c in conditions for r in _by_split(rows, c).values()]
-    return EARLIER_MODELS if _earlier(shown) else ""
+    return _earlier([r for c in conditions for r in _by_split(rows, c).values()])
 
 
 def _earlier_note(rows: list[dict]) -> list[str]:
     """What the earlier-models tag means, where a shown row carries it."""
-    if not any(_earlier(list(_by_split(rows, c).values())) for c in _shown_conditions(rows)):
+    if not _suffix(rows, _shown_conditions(rows)):
         return []
     return [
-        f"Rows marked{EARLIER_MODELS} were sampled by the bundled models before {MODELS_SINCE[:10]} (commit 438ce76), "
+        f"Rows marked{EARLIER_MODELS} were sampled by the bundled models before {MODELS_SINCE[:10]} "
+        f"(commit {MODELS_COMMIT}), "
         "whose edge hidden layer was 128 wide; the current models' is 32 (docs/choices.md, issue 24). They stand "
         "until their test rows are run once with the current models.",
         "",
@@ -1253,7 +1249,7 @@ def composition() -> list[str]:
     ]
     policy = SamplingPolicy.preset("default")
     for steps, record in records.items():
-        earlier = EARLIER_MODELS if _earlier([record], "date") else ""
+        earlier = _earlier([record], "date")
         out += [
             f"### {steps} steps{earlier}"
             if steps
@@ -1454,7 +1450,7 @@ def evaluation_rows() -> list[str]:
         f"| five-scene K = 20 test evaluation, `default` policy (`pred` rows of `{EVAL_RECORD}`) | {total / 2:.0f} s "
         f"on two one-thread processes: {total:.0f} s of batch compute summed, UNIV {share * 100:.0f} % "
         f"(`benchmarks/headline.sh`, {record['date'][:10]}, commit {record['commit']})"
-        f"{EARLIER_MODELS if _earlier([record], 'date') else ''} | ≤ 300 s |"
+        f"{_earlier([record], 'date')} | ≤ 300 s |"
     ]
 
 
@@ -1537,7 +1533,7 @@ def _earlier_records(records: list[dict]) -> str:
     old = [clean_command(r["command"]).split(" --")[0] for r in records if _earlier([r], "date")]
     if not old:
         return ""
-    return f" Timed with the earlier bundled models (edge width 128, before commit 438ce76): {', '.join(old)}."
+    return f" Timed with the earlier bundled models (edge width 128, before commit {MODELS_COMMIT}): {', '.join(old)}."
 
 
 STRESS_RECORDS = ("stress_edge32_a", "stress_edge32_b", "stress_edge32_zara1_seed1", "stress_edge32_all")
@@ -1609,7 +1605,7 @@ def _stress_recheck() -> list[str]:
             parts.append(f"{label}, `{model}`: {cells}")
             windows.add(row["windows"])
         commands.append(f"`{clean_command(record['command'])}`")
-    earlier = EARLIER_MODELS if _earlier(records, "date") else ""
+    earlier = _earlier(records, "date")
     return [
         f"A missed cell on more windows ({', '.join(map(str, sorted(windows)))} a model{earlier}): "
         + "; ".join(parts)
