@@ -41,11 +41,8 @@ class GaussianNoise:
 
 
 GAUSS_WEIGHT = 0.1
-"""Default multiplier of ``gauss`` (a tempered likelihood), chosen on val with σ estimated: minJADE at history
-noise σ = 0.05 (100 windows a split) 0.618 / 0.498 / 0.442 / 0.437 / 0.438 / 0.447 at weight 0.005 / 0.02 /
-0.05 / 0.1 / 0.2 / 0.5, against 0.441 for ``rec``; at 0.1 it also beat ``rec`` at σ = 0.1 (0.497 / 0.500), σ =
-0.15 (0.538 / 0.545) and on clean histories (200 windows, 0.381 / 0.388), where 0.05 scored lower still (0.376;
-0.025: 0.391, 0.2: 0.384), so the benchmark's clean prediction rows use 0.05. ``benchmarks/results/val*gauss*``."""
+"""Default multiplier of ``gauss``: the likelihood is tempered by it (docs/choices.md, "Guidance terms and the
+selector")."""
 
 
 class GaussParams(TermParams):

@@ -17,8 +17,8 @@ that fraction of the correction (a softer, DDNM-style partial projection).
 
 With k ≤ 2H latent coordinates the history pins the whole latent, and some
 latent directions move the history by millimetres but the future by metres:
-the exact pseudo-inverse amplifies them (measured: history to 0.014 m, future
-off by 40 m on ETH val). ``ridge`` δ (metres) replaces A⁺ by the ridge
+the exact pseudo-inverse amplifies them (docs/choices.md, "Guidance terms and
+the selector"). ``ridge`` δ (metres) replaces A⁺ by the ridge
 inverse Aᵀ(A Aᵀ + δ² I)⁻¹, which treats the observation as exact only up to
 δ (about the PCA truncation error) and leaves ill-conditioned directions to
 the prior; ``ridge=0`` is the exact projection.

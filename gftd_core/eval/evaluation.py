@@ -46,11 +46,9 @@ from gftd_core.host.errors import DataError, SamplingError
 from gftd_core.host.runtime import generator_for
 
 EVAL_MAX_AGENTS = 64
-"""Padded agent slots per evaluation batch (``len(batch) × largest N``; a lone window always fits).
-
-Chosen by timing (``benchmarks/results/eval_batch.md``: one process, K = 20, ``rec``, 50 steps,
-40 test windows): UNIV 2.20 s a window with 512 slots, 1.34 with 128, 1.25 with 64 and 1.50 with 32;
-ZARA2 0.42, 0.26, 0.23 and 0.25 s."""
+"""Padded agent slots per evaluation batch (``len(batch) × largest N``; a lone window always fits): larger
+batches amortise per-call overhead, smaller ones keep a batch's edge layer in cache (docs/choices.md,
+"Evaluation batches")."""
 
 
 class Predictor(Protocol):

@@ -30,16 +30,15 @@ from gftd_core.host.runtime import COMPILE_ENV, check_compile_env, configure_com
 __all__ = ["COMPILE_ENV", "check_compile_env", "fused_enabled", "mish_with_slope", "mish_slope", "tanh_softplus"]
 
 FUSE_MIN_ELEMENTS = 1 << 16
-"""Edge hidden layers with at least this many values use the fused kernel (from about 10 agents at K = 20
-and width 32; ``benchmarks/results/edge_kernel.md`` times both paths by size)."""
+"""Edge hidden layers with at least this many values use the fused kernel, smaller ones the blockwise eager
+path (docs/choices.md, "The fused edge kernel from 2¹⁶ values")."""
 
 COMPILE_AFTER_ELEMENTS = 3 << 30
 """With ``GFTD_COMPILE`` unset, the eager edge-layer values a process computes before it compiles.
 
-The fused kernel saves about 0.7 ns a value (0.12 s on a 26-agent window at K = 20, 50 guided steps:
-about 170 million values, ``benchmarks/results/speed.md``); compiling costs about 4 s cold and 1-2 s
-from inductor's cache on the 2-core machine. 3·2³⁰ ≈ 3.2 billion values, about 2 s of savings
-forgone, is where compiling starts to pay: about 19 such windows, where one ``gftd sample`` is one."""
+Compiling is a fixed cost per process (less from inductor's cache) and the fused kernel saves a roughly
+constant time per value, so the kernel compiles once the values already seen say the process is long
+enough for the saving to repay the compile (docs/choices.md, "When the fused edge kernel compiles")."""
 
 _eager_work: list[int] = [0]
 """Edge-layer values this process computed on the eager path (what :data:`COMPILE_AFTER_ELEMENTS` counts)."""

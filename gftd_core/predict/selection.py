@@ -27,9 +27,8 @@ from gftd_core.data.windows import OBS_LEN
 from gftd_core.host.errors import ParameterError
 
 DEFAULT_CANDIDATES = 60
-"""Candidates of ``kmeans`` when none are given. Chosen on val (``benchmarks/results/selection_val.md``: one
-set of 100 samples a window, 60 windows a split): average minJADE 0.3932 / 0.3875 / 0.3887 on 40 / 60 / 100
-candidates against 0.4046 for the K samples themselves; 100 costs 1.7 x the time of 60."""
+"""Candidates of ``kmeans`` when none are given: samples drawn per window before K are selected (docs/choices.md,
+"Guidance terms and the selector")."""
 
 
 class Selector(Protocol):
