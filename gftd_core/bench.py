@@ -138,17 +138,19 @@ def make_predictor(
     options: SamplerOptions | None = None,
     select: str | None = None,
     dense: bool = False,
+    compile: bool = False,
     **fields: Any,
 ) -> DiffusionPredictor:
     """The split's model (``checkpoint`` with ``{split}`` filled in) under ``policy`` with the condition's
     guidance (:func:`condition_guidance` picks it per policy), a temperature for every window where the
     condition sets one (``options`` can too), and ``fields`` overriding single policy settings.
-    ``dense``: the paper's graph, every pair of agents, whatever the model's interaction radius."""
+    ``dense``: the paper's graph, every pair of agents, whatever the model's interaction radius;
+    ``compile``: the denoiser called through ``torch.compile``."""
     if cond.temperature is not None:
         options = SamplerOptions(temperature=cond.temperature) if options is None else options
     predictor = build_predictor(
         checkpoint.format(split=split), cond.guidance, steps=steps, options=options, select=select,
-        registries=regs, policy=policy, **fields,
+        registries=regs, policy=policy, compile=compile, **fields,
     )  # fmt: skip
     if dense:
         denoiser = predictor.model.denoiser
@@ -199,6 +201,7 @@ def score_condition(
         "fast_jacobian": options.fast_jacobian,
         "agent_frame": policy.agent_frame,
         "select": select,
+        "compile": predictor.compiled,
         "metrics": ours.metrics,
         "cv": cv.metrics,
     }
@@ -213,14 +216,16 @@ def _sampled(cond: Condition, predictor: DiffusionPredictor, regs: Registries) -
 
 def row_journal(root: Path, label: str, cond: Condition, split: str, predictor: DiffusionPredictor) -> Journal:
     """The journal of one row under ``root``: its folder named by row and split, its key the row's
-    condition (guidance included), the predictor's policy and sampler options, and the code: its commit
-    (which fixes the bundled checkpoints) and, in a tree with uncommitted changes, a hash of them."""
+    condition (guidance included), the predictor's policy, sampler options and compilation (compiled and
+    eager batches agree to float rounding only), and the code: its commit (which fixes the bundled
+    checkpoints) and, in a tree with uncommitted changes, a hash of them."""
     key = {
         "row": label,
         "split": split,
         "condition": asdict(cond),
         "policy": predictor.policy.model_dump(mode="json"),
         "options": repr(predictor.sampler.options),
+        "compile": predictor.compiled,
         "commit": commit(),
         "changes": uncommitted_changes(),
     }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import torch
 from conftest import run_cli
 
 from gftd_core.bench import CONDITIONS, add_row, condition_guidance, machine
+from gftd_core.host import compiling
 
 SCHEMA = {"condition", "table", "split", "guidance", "corruption", "seconds", "temperature", "agent_frame", "metrics"}
 """Row keys ``benchmarks/paper.py`` writes and ``benchmarks/report.py`` reads (among others)."""
@@ -74,6 +76,29 @@ def test_set_and_select_change_the_policy_of_every_row(tiny_checkpoint, tmp_path
     }
     code, _, err = run_cli(["bench", "paper", "--name", "paper_val_x", "--set", "guidance=rec"], capsys)
     assert code == 2 and "--set guidance: each table condition samples its own guidance" in err
+
+
+@pytest.mark.usefixtures("fresh_dynamo")
+def test_compile_samples_the_eager_rows_in_journals_of_their_own(tiny_checkpoint, tmp_path, capsys, monkeypatch):
+    """``--compile`` reaches the predictor (dynamo's cheap ``eager`` backend here), says so in the rows and the
+    command, and refuses to resume an eager run's batches: the two agree to float rounding only."""
+    monkeypatch.setattr(compiling, "BACKEND", "eager")
+    eager = _bench(tiny_checkpoint, tmp_path, "default", capsys)
+    args = ["bench", "paper", "--part", "val", "--splits", "eth", "--conditions", "pred", "--limit", "2"]
+    args += ["--checkpoint", str(tiny_checkpoint), "--data-root", str(tiny_checkpoint.parents[1] / "eth_ucy")]
+    args += ["--out", str(tmp_path), "--name", "paper_val_default", "--samples", "3"]
+    assert run_cli([*args, "--shard", "0/2"], capsys)[0] == 0  # an eager run's journal, left unfinished
+    code, _, err = run_cli([*args, "--compile"], capsys)
+    assert code != 0 and "differs in compile" in err and len(err.strip().splitlines()) == 1
+    shutil.rmtree(tmp_path / "journal")
+    traced = _bench(tiny_checkpoint, tmp_path, "default", capsys, "--compile")
+    assert traced["command"].endswith("--compile --name paper_val_default")
+    assert "--compile" not in eager["command"]
+    rows = [r for r in traced["rows"] if r["compile"]]
+    assert len(rows) == len(eager["rows"]) == 2 and not any(r["compile"] for r in eager["rows"])
+    for want, got in zip(eager["rows"], rows, strict=True):
+        for key in ("min_jade", "min_jfde"):
+            assert got["metrics"][key] == pytest.approx(want["metrics"][key], rel=1e-4, abs=1e-5)
 
 
 def test_records_carry_a_speed_probe_and_keep_the_thread_count():

@@ -10,9 +10,12 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import run_cli
+from torch._dynamo.utils import counters
 
 from gftd_core.cli.eval import make_predictor
 from gftd_core.eval.evaluation import evaluate
+from gftd_core.host import compiling
 from gftd_core.host.loading import load_registries
 from gftd_core.model.checkpoint import load_model
 
@@ -79,3 +82,23 @@ def test_torchrun_evaluation_prints_the_single_process_metrics(tiny_checkpoint, 
     assert multi.returncode == 0, multi.stderr[-1500:]
     one, two = json.loads(single.stdout.strip().splitlines()[-1]), json.loads(multi.stdout.strip().splitlines()[-1])
     assert one == two
+
+
+@pytest.mark.usefixtures("fresh_dynamo")
+def test_gftd_eval_compile_prints_the_eager_metrics_to_rounding(tiny_checkpoint, monkeypatch, capsys):
+    """``gftd eval --compile`` samples through the compiled denoiser (dynamo's ``eager`` backend here) and
+    says so in the JSON; the metrics are the eager run's to float rounding."""
+    monkeypatch.setattr(compiling, "BACKEND", "eager")
+    root = tiny_checkpoint.parents[1] / "eth_ucy"
+    args = ["eval", "--method", "gftd", "--checkpoint", str(tiny_checkpoint), "--data-root", str(root)]
+    args += ["--split", "eth", "--samples", "3", "--steps", "4", "--json"]
+    results = []
+    for extra in ([], ["--compile"]):
+        code, out, err = run_cli([*args, *extra], capsys)
+        assert code == 0, err
+        results.append(json.loads(out))
+    eager, traced = results
+    assert (eager["compile"], traced["compile"]) == (False, True)
+    assert counters["stats"]["unique_graphs"] >= 1
+    for key in ("min_jade", "min_jfde", "col_mean"):
+        assert traced[key] == pytest.approx(eager[key], rel=1e-4, abs=1e-5)

@@ -20,7 +20,7 @@ import torch.distributed as dist
 import typer
 
 from gftd_core.cli.data import DataRootOption
-from gftd_core.cli.sample import SelectOption, SetOption, ThreadsOption
+from gftd_core.cli.sample import CompileOption, SelectOption, SetOption, ThreadsOption
 from gftd_core.cli.state import registries as cli_registries
 from gftd_core.data.root import SPLITS
 from gftd_core.host.errors import ParameterError
@@ -92,6 +92,7 @@ def paper_command(
     ] = None,
     data_root: DataRootOption = None,
     threads: ThreadsOption = None,
+    compile_: CompileOption = False,
     shard: Annotated[
         str | None,
         typer.Option(
@@ -136,7 +137,9 @@ def paper_command(
     root = str(data_root) if data_root else None
 
     def predictor_for(cond: bench.Condition, split: str) -> bench.DiffusionPredictor:
-        return bench.make_predictor(cond, split, sampling, regs, checkpoint=checkpoint, select=sampling.select)
+        return bench.make_predictor(
+            cond, split, sampling, regs, checkpoint=checkpoint, select=sampling.select, compile=compile_
+        )
 
     def windows_for(split: str) -> list[bench.Window]:
         return bench.split_windows(regs, split, part, limit, root=root)
@@ -144,7 +147,9 @@ def paper_command(
     record = bench.load_record(path)
     record.update(
         bench.header(
-            _command(name, policy, set_ or [], select, part, splits, conditions, limit, samples, seed, checkpoint)
+            _command(
+                name, policy, set_ or [], select, part, splits, conditions, limit, samples, seed, checkpoint, compile_
+            )
         ),
         part=part,
         steps=sampling.steps, samples=samples, limit=limit, min_agents=1, agent_frame=sampling.agent_frame,
@@ -208,6 +213,7 @@ def _command(
     samples: int,
     seed: int,
     checkpoint: str,
+    compile_: bool = False,
 ) -> list[str]:
     """The command line that reproduces this run's rows (the record's ``command``): the options that
     choose rows and their values, without folders of this machine (``--out``, ``--data-root``)."""
@@ -219,4 +225,5 @@ def _command(
     words += [] if samples == 20 else ["--samples", str(samples)]
     words += [] if seed == 0 else ["--seed", str(seed)]
     words += [] if checkpoint == "{split}" else ["--checkpoint", checkpoint]
+    words += ["--compile"] if compile_ else []
     return [*words, "--name", name]

@@ -21,6 +21,7 @@ import typer
 from gftd_core.cli.data import DataRootOption, FpsOption, ScaleOption, print_metrics
 from gftd_core.cli.sample import (
     AgentFrameOption,
+    CompileOption,
     DeviceOption,
     FastJacobianOption,
     JacobianOption,
@@ -64,9 +65,10 @@ def make_predictor(
     select: str | None = None,
     policy: SamplingPolicy | None = None,
     device: Any = None,
+    compile: bool = False,
 ) -> Predictor:
     """``cv`` (constant velocity) or ``gftd`` (a checkpoint sampled with ``guidance`` under ``policy``, on
-    ``device``: a name or :class:`torch.device`, None the CPU)."""
+    ``device``: a name or :class:`torch.device`, None the CPU; through ``torch.compile`` with ``compile``)."""
     if method == "cv":
         return ConstantVelocity()
     if method != "gftd":
@@ -77,7 +79,7 @@ def make_predictor(
     settings = {} if agent_frame is None else {"agent_frame": agent_frame}
     return build_predictor(
         checkpoint, guidance, steps=steps, options=options, select=select, registries=registries, policy=policy,
-        device=device, **settings,
+        device=device, compile=compile, **settings,
     )  # fmt: skip
 
 
@@ -122,6 +124,7 @@ def eval_command(
     ] = None,
     threads: ThreadsOption = None,
     device: DeviceOption = "cpu",
+    compile_: CompileOption = False,
     save_npz: Annotated[Path | None, typer.Option("--save-npz", help="write predictions (.npz)")] = None,
     harness_dir: Annotated[
         Path | None, typer.Option("--export-harness", help="write the joint-metrics harness layout here")
@@ -153,7 +156,7 @@ def eval_command(
         )  # fmt: skip
     predictor = make_predictor(
         method, checkpoint or split, chosen.guidance if chosen else "", steps, regs,
-        select=chosen.select if chosen else None, policy=chosen, device=where,
+        select=chosen.select if chosen else None, policy=chosen, device=where, compile=compile_,
     )  # fmt: skip
     corruption = [c for spec in corrupt or [] for c in build_corruptions(spec, regs)] or None
     if data is None:
@@ -188,7 +191,9 @@ def eval_command(
         info = dict(method=method, data=str(data), fps=fps, scale=scale, limit=limit, corruption=list(corrupt or []))
     if method == "gftd":
         settings = {**predictor.policy.model_dump(), "steps": predictor.sampler.schedule.steps}
-        info.update(checkpoint=checkpoint or split, policy=policy or "checkpoint's or default", **settings)
+        info.update(
+            checkpoint=checkpoint or split, policy=policy or "checkpoint's or default", compile=compile_, **settings
+        )
     result.info.update(info)
     if save_npz is not None:
         save_predictions(result, save_npz)

@@ -64,6 +64,14 @@ SelectOption = Annotated[
     str | None,
     typer.Option(help="Summarise more drawn samples by the K returned, e.g. kmeans:candidates=60 (default: none)."),
 ]
+CompileOption = Annotated[
+    bool,
+    typer.Option(
+        "--compile/--no-compile",
+        help="Sample through torch.compile: the same samples to float rounding, faster after a warm-up "
+        "(docs/choices.md).",
+    ),
+]
 DeviceOption = Annotated[
     str,
     typer.Option("--device", help="Where the model runs: cpu, cuda, cuda:N, mps or auto (CUDA, else MPS, else CPU)."),
@@ -74,7 +82,8 @@ ThreadsOption = Annotated[
         "--threads", min=1, help="CPU threads for torch (default: usable cores / processes; docs/choices.md)."
     ),
 ]
-"""Options of ``gftd sample``, ``gftd eval`` (and ``gftd train``: the last two)."""
+"""Options of ``gftd sample`` and ``gftd eval`` (``CompileOption``: ``eval`` and ``bench paper``; ``gftd train``:
+the last two)."""
 
 
 def parse_goal(text: str) -> tuple[int, tuple[float, float]]:

@@ -131,6 +131,7 @@ class DiffusionPredictor:
             if not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= trained:
                 raise ParameterError(f"steps {steps!r}: this model samples 1 to {trained} steps (its schedule)")
             self.policy = self.policy.with_overrides({"steps": steps, "clean_steps": None})
+        self.compiled = compile
         denoiser = CompiledDenoiser(model.denoiser) if compile else model.denoiser
         self._build = (denoiser, guidance, conditioners, policy_options(self.policy, options))
         self._samplers: dict[int, GuidedSampler] = {}
