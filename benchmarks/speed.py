@@ -148,6 +148,13 @@ def _jacobian_words(rec: dict) -> str:
     return which if math.isinf(snr) else f"{which} below SNR {snr:g}, with ε held fixed from there"
 
 
+def _dense_words(rec: dict) -> str:
+    """What the dense column holds, where the run timed it (``--dense``)."""
+    if not rec.get("dense_steps"):
+        return " Dense (before): not timed in this run (`--dense`)."
+    return f" Dense (before): the plain per-edge denoiser under Alg. 1 with all {rec['dense_steps']} trained steps."
+
+
 def markdown(rec: dict) -> str:
     lines = [
         f"# Sampling speed\n\n`{rec['command']}` at {rec['commit']} on {rec['date']}; "
@@ -155,21 +162,22 @@ def markdown(rec: dict) -> str:
         f"{rec['steps']} steps, K=20, `rec` guidance.\n",
         f"fp32 matmul rate: {rec['matmul_gflops']:.1f} GFLOP/s\n",
         f"Guided: the default: guidance through the denoiser's {_jacobian_words(rec)}. Previous default: the "
-        "exact Jacobian, with ε held fixed from SNR 4. Exact: the exact Jacobian at every step (Alg. 1). "
-        f"Dense (before): the plain per-edge denoiser under Alg. 1 with all {rec.get('dense_steps', '-')} trained "
-        "steps.\n",
+        "exact Jacobian, with ε held fixed from SNR 4. Exact: the exact Jacobian at every step (Alg. 1)."
+        + _dense_words(rec)
+        + " × FLOP floor: the guided time against its FLOPs at the matmul rate above.\n",
         "| N | guided s/window | unguided s/window | guided/unguided | previous default s/window | exact s/window | "
-        "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s | × FLOP floor |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rec["per_n"]:
         cells = [f"{row[k]:.3f}" if row.get(k) is not None else "-" for k in ("previous_default_s", "guided_exact_s")]
         dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
         ratio = f"{row['guided_exact_s'] / row['unguided_s']:.2f}" if "guided_exact_s" in row else "-"
+        floor = rec["matmul_gflops"] / row["gflops"]
         lines.append(
             f"| {row['n']} | {row['guided_s']:.3f} | {row['unguided_s']:.3f} | "
             f"{row['guided_s'] / row['unguided_s']:.2f} | {cells[0]} | {cells[1]} | {ratio} | "
-            f"{row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} |"
+            f"{row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} | {floor:.1f} |"
         )
     batched = [row for row in rec["per_n"] if "batched_guided_s" in row]
     if batched:
