@@ -491,13 +491,7 @@ ENTRIES = [
         "missing0.75",
         (0.420, 0.790),
         note="Every window here is sparse (a quarter of its history observed), so the `clean_steps` rule leaves it "
-        "at `steps`: the rows of `paper_test_default` (e3fe5c1) equal to the digit those of the re-run on 2026-12-23 "
-        "under the current frame thresholds (`paper_test_default_b`, commit 49acfd0; UNIV `paper_test_default_univ_b`, "
-        "b60e921, the same sampling code). The rows before that ran under the previous thresholds, which sample the "
-        "same here: with 75 % of the history missing no window keeps "
-        "the 4 observed frames the noise estimate needs. Against them ETH moved from 0.584 / 1.019 to 0.601 / 1.070 "
-        "(the earlier row came from `paper_test_eth_model3`), HOTEL 0.171 → 0.174, UNIV 0.647 / 1.319 → "
-        "0.647 / 1.321 and ZARA2 0.304 → 0.306, ZARA1 unchanged.",
+        "at `steps` (docs/choices.md).",
     ),
 ]
 """What BENCHMARKS.md shows of each paper table entry; those with a target make up the summary."""
@@ -1454,6 +1448,24 @@ def evaluation_rows() -> list[str]:
     ]
 
 
+def flop_floor_rows(agents: int = 26) -> list[str]:
+    """The guided sampler's time at ``agents`` agents against its FLOP floor (``speed.py``: its FLOPs at the
+    matmul rate measured in the same run), issue 24's ≤ 2 x; none without the record."""
+    path = RESULTS / "speed.json"
+    if not path.exists():
+        return []
+    record = json.loads(path.read_text())
+    row = next((r for r in record["per_n"] if r["n"] == agents), None)
+    if row is None:
+        return []
+    return [
+        f"| guided sampling against its FLOP floor ({agents} agents, one thread, {record['steps']} steps, `rec`) "
+        f"| {record['matmul_gflops'] / row['gflops']:.1f} ×: {row['gflops']:.1f} GFLOP/s against the "
+        f"{record['matmul_gflops']:.1f} GFLOP/s fp32 matmul rate measured in the same run, {_source(record)}"
+        f"{_earlier([record], 'date')} | ≤ 2 × |"
+    ]
+
+
 def training_ratios(rows: list[dict]) -> str:
     """Each split's training rate over the dense denoiser's (``train_speed.py --dense``), and with ``--compile``
     where the record has it, with the range of its warm-up."""
@@ -1512,6 +1524,7 @@ def speed() -> list[str]:
         if shown:
             kind = "`Sampler(compile=True)`" if compiled else "`Sampler`"
             lines.append(f"| per call, kept {kind}, `{policy}` policy | {shown} agents | {target} |")
+    lines += flop_floor_rows()
     lines += evaluation_rows()
     lines += [
         f"| training windows/s against the dense denoiser | {training_ratios(train['rows'])} | ≥ 1.5 × |",
