@@ -751,7 +751,9 @@ def _earlier_note(rows: list[dict]) -> list[str]:
         f"Rows marked{EARLIER_MODELS} were sampled by the bundled models before {MODELS_SINCE[:10]} "
         f"(commit {MODELS_COMMIT}), "
         "whose edge hidden layer was 128 wide; the current models' is 32 (docs/choices.md, issue 24). They stand "
-        "until their test rows are run once with the current models.",
+        "until their test rows are run once with the current models. The `default` rows of the earlier models, "
+        "replaced here by the current ones, are kept in `benchmarks/results/paper_test_default_e3fe5c1.json` "
+        "(docs/choices.md compares the two).",
         "",
     ]
 
