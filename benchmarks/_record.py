@@ -26,10 +26,10 @@ def commit() -> str:
 def header() -> dict[str, Any]:
     """Command, commit, machine and date of this run (:func:`gftd_core.bench.header`); the commit and date
     are the script's start's, so that a record written at the end of a long run names the code it ran."""
-    return {**bench.header(["python", *sys.argv]), **_STARTED}
+    return {**bench.header(["python", *sys.argv]), **STARTED}
 
 
-_STARTED = {"commit": bench.commit(), "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
+STARTED = {"commit": bench.commit(), "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds")}
 """The commit and date when the script started (this module is imported first thing)."""
 
 

@@ -126,7 +126,7 @@ def full_evaluation(steps: int, processes: int, name: str) -> dict:
     start = time.perf_counter()
     subprocess.run(command, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
     out: dict = {"total_seconds": time.perf_counter() - start, "processes": processes, "steps": steps}
-    out.update({key: _record.header()[key] for key in ("date", "commit")})
+    out.update(_record.STARTED)
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     rows = json.loads((_record.RESULTS / f"{name}.json").read_text())["rows"]
     for row in rows:

@@ -74,9 +74,10 @@ class _Alarm:
     resumed: bool = False
     waiting: bool = False
 
-    def arm(self, seconds: float) -> None:
+    def arm(self) -> None:
+        """Start the call's limit afresh: the timer, the CPU-time mark and the flags."""
         self.cpu_start, self.resumed, self.waiting = time.process_time(), False, False
-        signal.setitimer(signal.ITIMER_REAL, seconds)
+        signal.setitimer(signal.ITIMER_REAL, self.seconds)
 
 
 _alarm: _Alarm | None = None
@@ -86,7 +87,7 @@ def _on_alarm(signum: int, frame: Any) -> None:
     alarm = _alarm
     if alarm is not None and alarm.what:
         if alarm.resumed:  # the process was stopped and continued during the call: the limit starts over
-            alarm.arm(alarm.seconds)
+            alarm.arm()
             return
         if not alarm.waiting and time.process_time() - alarm.cpu_start < alarm.seconds / 2:
             alarm.waiting = True  # not computing: stopped (a SIGCONT is on its way) or blocked
@@ -136,7 +137,7 @@ def time_limit(what: str, hint: str = "") -> Iterator[None]:
             yield
             return
         alarm.what, alarm.hint = what, hint
-        alarm.arm(alarm.seconds)
+        alarm.arm()
         try:
             yield
         finally:

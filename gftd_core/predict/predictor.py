@@ -131,7 +131,6 @@ class DiffusionPredictor:
             if not isinstance(steps, int) or isinstance(steps, bool) or not 1 <= steps <= trained:
                 raise ParameterError(f"steps {steps!r}: this model samples 1 to {trained} steps (its schedule)")
             self.policy = self.policy.with_overrides({"steps": steps, "clean_steps": None})
-        self.compiled = compile
         denoiser = CompiledDenoiser(model.denoiser) if compile else model.denoiser
         self._build = (denoiser, guidance, conditioners, policy_options(self.policy, options))
         self._samplers: dict[int, GuidedSampler] = {}
@@ -147,6 +146,11 @@ class DiffusionPredictor:
             sampler = GuidedSampler(denoiser, respaced, guidance, conditioners, options, trained_steps=schedule.steps)
             self._samplers[steps] = sampler
         return self._samplers[steps]
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the samplers call the denoiser through ``torch.compile`` (the ``compile`` argument)."""
+        return isinstance(self._build[0], CompiledDenoiser)
 
     @property
     def radius(self) -> float | None:
