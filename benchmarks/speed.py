@@ -116,8 +116,9 @@ def full_evaluation(steps: int, processes: int, name: str) -> dict:
     """Five test splits, K=20, ``rec`` guidance, under ``torchrun`` with one thread a process.
 
     Runs ``benchmarks/paper.py --conditions pred --name NAME`` (the Table I row, kept in
-    ``results/NAME.json`` for the report) and returns its wall time, the per-split seconds and
-    metrics, and the largest peak RSS of one process.
+    ``results/NAME.json``; the default name is outside the report's ``paper_test*`` tables, whose
+    rows stay those of ``benchmarks/headline.sh``) and returns its wall time, the per-split seconds
+    and metrics, and the largest peak RSS of one process.
     """
     command = [
         "torchrun", "--standalone", f"--nproc-per-node={processes}", str(Path(__file__).parent / "paper.py"),
@@ -222,7 +223,7 @@ def main() -> None:
     parser.add_argument("--dense", action="store_true", help="also time the dense per-edge reference")
     parser.add_argument("--full", action="store_true", help="also run the five-scene test evaluation")
     parser.add_argument("--processes", type=int, default=2, help="torchrun processes of the full evaluation")
-    parser.add_argument("--full-name", default="paper_test_pred", help="result file of the full evaluation")
+    parser.add_argument("--full-name", default="speed_full_test_pred", help="result file of the full evaluation")
     parser.add_argument("--name", default="speed")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
