@@ -1450,6 +1450,22 @@ def evaluation_rows() -> list[str]:
     ]
 
 
+def evaluation_wall_rows() -> list[str]:
+    """The same evaluation timed end to end (``speed.py --full``: the ``default`` policy's ``pred`` row as
+    ``headline.sh`` runs it, one-thread shard processes and the composing run); none without the record's
+    ``full`` block, where it timed another configuration or the earlier bundled models."""
+    path = RESULTS / "speed.json"
+    full = json.loads(path.read_text()).get("full") if path.exists() else None
+    if full is None or full.get("policy") != "default" or _earlier([full], "date"):
+        return []
+    share = full["univ"]["seconds"] / sum(full[s]["seconds"] for s in SPLITS)
+    return [
+        f"| the same, wall clock of the whole run (`speed.py --full`) | {full['total_seconds']:.0f} s on "
+        f"{full['processes']} one-thread processes and the composing run, UNIV {share * 100:.0f} % of the batch "
+        f"seconds, peak RSS {full['peak_rss_mib']:.0f} MiB ({full['date'][:10]}, commit {full['commit']}) | ≤ 300 s |"
+    ]
+
+
 def flop_floor_rows(agents: int = 26) -> list[str]:
     """The guided sampler's time at ``agents`` agents against its FLOP floor (``speed.py``: its FLOPs at the
     matmul rate measured in the same run), issue 24's ≤ 2 x; none without the record."""
@@ -1528,6 +1544,7 @@ def speed() -> list[str]:
             lines.append(f"| per call, kept {kind}, `{policy}` policy | {shown} agents | {target} |")
     lines += flop_floor_rows()
     lines += evaluation_rows()
+    lines += evaluation_wall_rows()
     lines += [
         f"| training windows/s against the dense denoiser | {training_ratios(train['rows'])} | ≥ 1.5 × |",
         "",

@@ -7,7 +7,7 @@ step) against the fp32 matrix-multiply rate measured here; the default against t
 Jacobian (the previous default) and the exact guidance gradient at every step (Alg. 1); scaling
 in K and N; with ``--dense``, the plain dense per-edge denoiser under Alg. 1 on the model's
 full schedule ("before"); and, with ``--full``, wall time and peak memory of a five-scene K=20
-test evaluation.
+test evaluation of the ``default`` policy (:func:`full_evaluation`).
 
     python benchmarks/speed.py [--checkpoint eth] [--steps 50] [--full] [--processes 2] [--threads 1]
 """
@@ -20,6 +20,8 @@ import math
 import os
 import resource
 import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 from unittest import mock
@@ -112,25 +114,35 @@ def dense_predictor(model, terms, denoiser=None) -> DiffusionPredictor:
     return DiffusionPredictor(dense, terms, steps=model.schedule.steps, options=ALGORITHM_1)
 
 
-def full_evaluation(steps: int, processes: int, name: str) -> dict:
-    """Five test splits, K=20, ``rec`` guidance, under ``torchrun`` with one thread a process.
+GFTD = (sys.executable, "-c", "from gftd_core.cli.app import main; main()")
+"""The ``gftd`` command line, run by this interpreter."""
 
-    Runs ``benchmarks/paper.py --conditions pred --name NAME`` (the Table I row, kept in
-    ``results/NAME.json``; the default name is outside the report's ``paper_test*`` tables, whose
-    rows stay those of ``benchmarks/headline.sh``) and returns its wall time, the per-split seconds
-    and metrics, and the largest peak RSS of one process.
+
+def full_evaluation(processes: int, name: str) -> dict:
+    """Five test splits, K=20, the ``default`` policy's ``pred`` row, as ``benchmarks/headline.sh`` runs it.
+
+    ``processes`` one-thread ``gftd bench paper --shard I/P`` processes sample alternate batches into a
+    scratch journal, then the composing run writes the record (``results/NAME.json``; the default name is
+    outside the report's ``paper_test*`` tables, whose rows stay those of ``headline.sh``). Returns the
+    wall time of the whole, the per-split compute seconds and metrics, and the largest peak RSS of one
+    process.
     """
-    command = [
-        "torchrun", "--standalone", f"--nproc-per-node={processes}", str(Path(__file__).parent / "paper.py"),
-        "--part", "test", "--conditions", "pred", "--threads", "1", "--steps", str(steps), "--name", name,
-    ]  # fmt: skip
-    start = time.perf_counter()
-    subprocess.run(command, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    out: dict = {"total_seconds": time.perf_counter() - start, "processes": processes, "steps": steps}
+    with tempfile.TemporaryDirectory() as scratch:
+        command = [*GFTD, "bench", "paper", "--policy", "default", "--part", "test", "--conditions", "pred",
+                   "--threads", "1", "--out", scratch, "--name", name]  # fmt: skip
+        env = {**os.environ, "OMP_NUM_THREADS": "1"}
+        start = time.perf_counter()
+        shards = [subprocess.Popen([*command, "--shard", f"{i}/{processes}"], env=env) for i in range(processes)]
+        if any(shard.wait() for shard in shards):
+            raise SystemExit("speed.py: a shard of the full evaluation failed")
+        subprocess.run(command, check=True, env=env)
+        out: dict = {"total_seconds": time.perf_counter() - start, "processes": processes, "policy": "default"}
+        record = json.loads((Path(scratch) / f"{name}.json").read_text())
+    (_record.RESULTS / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
     out.update(_record.STARTED)
+    out["command"] = " ".join(["gftd", *command[len(GFTD) :]]).replace(scratch, "SCRATCH")
     out["peak_rss_mib"] = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    rows = json.loads((_record.RESULTS / f"{name}.json").read_text())["rows"]
-    for row in rows:
+    for row in record["rows"]:
         out[row["split"]] = {"seconds": row["seconds"], **{k: row["metrics"][k] for k in ("min_jade", "min_jfde")}}
     return out
 
@@ -154,6 +166,13 @@ def _dense_words(rec: dict) -> str:
     if not rec.get("dense_steps"):
         return " Dense (before): not timed in this run (`--dense`)."
     return f" Dense (before): the plain per-edge denoiser under Alg. 1 with all {rec['dense_steps']} trained steps."
+
+
+def _full_words(full: dict, rec: dict) -> str:
+    """What the full evaluation ran: the ``default`` policy's row, or (records before it) ``paper.py``'s."""
+    if full.get("policy") == "default":
+        return "the `default` policy's `pred` row, `gftd bench paper --shard`"
+    return f"`paper.py --conditions pred`, {full.get('steps', rec['steps'])} steps, no policy"
 
 
 def markdown(rec: dict) -> str:
@@ -200,8 +219,8 @@ def markdown(rec: dict) -> str:
         f = rec["full"]
         lines += [
             "",
-            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, `paper.py --conditions pred`, "
-            f"{f.get('steps', rec['steps'])} steps; run {f.get('date', rec['date'])} "
+            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, "
+            f"{_full_words(f, rec)}; run {f.get('date', rec['date'])} "
             f"at {f.get('commit', rec['commit'])}): "
             f"{f['total_seconds']:.0f} s wall, peak RSS {f['peak_rss_mib']:.0f} MiB per process",
             "",
@@ -262,7 +281,7 @@ def main() -> None:
         row["gflops"] = guided_step_flops(guided, row["n"], 20) * steps / row["guided_s"] / 1e9
     previous = _record.RESULTS / f"{args.name}.json"
     if args.full:
-        record["full"] = full_evaluation(steps, args.processes, args.full_name)
+        record["full"] = full_evaluation(args.processes, args.full_name)
     elif previous.exists() and "full" in json.loads(previous.read_text()):
         last = json.loads(previous.read_text())  # the full evaluation is kept from the last --full run
         record["full"] = {"date": last["date"], "commit": last["commit"], **last["full"]}

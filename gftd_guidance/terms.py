@@ -46,7 +46,7 @@ def history_residual(ctx: StepContext) -> Tensor:
 class RecParams(TermParams):
     """Parameters of ``rec``."""
 
-    weight: float = Field(0.1, ge=0, allow_inf_nan=False, description="multiplier of the loss (chosen on val)")
+    weight: float = Field(0.1, ge=0, allow_inf_nan=False, description="multiplier of the loss (docs/choices.md)")
     per_agent: bool = Field(False, description="sum per-agent norms instead of one joint norm")
 
 
