@@ -1443,10 +1443,10 @@ def evaluation_rows() -> list[str]:
     total = sum(r["seconds"] for r in rows.values())
     share = rows["univ"]["seconds"] / total
     return [
-        f"| five-scene K = 20 test evaluation, `default` policy (`pred` rows of `{EVAL_RECORD}`) | {total / 2:.0f} s "
-        f"on two one-thread processes: {total:.0f} s of batch compute summed, UNIV {share * 100:.0f} % "
-        f"(`benchmarks/headline.sh`, {record['date'][:10]}, commit {record['commit']})"
-        f"{_earlier([record], 'date')} | ≤ 300 s |"
+        f"| five-scene K = 20 test evaluation, `default` policy: the headline run (`pred` rows of `{EVAL_RECORD}`) "
+        f"| {total:.0f} s of batch compute summed, {total / 2:.0f} s a process on two one-thread processes, UNIV "
+        f"{share * 100:.0f} % (`benchmarks/headline.sh`, {record['date'][:10]}, commit {record['commit']})"
+        f"{_earlier([record], 'date')} | ≤ 300 s wall |"
     ]
 
 
@@ -1460,7 +1460,8 @@ def evaluation_wall_rows() -> list[str]:
         return []
     share = full["univ"]["seconds"] / sum(full[s]["seconds"] for s in SPLITS)
     return [
-        f"| the same, wall clock of the whole run (`speed.py --full`) | {full['total_seconds']:.0f} s on "
+        f"| the same rows run again to time them, wall clock of the whole run (`speed.py --full`) "
+        f"| {full['total_seconds']:.0f} s on "
         f"{full['processes']} one-thread processes and the composing run, UNIV {share * 100:.0f} % of the batch "
         f"seconds, peak RSS {full['peak_rss_mib']:.0f} MiB ({full['date'][:10]}, commit {full['commit']}) | ≤ 300 s |"
     ]

@@ -100,7 +100,26 @@ def test_the_evaluation_row_halves_the_summed_batch_seconds(tmp_path, monkeypatc
     (tmp_path / f"{report.EVAL_RECORD}.json").write_text(json.dumps(record))
     monkeypatch.setattr(report, "RESULTS", tmp_path)
     (line,) = report.evaluation_rows()
-    assert "| 400 s on two one-thread processes: 800 s of batch compute summed, UNIV 50 %" in line
+    assert "| 800 s of batch compute summed, 400 s a process on two one-thread processes, UNIV 50 %" in line
     del rows[0]
     (tmp_path / f"{report.EVAL_RECORD}.json").write_text(json.dumps(record))
     assert report.evaluation_rows() == []  # a scene missing: no row
+
+
+def _speed_record(tmp_path, full: dict) -> None:
+    (tmp_path / "speed.json").write_text(json.dumps({"per_n": [], "full": full}))
+
+
+def test_the_wall_clock_row_shows_only_a_default_policy_run_of_the_current_models(tmp_path, monkeypatch):
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    assert report.evaluation_wall_rows() == []  # no record
+    full = {s: {"seconds": 10.0} for s in report.SPLITS} | {"univ": {"seconds": 60.0}}
+    full |= {"total_seconds": 191.4, "processes": 2, "peak_rss_mib": 494.0, "commit": "abc1234"}
+    _speed_record(tmp_path, full | {"date": "2026-12-24T16:30:00+00:00"})
+    assert report.evaluation_wall_rows() == []  # a policy-free paper.py run (records before the policy)
+    _speed_record(tmp_path, full | {"date": "2026-12-24T16:30:00+00:00", "policy": "default"})
+    (line,) = report.evaluation_wall_rows()
+    assert "| 191 s on 2 one-thread processes and the composing run, UNIV 60 % of the batch seconds" in line
+    assert line.endswith("| ≤ 300 s |")
+    _speed_record(tmp_path, full | {"date": "2026-12-13T15:00:00+00:00", "policy": "default"})
+    assert report.evaluation_wall_rows() == []  # timed the earlier bundled models
