@@ -1477,11 +1477,17 @@ def flop_floor_rows(agents: int = 26) -> list[str]:
     row = next((r for r in record["per_n"] if r["n"] == agents), None)
     if row is None:
         return []
+    compiled = (
+        f"; {record['matmul_gflops'] / row['compiled_gflops']:.2f} × through `torch.compile` "
+        f"(`Sampler(compile=True)`, {row['compiled_gflops']:.1f} GFLOP/s)"
+        if "compiled_gflops" in row
+        else ""
+    )
     return [
         f"| guided sampling against its FLOP floor ({agents} agents, one thread, {record['steps']} steps, `rec`) "
-        f"| {record['matmul_gflops'] / row['gflops']:.1f} ×: {row['gflops']:.1f} GFLOP/s against the "
-        f"{record['matmul_gflops']:.1f} GFLOP/s fp32 matmul rate measured in the same run, {_source(record)}"
-        f"{_earlier([record], 'date')} | ≤ 2 × |"
+        f"| {record['matmul_gflops'] / row['gflops']:.2f} × eager: {row['gflops']:.1f} GFLOP/s against the "
+        f"{record['matmul_gflops']:.1f} GFLOP/s fp32 matmul rate measured in the same run{compiled}; "
+        f"{_source(record)}{_earlier([record], 'date')} | ≤ 2 × |"
     ]
 
 

@@ -4,7 +4,8 @@ Measures, in one run on this machine: time per window for K=20 with ``rec``
 guidance at N = 1, 6, 26, 60 agents; guided and unguided cost per step; the
 denoiser's achieved FLOP/s (counted by torch's FlopCounterMode on one guided
 step) against the fp32 matrix-multiply rate measured here; the default against the full
-Jacobian (the previous default) and the exact guidance gradient at every step (Alg. 1); scaling
+Jacobian (the previous default), the exact guidance gradient at every step (Alg. 1) and the
+default through ``torch.compile`` (``Sampler(compile=True)``); scaling
 in K and N; with ``--dense``, the plain dense per-edge denoiser under Alg. 1 on the model's
 full schedule ("before"); and, with ``--full``, wall time and peak memory of a five-scene K=20
 test evaluation of the ``default`` policy (:func:`full_evaluation`).
@@ -184,20 +185,27 @@ def markdown(rec: dict) -> str:
         f"Guided: the default: guidance through the denoiser's {_jacobian_words(rec)}. Previous default: the "
         "exact Jacobian, with ε held fixed from SNR 4. Exact: the exact Jacobian at every step (Alg. 1)."
         + _dense_words(rec)
-        + " × FLOP floor: the guided time against its FLOPs at the matmul rate above.\n",
+        + " × FLOP floor: the guided time against its FLOPs at the matmul rate above. Compiled: the default"
+        " through `torch.compile` (`Sampler(compile=True)`), timed after one untimed call that traces it.\n",
         "| N | guided s/window | unguided s/window | guided/unguided | previous default s/window | exact s/window | "
-        "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s | × FLOP floor |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s | × FLOP floor | "
+        "guided, compiled s/window | compiled × FLOP floor |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rec["per_n"]:
         cells = [f"{row[k]:.3f}" if row.get(k) is not None else "-" for k in ("previous_default_s", "guided_exact_s")]
         dense = f"{row['dense_s']:.2f}" if row.get("dense_s") is not None else "-"
         ratio = f"{row['guided_exact_s'] / row['unguided_s']:.2f}" if "guided_exact_s" in row else "-"
         floor = rec["matmul_gflops"] / row["gflops"]
+        compiled = (
+            f"{row['guided_compiled_s']:.3f} | {rec['matmul_gflops'] / row['compiled_gflops']:.2f}"
+            if "compiled_gflops" in row
+            else "- | -"
+        )
         lines.append(
             f"| {row['n']} | {row['guided_s']:.3f} | {row['unguided_s']:.3f} | "
             f"{row['guided_s'] / row['unguided_s']:.2f} | {cells[0]} | {cells[1]} | {ratio} | "
-            f"{row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} | {floor:.1f} |"
+            f"{row['guided_eager_s']:.3f} | {dense} | {row['gflops']:.1f} | {floor:.2f} | {compiled} |"
         )
     batched = [row for row in rec["per_n"] if "batched_guided_s" in row]
     if batched:
@@ -254,6 +262,7 @@ def main() -> None:
     exact = DiffusionPredictor(model, rec_term, steps=steps, options=ALGORITHM_1)
     before = DiffusionPredictor(model, rec_term, steps=steps, options=PREVIOUS_DEFAULT)
     unguided = DiffusionPredictor(model, None, steps=steps)
+    compiled = DiffusionPredictor(model, rec_term, steps=steps, compile=True)
     record = {
         **_record.header(),
         "steps": steps,
@@ -272,13 +281,16 @@ def main() -> None:
         row["batched_guided_s"] = time_window(guided, n, 20, windows=row["batch_windows"])
         row["batched_unguided_s"] = time_window(unguided, n, 20, windows=row["batch_windows"])
         row["guided_eager_s"] = time_window(guided, n, 20, env={COMPILE_ENV: "0"})
+        row["guided_compiled_s"] = time_window(compiled, n, 20)  # its untimed first call: the warm-up
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term), n, 20, reps=1)
         record["per_n"].append(row)
         print(row, flush=True)
     record["per_k"] = {k: time_window(guided, 6, k) for k in (1, 5, 10, 20, 40)}
     for row in record["per_n"]:  # last: compiled kernels run slower after FlopCounterMode has seen them
-        row["gflops"] = guided_step_flops(guided, row["n"], 20) * steps / row["guided_s"] / 1e9
+        flops = guided_step_flops(guided, row["n"], 20) * steps
+        row["gflops"] = flops / row["guided_s"] / 1e9
+        row["compiled_gflops"] = flops / row["guided_compiled_s"] / 1e9
     previous = _record.RESULTS / f"{args.name}.json"
     if args.full:
         record["full"] = full_evaluation(args.processes, args.full_name)
