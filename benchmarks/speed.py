@@ -10,7 +10,7 @@ in K and N; with ``--dense``, the plain dense per-edge denoiser under Alg. 1 on 
 full schedule ("before"); and, with ``--full``, wall time and peak memory of a five-scene K=20
 test evaluation of the ``default`` policy (:func:`full_evaluation`).
 
-    python benchmarks/speed.py [--checkpoint eth] [--steps 50] [--full] [--processes 2] [--threads 1]
+    python benchmarks/speed.py [--checkpoint eth] [--steps 50] [--full] [--processes 2] [--threads 1] [--reps 3]
 """
 
 from __future__ import annotations
@@ -77,6 +77,21 @@ def time_window(
             start = time.perf_counter()
             predictor.predict(batch, k, torch.Generator().manual_seed(r))
             best = min(best, (time.perf_counter() - start) / windows)
+    return best
+
+
+def time_interleaved(predictors: list[DiffusionPredictor], n: int, k: int, reps: int) -> list[float]:
+    """Best of ``reps`` wall times of each predictor on one ``n``-agent window, their calls taking turns (so a
+    drift of the machine's speed reaches all alike); one untimed call each first (a compiled one traces there)."""
+    batch = collate([synthetic_window(n, 0)])
+    for predictor in predictors:
+        predictor.predict(batch, k, torch.Generator().manual_seed(reps))
+    best = [float("inf")] * len(predictors)
+    for r in range(reps):
+        for i, predictor in enumerate(predictors):
+            start = time.perf_counter()
+            predictor.predict(batch, k, torch.Generator().manual_seed(r))
+            best[i] = min(best[i], time.perf_counter() - start)
     return best
 
 
@@ -186,7 +201,8 @@ def markdown(rec: dict) -> str:
         "exact Jacobian, with ε held fixed from SNR 4. Exact: the exact Jacobian at every step (Alg. 1)."
         + _dense_words(rec)
         + " × FLOP floor: the guided time against its FLOPs at the matmul rate above. Compiled: the default"
-        " through `torch.compile` (`Sampler(compile=True)`), timed after one untimed call that traces it.\n",
+        " through `torch.compile` (`Sampler(compile=True)`), timed after one untimed call that traces it, its calls"
+        " and the guided default's taking turns.\n",
         "| N | guided s/window | unguided s/window | guided/unguided | previous default s/window | exact s/window | "
         "exact/unguided | guided, eager edge layer | dense (before) s/window | GFLOP/s | × FLOP floor | "
         "guided, compiled s/window | compiled × FLOP floor |",
@@ -252,6 +268,7 @@ def main() -> None:
     parser.add_argument("--processes", type=int, default=2, help="torchrun processes of the full evaluation")
     parser.add_argument("--full-name", default="speed_full_test_pred", help="result file of the full evaluation")
     parser.add_argument("--name", default="speed")
+    parser.add_argument("--reps", type=int, default=3, help="calls of the guided default, eager and compiled, in turn")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     regs = load_registries()
@@ -274,14 +291,14 @@ def main() -> None:
     }
     record["per_n"] = []
     for n in (1, 6, 26, 60):
-        row = {"n": n, "guided_s": time_window(guided, n, 20), "unguided_s": time_window(unguided, n, 20)}
+        row = {"n": n, "unguided_s": time_window(unguided, n, 20)}
+        row["guided_s"], row["guided_compiled_s"] = time_interleaved([guided, compiled], n, 20, args.reps)
         row["guided_exact_s"] = time_window(exact, n, 20)
         row["previous_default_s"] = time_window(before, n, 20)
         row["batch_windows"] = max(1, EVAL_MAX_AGENTS // n)  # as evaluate() batches them
         row["batched_guided_s"] = time_window(guided, n, 20, windows=row["batch_windows"])
         row["batched_unguided_s"] = time_window(unguided, n, 20, windows=row["batch_windows"])
         row["guided_eager_s"] = time_window(guided, n, 20, env={COMPILE_ENV: "0"})
-        row["guided_compiled_s"] = time_window(compiled, n, 20)  # its untimed first call: the warm-up
         if args.dense and n <= 26:
             row["dense_s"] = time_window(dense_predictor(model, rec_term), n, 20, reps=1)
         record["per_n"].append(row)

@@ -123,3 +123,19 @@ def test_the_wall_clock_row_shows_only_a_default_policy_run_of_the_current_model
     assert line.endswith("| ≤ 300 s |")
     _speed_record(tmp_path, full | {"date": "2026-12-13T15:00:00+00:00", "policy": "default"})
     assert report.evaluation_wall_rows() == []  # timed the earlier bundled models
+
+
+def test_the_flop_floor_row_shows_the_compiled_ratio_where_the_record_has_it(tmp_path, monkeypatch):
+    monkeypatch.setattr(report, "RESULTS", tmp_path)
+    assert report.flop_floor_rows() == []  # no record
+    row = {"n": 26, "gflops": 25.0}
+    record = {"per_n": [row], "steps": 50, "matmul_gflops": 50.0, "command": "python speed.py --threads 1"}
+    record |= {"date": "2026-12-24T17:00:00+00:00", "commit": "abc1234", "machine": {}}
+    (tmp_path / "speed.json").write_text(json.dumps(record))
+    (line,) = report.flop_floor_rows()
+    assert "| 2.00 × eager: 25.0 GFLOP/s against the 50.0 GFLOP/s" in line and "compile" not in line
+    row["compiled_gflops"] = 40.0
+    (tmp_path / "speed.json").write_text(json.dumps(record))
+    (line,) = report.flop_floor_rows()
+    assert "; 1.25 × through `torch.compile` (`Sampler(compile=True)`, 40.0 GFLOP/s);" in line
+    assert line.endswith("| ≤ 2 × |")
