@@ -48,7 +48,9 @@ selector")."""
 class GaussParams(TermParams):
     """Parameters of ``gauss``."""
 
-    weight: float = Field(GAUSS_WEIGHT, ge=0, allow_inf_nan=False, description="multiplier of the loss (docs/choices.md)")
+    weight: float = Field(
+        GAUSS_WEIGHT, ge=0, allow_inf_nan=False, description="multiplier of the loss (docs/choices.md)"
+    )
     noise_std: float | None = Field(
         None,
         gt=0,
