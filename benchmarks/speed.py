@@ -261,11 +261,11 @@ def markdown(rec: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--checkpoint", default="eth")
-    parser.add_argument("--steps", type=int, default=None)
+    parser.add_argument("--steps", type=int, default=None, help="of the timed calls (--full: the policy's)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--dense", action="store_true", help="also time the dense per-edge reference")
     parser.add_argument("--full", action="store_true", help="also run the five-scene test evaluation")
-    parser.add_argument("--processes", type=int, default=2, help="torchrun processes of the full evaluation")
+    parser.add_argument("--processes", type=int, default=2, help="shard processes of the full evaluation")
     parser.add_argument("--full-name", default="speed_full_test_pred", help="result file of the full evaluation")
     parser.add_argument("--name", default="speed")
     parser.add_argument("--reps", type=int, default=3, help="calls of the guided default, eager and compiled, in turn")
