@@ -1425,6 +1425,12 @@ def plugins_listing_rows(startup: dict) -> list[str]:
     ]
 
 
+def _optional_record(name: str) -> dict | None:
+    """``results/NAME.json``, or None where it was never written."""
+    path = RESULTS / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
 EVAL_RECORD = "paper_test_default"
 """The record ``benchmarks/headline.sh`` writes: every `default` headline row, two one-thread processes sampling
 alternate batches of each row."""
@@ -1433,10 +1439,9 @@ alternate batches of each row."""
 def evaluation_rows() -> list[str]:
     """The five-scene test evaluation of the `default` policy (its ``pred`` rows in :data:`EVAL_RECORD`): the
     compute seconds of every batch, summed, and half that as the wall time of two processes."""
-    path = RESULTS / f"{EVAL_RECORD}.json"
-    if not path.exists():
+    record = _optional_record(EVAL_RECORD)
+    if record is None:
         return []
-    record = json.loads(path.read_text())
     rows = {r["split"]: r for r in record["rows"] if r["condition"] == "pred"}
     if sorted(rows) != sorted(SPLITS):
         return []
@@ -1454,8 +1459,7 @@ def evaluation_wall_rows() -> list[str]:
     """The same evaluation timed end to end (``speed.py --full``: the ``default`` policy's ``pred`` row as
     ``headline.sh`` runs it, one-thread shard processes and the composing run); none without the record's
     ``full`` block, where it timed another configuration or the earlier bundled models."""
-    path = RESULTS / "speed.json"
-    full = json.loads(path.read_text()).get("full") if path.exists() else None
+    full = (_optional_record("speed") or {}).get("full")
     if full is None or full.get("policy") != "default" or _earlier([full], "date"):
         return []
     share = full["univ"]["seconds"] / sum(full[s]["seconds"] for s in SPLITS)
@@ -1470,10 +1474,9 @@ def evaluation_wall_rows() -> list[str]:
 def flop_floor_rows(agents: int = 26) -> list[str]:
     """The guided sampler's time at ``agents`` agents against its FLOP floor (``speed.py``: its FLOPs at the
     matmul rate measured in the same run), issue 24's ≤ 2 x; none without the record."""
-    path = RESULTS / "speed.json"
-    if not path.exists():
+    record = _optional_record("speed")
+    if record is None:
         return []
-    record = json.loads(path.read_text())
     row = next((r for r in record["per_n"] if r["n"] == agents), None)
     if row is None:
         return []

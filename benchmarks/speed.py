@@ -65,25 +65,16 @@ def matmul_rate(size: int = 1024, reps: int = 20) -> float:
 def time_window(
     predictor: DiffusionPredictor, n: int, k: int, reps: int = 2, env: dict | None = None, windows: int = 1
 ) -> float:
-    """Best of ``reps`` wall times per window of a batch of ``windows`` ``n``-agent windows, ``k`` samples.
-
-    One untimed run first (first-call allocations); ``env``: environment variables set meanwhile.
-    """
-    batch = collate([synthetic_window(n, seed) for seed in range(windows)])
-    best = float("inf")
+    """:func:`time_interleaved` for one predictor, with the environment variables ``env`` set meanwhile."""
     with mock.patch.dict(os.environ, env or {}):
-        predictor.predict(batch, k, torch.Generator().manual_seed(reps))
-        for r in range(reps):
-            start = time.perf_counter()
-            predictor.predict(batch, k, torch.Generator().manual_seed(r))
-            best = min(best, (time.perf_counter() - start) / windows)
-    return best
+        return time_interleaved([predictor], n, k, reps, windows)[0]
 
 
-def time_interleaved(predictors: list[DiffusionPredictor], n: int, k: int, reps: int) -> list[float]:
-    """Best of ``reps`` wall times of each predictor on one ``n``-agent window, their calls taking turns (so a
-    drift of the machine's speed reaches all alike); one untimed call each first (a compiled one traces there)."""
-    batch = collate([synthetic_window(n, 0)])
+def time_interleaved(predictors: list[DiffusionPredictor], n: int, k: int, reps: int, windows: int = 1) -> list[float]:
+    """Best of ``reps`` wall times per window of each predictor on a batch of ``windows`` ``n``-agent windows,
+    ``k`` samples, their calls taking turns (so a drift of the machine's speed reaches all alike); one untimed
+    call each first (first-call allocations; a compiled predictor traces there)."""
+    batch = collate([synthetic_window(n, seed) for seed in range(windows)])
     for predictor in predictors:
         predictor.predict(batch, k, torch.Generator().manual_seed(reps))
     best = [float("inf")] * len(predictors)
@@ -91,7 +82,7 @@ def time_interleaved(predictors: list[DiffusionPredictor], n: int, k: int, reps:
         for i, predictor in enumerate(predictors):
             start = time.perf_counter()
             predictor.predict(batch, k, torch.Generator().manual_seed(r))
-            best[i] = min(best[i], time.perf_counter() - start)
+            best[i] = min(best[i], (time.perf_counter() - start) / windows)
     return best
 
 
@@ -184,13 +175,6 @@ def _dense_words(rec: dict) -> str:
     return f" Dense (before): the plain per-edge denoiser under Alg. 1 with all {rec['dense_steps']} trained steps."
 
 
-def _full_words(full: dict, rec: dict) -> str:
-    """What the full evaluation ran: the ``default`` policy's row, or (records before it) ``paper.py``'s."""
-    if full.get("policy") == "default":
-        return "the `default` policy's `pred` row, `gftd bench paper --shard`"
-    return f"`paper.py --conditions pred`, {full.get('steps', rec['steps'])} steps, no policy"
-
-
 def markdown(rec: dict) -> str:
     lines = [
         f"# Sampling speed\n\n`{rec['command']}` at {rec['commit']} on {rec['date']}; "
@@ -243,8 +227,8 @@ def markdown(rec: dict) -> str:
         f = rec["full"]
         lines += [
             "",
-            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, "
-            f"{_full_words(f, rec)}; run {f.get('date', rec['date'])} "
+            f"Full five-scene test evaluation ({f['processes']} processes x 1 thread, the `default` policy's "
+            f"`pred` row, `gftd bench paper --shard`; run {f.get('date', rec['date'])} "
             f"at {f.get('commit', rec['commit'])}): "
             f"{f['total_seconds']:.0f} s wall, peak RSS {f['peak_rss_mib']:.0f} MiB per process",
             "",

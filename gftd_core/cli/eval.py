@@ -192,7 +192,10 @@ def eval_command(
     if method == "gftd":
         settings = {**predictor.policy.model_dump(), "steps": predictor.sampler.schedule.steps}
         info.update(
-            checkpoint=checkpoint or split, policy=policy or "checkpoint's or default", compile=compile_, **settings
+            checkpoint=checkpoint or split,
+            policy=policy or "checkpoint's or default",
+            compile=predictor.compiled,
+            **settings,
         )
     result.info.update(info)
     if save_npz is not None:
